@@ -1,0 +1,313 @@
+//! The FMU's variables, defined once.
+//!
+//! The layout constants in [`real`], [`integer`] and [`boolean`] are the value
+//! references; [`variables`] builds the full table (names, units, start values,
+//! descriptions) from them, and [`xml`] writes modelDescription.xml from that table.
+//! The FMU takes its value references and start values from here; importers find
+//! variables by name in the XML.
+
+mod writer;
+
+pub use writer::{documentation_html, xml, LOG_CATEGORIES};
+
+/// Model identifier: the shared library's name inside the .fmu.
+pub const MODEL_IDENTIFIER: &str = "hyq_vfa";
+pub const MODEL_NAME: &str = "hyq_vfa";
+/// The torque (communication) period the FMU is designed for, in s.
+pub const DEFAULT_STEP_SIZE: f64 = 0.001;
+
+/// Leg order everywhere: left front, right front, left hind, right hind.
+pub const LEGS: [&str; 4] = ["LF", "RF", "LH", "RH"];
+/// Joint order within a leg.
+pub const JOINTS: [&str; 3] = ["HAA", "HFE", "KFE"];
+pub const N_LEGS: usize = 4;
+pub const N_JOINTS: usize = 12;
+
+/// Nominal standing pose per leg (HAA, HFE, KFE) in rad, front and hind (FACTS.md).
+pub const STAND_FRONT: [f64; 3] = [-0.2, 0.75, -1.5];
+pub const STAND_HIND: [f64; 3] = [-0.2, -0.75, 1.5];
+
+/// Joint name in leg-major order, `index` in 0..12.
+pub fn joint_name(index: usize) -> String {
+    format!("{}_{}", LEGS[index / 3], JOINTS[index % 3])
+}
+
+/// Nominal standing angle of joint `index` (leg-major order).
+pub fn stand_angle(index: usize) -> f64 {
+    let leg = index / 3;
+    if leg < 2 {
+        STAND_FRONT[index % 3]
+    } else {
+        STAND_HIND[index % 3]
+    }
+}
+
+/// Value references of Real variables. Blocks are laid out one after another;
+/// a block of n variables occupies `start .. start + n`.
+pub mod real {
+    use super::{N_JOINTS, N_LEGS};
+    // Inputs: plant state.
+    /// base.position.{x,y,z}, world frame, m.
+    pub const BASE_POSITION: u32 = 0;
+    /// base.orientation.{w,x,y,z}: unit quaternion, world from base.
+    pub const BASE_ORIENTATION: u32 = BASE_POSITION + 3;
+    /// base.velocity.{x,y,z}: linear velocity, world frame, m/s.
+    pub const BASE_VELOCITY: u32 = BASE_ORIENTATION + 4;
+    /// base.angular_velocity.{x,y,z}: body frame, rad/s.
+    pub const BASE_ANGULAR_VELOCITY: u32 = BASE_VELOCITY + 3;
+    /// joint.<leg>_<joint>.position, rad.
+    pub const JOINT_POSITION: u32 = BASE_ANGULAR_VELOCITY + 3;
+    /// joint.<leg>_<joint>.velocity, rad/s.
+    pub const JOINT_VELOCITY: u32 = JOINT_POSITION + N_JOINTS as u32;
+    /// command.velocity.{x,y} (m/s, horizontal frame) and command.yaw_rate (rad/s).
+    pub const COMMAND: u32 = JOINT_VELOCITY + N_JOINTS as u32;
+    // Parameters.
+    /// trunk_height: base height above the ground under the stance feet, m.
+    pub const TRUNK_HEIGHT: u32 = COMMAND + 3;
+    /// gains.kp.{HAA,HFE,KFE}, N.m/rad.
+    pub const KP: u32 = TRUNK_HEIGHT + 1;
+    /// gains.kd.{HAA,HFE,KFE}, N.m.s/rad.
+    pub const KD: u32 = KP + 3;
+    /// torque_limit: clip on every joint torque, N.m (never above the URDF's effort).
+    pub const TORQUE_LIMIT: u32 = KD + 3;
+    // Outputs.
+    /// joint.<leg>_<joint>.torque, N.m.
+    pub const JOINT_TORQUE: u32 = TORQUE_LIMIT + 1;
+    /// estimate.trunk_height: the controller's own estimate, m.
+    pub const TRUNK_HEIGHT_ESTIMATE: u32 = JOINT_TORQUE + N_JOINTS as u32;
+    /// leg.<leg>.foot.{x,y,z}: measured foot centre in the horizontal frame, m.
+    pub const FOOT_POSITION: u32 = TRUNK_HEIGHT_ESTIMATE + 1;
+    pub const COUNT: u32 = FOOT_POSITION + 3 * N_LEGS as u32;
+}
+
+/// Value references of Integer variables (none yet; the space exists for modes).
+pub mod integer {
+    pub const COUNT: u32 = 0;
+}
+
+/// Value references of Boolean variables.
+pub mod boolean {
+    use super::N_LEGS;
+    /// contact.<leg>: optional foot-contact input (true while the foot touches).
+    pub const CONTACT: u32 = 0;
+    /// leg.<leg>.stance: the controller treats the leg as a stance leg.
+    pub const STANCE: u32 = CONTACT + N_LEGS as u32;
+    pub const COUNT: u32 = STANCE + N_LEGS as u32;
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VarType {
+    Real,
+    Integer,
+    Boolean,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    Input,
+    Output,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variability {
+    Fixed,
+    Tunable,
+    Discrete,
+    Continuous,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Variable {
+    pub name: String,
+    pub var_type: VarType,
+    pub vr: u32,
+    pub causality: Causality,
+    pub variability: Variability,
+    /// Start value (Booleans as 0/1). None for calculated outputs.
+    pub start: Option<f64>,
+    pub unit: Option<&'static str>,
+    pub description: String,
+}
+
+/// Units used by the variables, with their SI base-unit exponents (kg, m, s, rad).
+pub const UNITS: &[(&str, [i32; 4])] = &[
+    ("m", [0, 1, 0, 0]),
+    ("m/s", [0, 1, -1, 0]),
+    ("rad", [0, 0, 0, 1]),
+    ("rad/s", [0, 0, -1, 1]),
+    ("s", [0, 0, 1, 0]),
+    ("N.m", [1, 2, -2, 0]),
+    ("N.m/rad", [1, 2, -2, -1]),
+    ("N.m.s/rad", [1, 2, -1, -1]),
+];
+
+struct Table {
+    vars: Vec<Variable>,
+}
+
+impl Table {
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        var_type: VarType,
+        vr: u32,
+        name: String,
+        causality: Causality,
+        variability: Variability,
+        start: Option<f64>,
+        unit: Option<&'static str>,
+        description: String,
+    ) {
+        let next = self.vars.iter().filter(|v| v.var_type == var_type).count() as u32;
+        assert_eq!(vr, next, "layout constant out of order at {name}");
+        self.vars.push(Variable { name, var_type, vr, causality, variability, start, unit, description });
+    }
+
+    fn real_input(&mut self, vr: u32, name: String, start: f64, unit: Option<&'static str>, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Input, Variability::Continuous, Some(start), unit, desc);
+    }
+
+    fn real_parameter(&mut self, vr: u32, name: String, start: f64, unit: &'static str, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Parameter, Variability::Fixed, Some(start), Some(unit), desc);
+    }
+
+    fn real_output(&mut self, vr: u32, name: String, unit: &'static str, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Output, Variability::Continuous, None, Some(unit), desc);
+    }
+}
+
+const XYZ: [&str; 3] = ["x", "y", "z"];
+
+/// The complete variable table, in value-reference order per type.
+pub fn variables() -> Vec<Variable> {
+    use real::*;
+    let mut t = Table { vars: Vec::new() };
+    for (i, a) in XYZ.iter().enumerate() {
+        t.real_input(BASE_POSITION + i as u32, format!("base.position.{a}"), if i == 2 { 0.6 } else { 0.0 },
+            Some("m"), format!("Trunk (base frame origin) position {a}, world frame"));
+    }
+    for (i, a) in ["w", "x", "y", "z"].iter().enumerate() {
+        t.real_input(BASE_ORIENTATION + i as u32, format!("base.orientation.{a}"), if i == 0 { 1.0 } else { 0.0 },
+            None, format!("Trunk orientation quaternion component {a} (world from base)"));
+    }
+    for (i, a) in XYZ.iter().enumerate() {
+        t.real_input(BASE_VELOCITY + i as u32, format!("base.velocity.{a}"), 0.0, Some("m/s"),
+            format!("Trunk linear velocity {a}, world frame"));
+    }
+    for (i, a) in XYZ.iter().enumerate() {
+        t.real_input(BASE_ANGULAR_VELOCITY + i as u32, format!("base.angular_velocity.{a}"), 0.0, Some("rad/s"),
+            format!("Trunk angular velocity {a}, base frame"));
+    }
+    for j in 0..N_JOINTS {
+        t.real_input(JOINT_POSITION + j as u32, format!("joint.{}.position", joint_name(j)), stand_angle(j),
+            Some("rad"), format!("Measured angle of joint {}", joint_name(j)));
+    }
+    for j in 0..N_JOINTS {
+        t.real_input(JOINT_VELOCITY + j as u32, format!("joint.{}.velocity", joint_name(j)), 0.0,
+            Some("rad/s"), format!("Measured velocity of joint {}", joint_name(j)));
+    }
+    t.real_input(COMMAND, "command.velocity.x".into(), 0.0, Some("m/s"),
+        "Commanded forward velocity, horizontal frame".into());
+    t.real_input(COMMAND + 1, "command.velocity.y".into(), 0.0, Some("m/s"),
+        "Commanded lateral velocity, horizontal frame".into());
+    t.real_input(COMMAND + 2, "command.yaw_rate".into(), 0.0, Some("rad/s"), "Commanded yaw rate".into());
+    t.real_parameter(TRUNK_HEIGHT, "trunk_height".into(), 0.59, "m",
+        "Target height of the base frame origin above the ground under the stance feet \
+         (the nominal pose puts the foot centres 0.574 m below the base; feet have r = 0.02175 m)".into());
+    // HyQ's published simulation gains (FACTS.md).
+    for (k, kp) in [300.0, 300.0, 200.0].iter().enumerate() {
+        t.real_parameter(KP + k as u32, format!("gains.kp.{}", JOINTS[k]), *kp, "N.m/rad",
+            format!("Joint position gain of every {} joint", JOINTS[k]));
+    }
+    for (k, kd) in [10.0, 10.0, 6.0].iter().enumerate() {
+        t.real_parameter(KD + k as u32, format!("gains.kd.{}", JOINTS[k]), *kd, "N.m.s/rad",
+            format!("Joint velocity gain of every {} joint", JOINTS[k]));
+    }
+    t.real_parameter(TORQUE_LIMIT, "torque_limit".into(), 150.0, "N.m",
+        "Clip on every joint torque (the URDF's effort limit applies as well)".into());
+    for j in 0..N_JOINTS {
+        t.real_output(JOINT_TORQUE + j as u32, format!("joint.{}.torque", joint_name(j)), "N.m",
+            format!("Commanded torque of joint {}", joint_name(j)));
+    }
+    t.real_output(TRUNK_HEIGHT_ESTIMATE, "estimate.trunk_height".into(), "m",
+        "Controller's estimate of the base height above the stance feet' ground".into());
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().enumerate() {
+            t.real_output(FOOT_POSITION + (3 * l + i) as u32, format!("leg.{leg}.foot.{a}"), "m",
+                format!("Measured foot centre of {leg}, {a}, horizontal frame (at the trunk, yaw-aligned)"));
+        }
+    }
+    assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Real).count() as u32, real::COUNT);
+
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.push(VarType::Boolean, boolean::CONTACT + l as u32, format!("contact.{leg}"), Causality::Input,
+            Variability::Discrete, Some(1.0), None,
+            format!("Optional foot-contact flag of {leg} (true: touching); leave true if unknown"));
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.push(VarType::Boolean, boolean::STANCE + l as u32, format!("leg.{leg}.stance"), Causality::Output,
+            Variability::Discrete, None, None, format!("True while {leg} is controlled as a stance leg"));
+    }
+    assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Boolean).count() as u32, boolean::COUNT);
+    t.vars
+}
+
+/// One variable by type and value reference.
+pub fn lookup(vars: &[Variable], var_type: VarType, vr: u32) -> Option<&Variable> {
+    vars.iter().find(|v| v.var_type == var_type && v.vr == vr)
+}
+
+/// The GUID: a hash of everything an importer relies on (names, types, value
+/// references, causality), so a changed interface gets a new GUID by itself.
+pub fn guid() -> String {
+    let mut text = String::new();
+    for v in variables() {
+        text.push_str(&format!("{}|{:?}|{}|{:?}|{:?};", v.name, v.var_type, v.vr, v.causality, v.variability));
+    }
+    let a = fnv1a(text.as_bytes(), 0xcbf2_9ce4_8422_2325);
+    let b = fnv1a(text.as_bytes(), 0x6c62_272e_07bb_0142);
+    format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    )
+}
+
+fn fnv1a(bytes: &[u8], seed: u64) -> u64 {
+    bytes.iter().fold(seed, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_unique_and_vrs_dense() {
+        let vars = variables();
+        let mut names: Vec<_> = vars.iter().map(|v| v.name.clone()).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), vars.len());
+        assert_eq!(lookup(&vars, VarType::Real, real::JOINT_TORQUE + 4).unwrap().name, "joint.RF_HFE.torque");
+        assert_eq!(lookup(&vars, VarType::Real, real::TRUNK_HEIGHT).unwrap().name, "trunk_height");
+    }
+
+    #[test]
+    fn inputs_and_parameters_have_starts_outputs_do_not() {
+        for v in variables() {
+            assert_eq!(v.start.is_some(), v.causality != Causality::Output, "{}", v.name);
+        }
+    }
+
+    #[test]
+    fn guid_is_stable_and_braced() {
+        let g = guid();
+        assert_eq!(g, guid());
+        assert_eq!(g.len(), 38);
+        assert!(g.starts_with('{') && g.ends_with('}'));
+    }
+}

@@ -1,0 +1,5 @@
+<!-- Flat ground. -->
+<mujoco model="hyq flat">
+  <include file="../hyq.xml"/>
+  <include file="world.xml"/>
+</mujoco>
