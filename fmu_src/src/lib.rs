@@ -8,6 +8,7 @@
 pub mod fmi2;
 pub mod model;
 pub mod rcf;
+pub mod vfa;
 
 pub use model::HyqModel;
 

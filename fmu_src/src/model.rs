@@ -3,7 +3,8 @@
 
 use crate::fmi2::{Io, Model};
 use crate::rcf::kinematics::Kinematics;
-use crate::rcf::stand::{Stand, StandParams, StandState};
+use crate::rcf::stand::{Stand, StandParams};
+use crate::rcf::trunk::TrunkGains;
 use crate::rcf::state::RobotState;
 use model_description::{boolean, real, N_JOINTS, N_LEGS};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -17,7 +18,14 @@ pub const URDF_RESOURCE: &str = "hyq.urdf";
 pub struct HyqModel {
     kinematics: Arc<Kinematics>,
     stand: Arc<Stand>,
-    state: StandState,
+    state: ControllerState,
+}
+
+/// The controller's dynamic state, serialized with the FMU state. Standing keeps
+/// none yet; the gait's oscillators will live here.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct ControllerState {
+    pub steps: u64,
 }
 
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
@@ -57,7 +65,8 @@ impl HyqModel {
     fn compute(&mut self, io: &mut Io) -> Result<(), String> {
         let s = read_state(io)?;
         let p = read_params(io);
-        let out = self.stand.update(&self.kinematics, &p, &mut self.state, &s);
+        let out = self.stand.update(&self.kinematics, &p, &s);
+        self.state.steps += 1;
         if let Some(j) = out.torque.iter().position(|t| !t.is_finite()) {
             return Err(format!("controller produced a non-finite torque on joint {}", model_description::joint_name(j)));
         }
@@ -79,8 +88,8 @@ impl Model for HyqModel {
             return Err(format!("missing resource file {}", urdf.display()));
         }
         let kinematics = Kinematics::from_urdf_file(&urdf)?;
-        let stand = Stand::new(&kinematics);
-        Ok(Self { kinematics: Arc::new(kinematics), stand: Arc::new(stand), state: StandState::default() })
+        let stand = Stand::new(TrunkGains::default());
+        Ok(Self { kinematics: Arc::new(kinematics), stand: Arc::new(stand), state: ControllerState::default() })
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {

@@ -1,1 +1,11 @@
+//! The `hyq` harness as a library, so integration tests drive the same code the
+//! command line does.
 
+pub mod bench;
+pub mod closed_loop;
+pub mod fmu;
+pub mod package;
+pub mod plant;
+pub mod plot;
+pub mod run;
+pub mod templates;

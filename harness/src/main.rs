@@ -1,1 +1,38 @@
-fn main(){}
+//! `hyq`: run the hyq_vfa FMU against MuJoCo HyQ, package it, and work with templates.
+
+use clap::{Parser, Subcommand};
+use hyq::{bench, package, run, templates};
+
+#[derive(Parser, Debug)]
+#[command(name = "hyq", version, about = "HyQ foothold-correction FMU: closed-loop runs in MuJoCo, packaging, templates")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the FMU closed-loop against MuJoCo HyQ in a scene.
+    Run(run::RunArgs),
+    /// Build the .fmu from the release library.
+    Package(package::PackageArgs),
+    /// Generate, label and show terrain templates.
+    #[command(subcommand)]
+    Templates(templates::TemplatesCmd),
+    /// Time the foothold evaluators per template.
+    Bench(bench::BenchArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => run::run(a),
+        Command::Package(a) => package::run(a),
+        Command::Templates(c) => templates::run(c),
+        Command::Bench(a) => bench::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("hyq: error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -167,8 +167,8 @@ def write_mjcf():
          f'      <joint type="hinge" axis="0 0 1" damping="{DAMPING}" armature="{ARMATURE}"/>\n',
          f'      <motor ctrlrange="-{TORQUE_LIMIT} {TORQUE_LIMIT}" forcerange="-{TORQUE_LIMIT} {TORQUE_LIMIT}"/>\n',
          # Robot geoms collide with the world only (contype 2 does not match conaffinity 1
-         # of other robot geoms), never with each other.
-         '      <geom contype="2" conaffinity="1" rgba="0.55 0.57 0.6 1"/>\n',
+         # of other robot geoms), never with each other; group 2 keeps them out of terrain rays.
+         '      <geom contype="2" conaffinity="1" group="2" rgba="0.55 0.57 0.6 1"/>\n',
          '      <default class="foot">\n',
          f'        <geom type="sphere" size="{FOOT_RADIUS}" condim="6" friction="0.9 0.02 0.001" rgba="0.1 0.1 0.1 1"/>\n',
          '      </default>\n',

@@ -5,6 +5,7 @@
 use model_description::{JOINTS, LEGS, N_LEGS};
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 
+
 /// One revolute joint: its fixed origin in the parent link, its axis, its limits.
 #[derive(Clone, Debug)]
 pub struct RevoluteJoint {
@@ -55,6 +56,8 @@ pub struct Kinematics {
     pub legs: [LegChain; N_LEGS],
     pub foot_radius: f64,
     pub trunk: LinkMass,
+    /// Trunk inertia about its centre of mass, trunk frame, kg m^2.
+    pub trunk_inertia: Matrix3<f64>,
     pub total_mass: f64,
 }
 
@@ -124,13 +127,17 @@ impl Kinematics {
                 links: [links[0], links[1], links[2]],
             });
         }
-        let trunk = link_mass(link("trunk")?);
+        let trunk_link = link("trunk")?;
+        let trunk = link_mass(trunk_link);
+        let i = &trunk_link.inertial.inertia;
+        let trunk_inertia = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
         let total_mass = robot.links.iter().map(|l| l.inertial.mass.value).sum();
         let legs: [LegChain; N_LEGS] = legs.try_into().map_err(|_| "leg count".to_string())?;
         Ok(Self {
             legs,
             foot_radius: foot_radius.ok_or("URDF foot links have no sphere collision")?,
             trunk,
+            trunk_inertia,
             total_mass,
         })
     }

@@ -3,4 +3,5 @@
 
 pub mod kinematics;
 pub mod stand;
+pub mod trunk;
 pub mod state;

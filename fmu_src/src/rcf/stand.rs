@@ -1,14 +1,12 @@
-//! Standing: feet held at their nominal places under the hips in the horizontal frame
-//! at the target trunk height (inverse kinematics), joint PD towards that pose, and
-//! gravity compensation through the stance-leg Jacobians.
+//! Standing: every foot in contact is a stance foot whose contact force comes from
+//! the trunk controller (virtual model control, gravity compensated, tau = -J^T f);
+//! a foot not in contact is held at the nominal pose by joint PD until it lands.
 
 use super::kinematics::Kinematics;
 use super::state::RobotState;
+use super::trunk::{desired_wrench, distribute, TrunkGains, TrunkMeasurement, TrunkReference};
 use model_description::{stand_angle, N_JOINTS, N_LEGS};
-use nalgebra::{Matrix3, Matrix3x4, Vector3, Vector4};
-use serde::{Deserialize, Serialize};
-
-const GRAVITY: f64 = 9.81;
+use nalgebra::{Point3, Vector3};
 
 #[derive(Clone, Copy, Debug)]
 pub struct StandParams {
@@ -16,19 +14,6 @@ pub struct StandParams {
     pub kp: [f64; 3],
     pub kd: [f64; 3],
     pub torque_limit: f64,
-}
-
-/// The controller's dynamic state (serialized with the FMU state).
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
-pub struct StandState {
-    /// Last joint targets: the warm start of the next inverse kinematics.
-    pub q_target: [f64; N_JOINTS],
-}
-
-impl Default for StandState {
-    fn default() -> Self {
-        Self { q_target: std::array::from_fn(stand_angle) }
-    }
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -40,84 +25,77 @@ pub struct StandOutput {
     pub stance: [bool; N_LEGS],
 }
 
-/// Fixed data the stand controller derives once from the kinematics.
 #[derive(Clone, Debug)]
 pub struct Stand {
-    /// Foot centres at the nominal pose, base frame: where the feet stand in x and y.
-    nominal_feet: [Vector3<f64>; N_LEGS],
+    gains: TrunkGains,
 }
 
-fn leg_vector(a: &[f64; N_JOINTS], leg: usize) -> Vector3<f64> {
-    Vector3::new(a[3 * leg], a[3 * leg + 1], a[3 * leg + 2])
+/// Whole-body centre of mass in the base frame.
+pub fn centre_of_mass(kin: &Kinematics, s: &RobotState) -> Vector3<f64> {
+    let mut moment = kin.trunk.com * kin.trunk.mass;
+    for leg in 0..N_LEGS {
+        let f = kin.frames(leg, &s.leg_q(leg));
+        for (k, link) in kin.legs[leg].links.iter().enumerate() {
+            moment += (f.joints[k] * Point3::from(link.com)).coords * link.mass;
+        }
+    }
+    moment / kin.total_mass
 }
 
 impl Stand {
-    pub fn new(kin: &Kinematics) -> Self {
-        let q0: [f64; N_JOINTS] = std::array::from_fn(stand_angle);
-        Self { nominal_feet: std::array::from_fn(|leg| kin.foot_position(leg, &leg_vector(&q0, leg))) }
+    pub fn new(gains: TrunkGains) -> Self {
+        Self { gains }
     }
 
-    /// Whole-body centre of mass in the base frame.
-    fn centre_of_mass(kin: &Kinematics, s: &RobotState) -> Vector3<f64> {
-        let mut moment = kin.trunk.com * kin.trunk.mass;
-        for leg in 0..N_LEGS {
-            let f = kin.frames(leg, &s.leg_q(leg));
-            for (k, link) in kin.legs[leg].links.iter().enumerate() {
-                moment += (f.joints[k] * nalgebra::Point3::from(link.com)).coords * link.mass;
-            }
-        }
-        moment / kin.total_mass
-    }
-
-    /// Vertical contact forces that carry the robot's weight with no moment about
-    /// the centre of mass (minimum norm over the stance feet).
-    fn weight_distribution(feet_rel_com: &[Vector3<f64>; N_LEGS], stance: &[bool; N_LEGS], weight: f64) -> Vector4<f64> {
-        let mut a = Matrix3x4::zeros();
-        for leg in 0..N_LEGS {
-            if stance[leg] {
-                a.set_column(leg, &Vector3::new(1.0, feet_rel_com[leg].x, feet_rel_com[leg].y));
-            }
-        }
-        // Small regularisation: with two stance feet the moment rows are dependent.
-        let aat = a * a.transpose() + Matrix3::identity() * 1e-6;
-        match aat.try_inverse() {
-            Some(inv) => a.transpose() * (inv * Vector3::new(weight, 0.0, 0.0)),
-            None => Vector4::zeros(),
-        }
-    }
-
-    pub fn update(&self, kin: &Kinematics, p: &StandParams, st: &mut StandState, s: &RobotState) -> StandOutput {
+    pub fn update(&self, kin: &Kinematics, p: &StandParams, s: &RobotState) -> StandOutput {
         let tilt = s.tilt();
         let tilt_inv = tilt.inverse();
-        let mut out = StandOutput { stance: [true; N_LEGS], ..Default::default() };
-        let com_h = tilt * Self::centre_of_mass(kin, s);
-        let mut height_sum = 0.0;
+        let yaw_inv = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, -s.yaw());
+        let mut out = StandOutput { stance: s.contact, ..Default::default() };
+        let com = tilt * centre_of_mass(kin, s);
+        let n_stance = out.stance.iter().filter(|&&c| c).count();
         let mut rel = [Vector3::zeros(); N_LEGS];
+        let mut height_sum = 0.0;
+        let mut support = Vector3::zeros();
         for leg in 0..N_LEGS {
             out.feet[leg] = tilt * kin.foot_position(leg, &s.leg_q(leg));
-            height_sum += -out.feet[leg].z + kin.foot_radius;
-            rel[leg] = out.feet[leg] - com_h;
+            rel[leg] = out.feet[leg] - com;
+            if out.stance[leg] || n_stance == 0 {
+                height_sum += -out.feet[leg].z + kin.foot_radius;
+                support += out.feet[leg];
+            }
         }
-        out.trunk_height = height_sum / N_LEGS as f64;
-        let fz = Self::weight_distribution(&rel, &out.stance, kin.total_mass * GRAVITY);
+        let counted = n_stance.max(1).min(N_LEGS) as f64;
+        let counted = if n_stance == 0 { N_LEGS as f64 } else { counted };
+        out.trunk_height = height_sum / counted;
+        let support = support / counted;
+        let (roll, pitch, _) = tilt.euler_angles();
+        let meas = TrunkMeasurement {
+            height: out.trunk_height,
+            roll,
+            pitch,
+            velocity: yaw_inv * s.velocity,
+            angular_velocity: tilt * s.angular_velocity,
+            support_offset: support - com,
+        };
+        let reference = TrunkReference { height: p.trunk_height, hold_over_support: true, ..Default::default() };
+        let r = tilt.to_rotation_matrix();
+        let inertia_h = r.matrix() * kin.trunk_inertia * r.matrix().transpose();
+        let (force, moment) = desired_wrench(&self.gains, kin.total_mass, &inertia_h, &reference, &meas);
+        let forces = distribute(&self.gains, &rel, &out.stance, &force, &moment);
         for leg in 0..N_LEGS {
-            let nominal = self.nominal_feet[leg];
-            let target_h = Vector3::new(nominal.x, nominal.y, -(p.trunk_height - kin.foot_radius));
-            let target_b = tilt_inv * target_h;
-            let ik = kin.inverse(leg, &target_b, &leg_vector(&st.q_target, leg));
-            let q_target = kin.clamp_to_limits(leg, &ik.q);
             let q = s.leg_q(leg);
             let qd = s.leg_qd(leg);
-            let (_, jac) = kin.foot_jacobian(leg, &q);
-            // Ground reaction on the foot, base frame; the leg pushes with its opposite.
-            let force_b = tilt_inv * Vector3::new(0.0, 0.0, fz[leg]);
-            let feedforward = -(jac.transpose() * force_b);
+            let tau = if out.stance[leg] {
+                let (_, jac) = kin.foot_jacobian(leg, &q);
+                // The ground pushes the foot with f; the leg pushes the ground with -f.
+                -(jac.transpose() * (tilt_inv * forces[leg]))
+            } else {
+                Vector3::from_fn(|k, _| p.kp[k] * (stand_angle(3 * leg + k) - q[k]) - p.kd[k] * qd[k])
+            };
             for k in 0..3 {
-                let j = 3 * leg + k;
-                st.q_target[j] = q_target[k];
                 let limit = p.torque_limit.min(kin.legs[leg].joints[k].effort);
-                let tau = p.kp[k] * (q_target[k] - q[k]) - p.kd[k] * qd[k] + feedforward[k];
-                out.torque[j] = tau.clamp(-limit, limit);
+                out.torque[3 * leg + k] = tau[k].clamp(-limit, limit);
             }
         }
         out

@@ -1,0 +1,1 @@
+"""fmpy scripts for the hyq_vfa FMU (closed loop against MuJoCo HyQ)."""
