@@ -396,7 +396,7 @@ pub unsafe fn get_boolean_status<M: Model>(c: Fmi2Component, kind: Fmi2StatusKin
 #[macro_export]
 macro_rules! export_fmi2 {
     ($model:ty) => {
-        mod fmi2_symbols {
+        pub mod fmi2_symbols {
             use std::ffi::c_char;
             use $crate::fmi2::exports as x;
             use $crate::fmi2::types::*;

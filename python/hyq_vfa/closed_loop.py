@@ -1,0 +1,160 @@
+"""Closed loop in Python: the hyq_vfa FMU (through fmpy) drives MuJoCo HyQ (through the
+mujoco wheel), one physics step per FMU step, the same exchange as `hyq run`.
+
+    python -m hyq_vfa.closed_loop --scene flat --duration 10 [--push T,FX,FY,FZ,DUR] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import shutil
+import sys
+import time
+
+import mujoco
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+DEFAULT_FMU = ROOT / "target" / "fmu" / "hyq_vfa.fmu"
+LEGS = ["LF", "RF", "LH", "RH"]
+JOINTS = [f"{leg}_{j}" for leg in LEGS for j in ("HAA", "HFE", "KFE")]
+
+STATE_NAMES = (
+    [f"base.position.{a}" for a in "xyz"]
+    + [f"base.orientation.{a}" for a in "wxyz"]
+    + [f"base.velocity.{a}" for a in "xyz"]
+    + [f"base.angular_velocity.{a}" for a in "xyz"]
+    + [f"joint.{j}.position" for j in JOINTS]
+    + [f"joint.{j}.velocity" for j in JOINTS]
+)
+
+
+def scene_path(scene: str) -> pathlib.Path:
+    p = pathlib.Path(scene)
+    return p if p.suffix == ".xml" else ROOT / "models" / "hyq" / "scenes" / f"{scene}.xml"
+
+
+class Plant:
+    """MuJoCo HyQ: state in the FMU's conventions, torques in, pushes."""
+
+    def __init__(self, scene: str):
+        self.model = mujoco.MjModel.from_xml_path(str(scene_path(scene)))
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_resetDataKeyframe(self.model, self.data, 0)
+        mujoco.mj_forward(self.model, self.data)
+        self.qadr = [self.model.joint(j).qposadr[0] for j in JOINTS]
+        self.dadr = [self.model.joint(j).dofadr[0] for j in JOINTS]
+        self.act = [self.model.actuator(j).id for j in JOINTS]
+        self.feet = [self.model.geom(f"{leg}_foot").id for leg in LEGS]
+        self.trunk = self.model.body("trunk").id
+
+    def state(self) -> np.ndarray:
+        d = self.data
+        # Free joint: linear velocity in the world frame, angular velocity in the body frame.
+        return np.concatenate([d.qpos[0:7], d.qvel[0:6], d.qpos[self.qadr], d.qvel[self.dadr]])
+
+    def contacts(self) -> list[bool]:
+        touching = set()
+        for c in self.data.contact[: self.data.ncon]:
+            touching.update((int(c.geom[0]), int(c.geom[1])))
+        return [g in touching for g in self.feet]
+
+    def step(self, torques: np.ndarray, push: np.ndarray) -> None:
+        self.data.ctrl[self.act] = torques
+        self.data.xfrc_applied[self.trunk, :3] = push
+        mujoco.mj_step(self.model, self.data)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            raise RuntimeError(f"the simulation diverged at t = {self.data.time:.3f} s")
+
+
+def roll_pitch(q) -> tuple[float, float]:
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    return roll, pitch
+
+
+def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0) -> dict:
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipdir = extract(str(fmu_path))
+    plant = Plant(scene)
+    dt = plant.model.opt.timestep
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="hyq")
+    state_vr = [vr[n] for n in STATE_NAMES]
+    contact_vr = [vr[f"contact.{leg}"] for leg in LEGS]
+    torque_vr = [vr[f"joint.{j}.torque"] for j in JOINTS]
+    heights, rolls, pitches = [], [], []
+    failure = None
+    wall = time.perf_counter()
+    try:
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0, stopTime=duration)
+        fmu.enterInitializationMode()
+        fmu.setReal(state_vr, list(plant.state()))
+        fmu.exitInitializationMode()
+        target = fmu.getReal([vr["trunk_height"]])[0]
+        for k in range(int(round(duration / dt))):
+            t = k * dt
+            f = np.zeros(3)
+            if push is not None and push[0] <= t < push[0] + push[4]:
+                f = np.array(push[1:4])
+            fmu.setReal(state_vr, list(plant.state()))
+            fmu.setBoolean(contact_vr, plant.contacts())
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            plant.step(np.array(fmu.getReal(torque_vr)), f)
+            if plant.data.time >= settle:
+                base = plant.data.qpos
+                heights.append(base[2])
+                r, p = roll_pitch(base[3:7])
+                rolls.append(abs(r))
+                pitches.append(abs(p))
+        fmu.terminate()
+    except Exception as e:  # a failed trial is a result, not a crash
+        failure = str(e)
+    finally:
+        fmu.freeInstance()
+        shutil.rmtree(unzipdir, ignore_errors=True)
+    wall = time.perf_counter() - wall
+    h = np.array(heights) if heights else np.array([math.nan])
+    fell = failure is not None or bool(np.any(h < 0.3))
+    return {
+        "scene": scene, "duration": duration, "fell": fell, "failure": failure,
+        "trunk_height_target": target if failure is None else math.nan,
+        "trunk_height_min": float(np.min(h)), "trunk_height_mean": float(np.mean(h)),
+        "trunk_height_max": float(np.max(h)),
+        "roll_max_deg": math.degrees(max(rolls, default=math.nan)),
+        "pitch_max_deg": math.degrees(max(pitches, default=math.nan)),
+        "realtime_factor": plant.data.time / wall,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--fmu", default=str(DEFAULT_FMU))
+    ap.add_argument("--scene", default="flat", help="flat, step, gap or an MJCF path")
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    push = None
+    if a.push:
+        push = [float(x) for x in a.push.split(",")]
+        if len(push) != 5:
+            ap.error("--push needs T,FX,FY,FZ,DURATION")
+    r = run(a.fmu, a.scene, a.duration, push)
+    if a.json:
+        print(json.dumps(r))
+    else:
+        for k, v in r.items():
+            print(f"{k:<22} {v}")
+    return 1 if r["failure"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

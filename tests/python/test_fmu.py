@@ -1,0 +1,62 @@
+"""The FMU in fmpy: validation, simulation without a plant, and the Python closed loop."""
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from hyq_vfa import closed_loop
+
+FMU = closed_loop.DEFAULT_FMU
+
+
+@pytest.fixture(scope="module", autouse=True)
+def packaged():
+    assert FMU.is_file(), f"{FMU} missing: scripts/test.sh builds and packages it first"
+
+
+def test_fmpy_validate_reports_no_problem():
+    assert validate_fmu(str(FMU)) == []
+    out = subprocess.run([sys.executable, "-m", "fmpy", "validate", str(FMU)],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_model_description_is_structured_and_documented():
+    md = read_model_description(str(FMU))
+    assert md.variableNamingConvention == "structured"
+    assert md.defaultExperiment.stepSize == "0.001" or float(md.defaultExperiment.stepSize) == 0.001
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real" and v.name.startswith(("joint.", "base.position", "base.velocity")):
+            assert v.unit, v.name
+
+
+def test_fmpy_simulate_alone_runs_to_stop_time_with_standing_torques():
+    res = simulate_fmu(str(FMU), stop_time=0.5, output_interval=0.001,
+                       output=["joint.LF_KFE.torque", "joint.LH_KFE.torque", "estimate.trunk_height"])
+    assert res["time"][-1] == pytest.approx(0.5)
+    knee = res["joint.LF_KFE.torque"]
+    assert np.all(np.isfinite(knee)) and np.all(np.abs(knee) <= 150)
+    # Default inputs: standing pose, all feet in contact: the knees carry the weight.
+    assert np.all(np.abs(knee) > 5)
+
+
+def test_fmpy_command_line_simulate(tmp_path):
+    out = tmp_path / "out.csv"
+    r = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(FMU), "--stop-time", "0.1",
+                        "--output-interval", "0.001", "--output-file", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    header = out.read_text().splitlines()[0]
+    assert "joint.LF_KFE.torque" in header
+
+
+def test_python_closed_loop_stands():
+    r = closed_loop.run(scene="flat", duration=3.0)
+    assert r["failure"] is None, r["failure"]
+    assert not r["fell"]
+    assert abs(r["trunk_height_mean"] - r["trunk_height_target"]) < 0.01
+    assert r["roll_max_deg"] < 1 and r["pitch_max_deg"] < 1
