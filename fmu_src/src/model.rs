@@ -2,10 +2,12 @@
 //! writes the outputs. The only file that knows both the variables and the legs.
 
 use crate::fmi2::{Io, Model};
+use crate::rcf::gait::GaitParams;
 use crate::rcf::kinematics::Kinematics;
-use crate::rcf::stand::{Stand, StandParams};
-use crate::rcf::trunk::TrunkGains;
+use crate::rcf::locomotion::{Command, Locomotion, LocomotionParams, LocomotionState};
 use crate::rcf::state::RobotState;
+use crate::rcf::swing::SwingParams;
+use crate::rcf::trunk::TrunkGains;
 use model_description::{boolean, real, N_JOINTS, N_LEGS};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
@@ -17,15 +19,8 @@ pub const URDF_RESOURCE: &str = "hyq.urdf";
 #[derive(Clone)]
 pub struct HyqModel {
     kinematics: Arc<Kinematics>,
-    stand: Arc<Stand>,
-    state: ControllerState,
-}
-
-/// The controller's dynamic state, serialized with the FMU state. Standing keeps
-/// none yet; the gait's oscillators will live here.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
-pub struct ControllerState {
-    pub steps: u64,
+    locomotion: Arc<Locomotion>,
+    state: LocomotionState,
 }
 
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
@@ -51,22 +46,38 @@ fn read_state(io: &Io) -> Result<RobotState, String> {
     })
 }
 
-fn read_params(io: &Io) -> StandParams {
+fn read_params(io: &Io) -> Result<LocomotionParams, String> {
     let r = |vr: u32| io.real[vr as usize];
-    StandParams {
+    let duty_factor = r(real::GAIT + 1);
+    if !(0.5..=0.9).contains(&duty_factor) || r(real::GAIT) <= 0.0 {
+        return Err(format!("gait.period must be > 0 and gait.duty_factor in 0.5..0.9 (got {} s, {duty_factor})", r(real::GAIT)));
+    }
+    Ok(LocomotionParams {
         trunk_height: r(real::TRUNK_HEIGHT),
         kp: std::array::from_fn(|k| r(real::KP + k as u32)),
         kd: std::array::from_fn(|k| r(real::KD + k as u32)),
         torque_limit: r(real::TORQUE_LIMIT),
-    }
+        gait: GaitParams { period: r(real::GAIT), duty_factor, coupling: r(real::GAIT + 3) },
+        swing: SwingParams { step_height: r(real::GAIT + 2), vertical_share: 0.1, target_bandwidth: 60.0 },
+        swing_kp: r(real::SWING_GAINS),
+        swing_kd: r(real::SWING_GAINS + 1),
+        foothold_gain: r(real::FOOTHOLD_GAIN),
+        reach_depth: 0.15,
+        reach_speed: 0.5,
+        acceleration_limit: 1.0,
+    })
+}
+
+fn read_command(io: &Io) -> Command {
+    let c = real::COMMAND as usize;
+    Command { velocity: [io.real[c], io.real[c + 1]], yaw_rate: io.real[c + 2], trot: io.boolean[boolean::TROT as usize] }
 }
 
 impl HyqModel {
-    fn compute(&mut self, io: &mut Io) -> Result<(), String> {
+    fn compute(&mut self, io: &mut Io, dt: f64) -> Result<(), String> {
         let s = read_state(io)?;
-        let p = read_params(io);
-        let out = self.stand.update(&self.kinematics, &p, &s);
-        self.state.steps += 1;
+        let p = read_params(io)?;
+        let out = self.locomotion.update(&self.kinematics, &p, &mut self.state, &s, &read_command(io), dt);
         if let Some(j) = out.torque.iter().position(|t| !t.is_finite()) {
             return Err(format!("controller produced a non-finite torque on joint {}", model_description::joint_name(j)));
         }
@@ -75,6 +86,9 @@ impl HyqModel {
         for leg in 0..N_LEGS {
             let i = real::FOOT_POSITION as usize + 3 * leg;
             io.real[i..i + 3].copy_from_slice(out.feet[leg].as_slice());
+            let i = real::FOOTHOLD_NOMINAL as usize + 3 * leg;
+            io.real[i..i + 3].copy_from_slice(out.foothold[leg].as_slice());
+            io.real[real::LEG_PHASE as usize + leg] = out.phase[leg];
             io.boolean[boolean::STANCE as usize + leg] = out.stance[leg];
         }
         Ok(())
@@ -88,16 +102,17 @@ impl Model for HyqModel {
             return Err(format!("missing resource file {}", urdf.display()));
         }
         let kinematics = Kinematics::from_urdf_file(&urdf)?;
-        let stand = Stand::new(TrunkGains::default());
-        Ok(Self { kinematics: Arc::new(kinematics), stand: Arc::new(stand), state: ControllerState::default() })
+        let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
+        Ok(Self { kinematics: Arc::new(kinematics), locomotion: Arc::new(locomotion), state: LocomotionState::default() })
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {
-        self.compute(io)
+        // Outputs at t0 without advancing the gait.
+        self.compute(io, 0.0)
     }
 
-    fn do_step(&mut self, io: &mut Io, _t: f64, _h: f64) -> Result<(), String> {
-        self.compute(io)
+    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<(), String> {
+        self.compute(io, h)
     }
 
     fn save(&self) -> Vec<u8> {

@@ -37,6 +37,7 @@ pub struct Io {
     contact: Vec<u32>,
     torque: Vec<u32>,
     command: Vec<u32>,
+    trot: u32,
     pub trunk_height: u32,
     diagnostics: Vec<u32>,
     pub diagnostic_names: Vec<String>,
@@ -78,6 +79,7 @@ impl Io {
             contact: d.vrs(&contact, ScalarType::Boolean)?,
             torque: d.vrs(&torque, ScalarType::Real)?,
             command: d.vrs(&command, ScalarType::Real)?,
+            trot: d.vr("command.trot", ScalarType::Boolean)?,
             trunk_height: d.vr("trunk_height", ScalarType::Real)?,
             diagnostics: d.vrs(&diagnostic_names, ScalarType::Real)?,
             diagnostic_names,
@@ -103,6 +105,12 @@ pub fn roll_pitch(q: &[f64; 4]) -> (f64, f64) {
     (r, p)
 }
 
+/// Heading (yaw) of a w,x,y,z quaternion, rad.
+pub fn heading(q: &[f64; 4]) -> f64 {
+    let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    uq.euler_angles().2
+}
+
 /// One sample of the run, for metrics and plots.
 #[derive(Clone, Copy, Debug)]
 pub struct Sample {
@@ -112,6 +120,10 @@ pub struct Sample {
     pub trunk_height: f64,
     pub roll: f64,
     pub pitch: f64,
+    /// Forward and lateral velocity in the heading frame, m/s.
+    pub velocity_h: [f64; 2],
+    /// Foot centres, world frame.
+    pub feet: [[f64; 3]; 4],
 }
 
 pub struct Trace {
@@ -126,6 +138,8 @@ pub struct LoopConfig<'a> {
     pub duration: f64,
     pub push: Option<Push>,
     pub command: [f64; 3],
+    /// Trot (true) or stand.
+    pub trot: bool,
     /// Parameters set by name before initialisation.
     pub parameters: &'a [(String, f64)],
     pub csv: Option<&'a Path>,
@@ -153,6 +167,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
     inst.set_real(&io.state, &state_vector(&s))?;
     inst.set_boolean(&io.contact, &s.contact)?;
     inst.set_real(&io.command, &cfg.command)?;
+    inst.set_boolean(&[io.trot], &[cfg.trot])?;
     inst.exit_initialization_mode()?;
     let mut target = [0.0];
     inst.get_real(&[io.trunk_height], &mut target)?;
@@ -188,7 +203,10 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
         s = plant.state();
         let (roll, pitch) = roll_pitch(&s.orientation);
         let ground = plant.terrain_height_below(s.position).unwrap_or(0.0);
-        trace.samples.push(Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch });
+        let yaw = heading(&s.orientation);
+        let (c, sn) = (yaw.cos(), yaw.sin());
+        let velocity_h = [c * s.velocity[0] + sn * s.velocity[1], -sn * s.velocity[0] + c * s.velocity[1]];
+        trace.samples.push(Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() });
     }
     trace.wall_seconds = wall.elapsed().as_secs_f64();
     if let Some(mut w) = csv {

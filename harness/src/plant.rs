@@ -33,6 +33,7 @@ pub struct Plant {
     qpos_adr: [usize; N_JOINTS],
     dof_adr: [usize; N_JOINTS],
     actuators: [usize; N_JOINTS],
+    foot_sites: [usize; N_LEGS],
 }
 
 /// `flat`, `step`, `gap`, or a path to an MJCF scene.
@@ -67,7 +68,11 @@ impl Plant {
             dof_adr[j] = model.jnt_dofadr()[jid] as usize;
             actuators[j] = id(mjtObj::mjOBJ_ACTUATOR, &joint_name(j))?;
         }
-        let mut plant = Self { model, data, trunk, foot_geoms, qpos_adr, dof_adr, actuators };
+        let mut foot_sites = [0; N_LEGS];
+        for (l, leg) in LEGS.iter().enumerate() {
+            foot_sites[l] = id(mjtObj::mjOBJ_SITE, &format!("{leg}_foot"))?;
+        }
+        let mut plant = Self { model, data, trunk, foot_geoms, qpos_adr, dof_adr, actuators, foot_sites };
         plant.reset()?;
         Ok(plant)
     }
@@ -164,6 +169,32 @@ impl Plant {
             let foot = |g: i32| self.foot_geoms.contains(&g);
             (robot(c.geom[0]) && !foot(c.geom[0])) || (robot(c.geom[1]) && !foot(c.geom[1]))
         })
+    }
+
+    /// Foot centres, world frame.
+    pub fn feet(&self) -> [[f64; 3]; N_LEGS] {
+        let xpos = self.data.site_xpos();
+        std::array::from_fn(|l| xpos[self.foot_sites[l]])
+    }
+
+    /// Far end (largest x) of the scene's obstacles: static boxes of the world body; None on flat ground.
+    pub fn obstacle_end_x(&self) -> Option<f64> {
+        let m = &self.model;
+        let box_type = mujoco_rs::wrappers::mj_model::MjtGeomBase::mjGEOM_BOX as i32;
+        (0..m.ngeom() as usize)
+            .filter(|&g| m.geom_bodyid()[g] == 0 && m.geom_type()[g] as i32 == box_type)
+            .map(|g| m.geom_pos()[g][0] + m.geom_size()[g][0])
+            .reduce(f64::max)
+    }
+
+    /// Offset the initial trunk pose (x, y in m, yaw in rad) before a run.
+    pub fn perturb_start(&mut self, dx: f64, dy: f64, yaw: f64) {
+        let qpos = self.data.qpos_mut();
+        qpos[0] += dx;
+        qpos[1] += dy;
+        let (c, s) = ((yaw / 2.0).cos(), (yaw / 2.0).sin());
+        qpos[3..7].copy_from_slice(&[c, 0.0, 0.0, s]);
+        self.data.forward();
     }
 
     pub fn total_mass(&self) -> f64 {

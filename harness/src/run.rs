@@ -1,15 +1,18 @@
-//! `hyq run`: one closed-loop run of the FMU against MuJoCo HyQ in a scene, with a
-//! CSV log, a trunk-height plot and a summary (table or --json).
+//! `hyq run`: closed-loop runs of the FMU against MuJoCo HyQ in a scene: one run
+//! (CSV log, plots, summary) or a batch over seeds in parallel (table, --json).
 
-use crate::closed_loop::{self, LoopConfig, Push, Trace};
+use crate::closed_loop::{self, LoopConfig, Push, Sample, Trace};
 use crate::fmu::Fmu;
 use crate::plant::{scene_path, Plant};
 use crate::plot;
 use anyhow::Result;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
 use plotters::style::RGBColor;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
@@ -19,21 +22,41 @@ pub struct RunArgs {
     /// Simulated time, s.
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
+    /// Commanded forward velocity, m/s (any velocity command makes HyQ trot).
+    #[arg(long, default_value_t = 0.0)]
+    pub vx: f64,
+    /// Commanded lateral velocity, m/s.
+    #[arg(long, default_value_t = 0.0)]
+    pub vy: f64,
+    /// Commanded yaw rate, rad/s.
+    #[arg(long, default_value_t = 0.0)]
+    pub yaw_rate: f64,
+    /// Trot even at zero velocity command.
+    #[arg(long)]
+    pub trot: bool,
     /// Push on the trunk: T,FX,FY,FZ,DURATION (s, N, N, N, s; world frame).
     #[arg(long)]
     pub push: Option<Push>,
+    /// Number of seeded runs (in parallel). Seed k perturbs the start pose
+    /// (x, y within 2 cm, yaw within 3 deg) and shifts the push start within one gait period.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
     /// The FMU to run.
     #[arg(long, default_value = crate::package::DEFAULT_FMU)]
     pub fmu: PathBuf,
-    /// Output folder for the CSV log and the plots.
+    /// Output folder for CSV logs and plots.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
-    /// Metrics ignore the first SETTLE seconds (the drop onto the ground).
-    #[arg(long, default_value_t = 1.0)]
-    pub settle: f64,
+    /// Metrics ignore the first SETTLE seconds (drop, start of the gait). Default: 1 s
+    /// standing, 2 s trotting.
+    #[arg(long)]
+    pub settle: Option<f64>,
     /// Set an FMU parameter by name before initialisation: NAME=VALUE (repeatable).
     #[arg(long = "set", value_parser = parse_parameter)]
     pub parameters: Vec<(String, f64)>,
@@ -45,23 +68,62 @@ fn parse_parameter(s: &str) -> Result<(String, f64), String> {
     Ok((name.to_string(), v))
 }
 
-/// The summary of one run (the --json object).
+impl RunArgs {
+    pub fn command(&self) -> [f64; 3] {
+        [self.vx, self.vy, self.yaw_rate]
+    }
+
+    pub fn trotting(&self) -> bool {
+        self.trot || self.command().iter().any(|c| *c != 0.0)
+    }
+
+    pub fn settle_time(&self) -> f64 {
+        self.settle.unwrap_or(if self.trotting() { 2.0 } else { 1.0 })
+    }
+}
+
+/// The summary of one run.
 #[derive(Serialize, Debug, Clone)]
 pub struct RunSummary {
     pub scene: String,
+    pub seed: u64,
     pub duration: f64,
     pub simulated: f64,
     pub fell: bool,
     pub failure: Option<String>,
+    /// The trunk passed the far end of the scene's obstacles (None on flat ground).
+    pub crossed: Option<bool>,
     pub trunk_height_target: f64,
     pub trunk_height_min: f64,
     pub trunk_height_mean: f64,
     pub trunk_height_max: f64,
+    pub trunk_height_dev_max: f64,
     pub roll_max_deg: f64,
     pub pitch_max_deg: f64,
+    /// Mean forward and lateral velocity in the heading frame after settling, m/s.
+    pub speed_mean: f64,
+    pub lateral_speed_mean: f64,
     pub realtime_factor: f64,
-    pub log_csv: PathBuf,
-    pub plot_png: PathBuf,
+}
+
+/// Aggregate of a batch (the --json object with --seeds > 1).
+#[derive(Serialize, Debug, Clone)]
+pub struct BatchSummary {
+    pub scene: String,
+    pub command: [f64; 3],
+    pub runs: usize,
+    pub falls: usize,
+    pub failures: usize,
+    pub crossed: Option<usize>,
+    pub speed_mean: f64,
+    /// Largest |mean speed - command| / command over the runs, % (at zero command: m/s drift x 100).
+    pub speed_error_max_pct: f64,
+    pub drift_max: f64,
+    pub trunk_height_dev_max: f64,
+    pub roll_max_deg: f64,
+    pub pitch_max_deg: f64,
+    pub realtime_factor_mean: f64,
+    pub seeds: Vec<u64>,
 }
 
 /// A fall: the trunk below 0.3 m over the terrain or tilted past 45 degrees.
@@ -69,63 +131,212 @@ pub fn fallen(trace: &Trace) -> bool {
     trace.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
 }
 
-pub fn summarize(args: &RunArgs, trace: &Trace, log_csv: PathBuf, plot_png: PathBuf) -> RunSummary {
-    let settled: Vec<_> = trace.samples.iter().filter(|s| s.time >= args.settle).collect();
+pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<f64>) -> RunSummary {
+    let settle = args.settle_time();
+    let settled: Vec<&Sample> = trace.samples.iter().filter(|s| s.time >= settle).collect();
     let n = settled.len().max(1) as f64;
-    let fold = |f: fn(f64, f64) -> f64, init: f64, g: &dyn Fn(&closed_loop::Sample) -> f64| settled.iter().map(|s| g(s)).fold(init, f);
+    let max_of = |g: &dyn Fn(&Sample) -> f64| settled.iter().map(|s| g(s)).fold(f64::NEG_INFINITY, f64::max);
     let simulated = trace.samples.last().map(|s| s.time).unwrap_or(0.0);
+    let target = trace.trunk_height_target;
+    let fell = fallen(trace) || trace.failure.is_some();
     RunSummary {
         scene: args.scene.clone(),
+        seed,
         duration: args.duration,
         simulated,
-        fell: fallen(trace) || trace.failure.is_some(),
+        fell,
         failure: trace.failure.clone(),
-        trunk_height_target: trace.trunk_height_target,
-        trunk_height_min: fold(f64::min, f64::INFINITY, &|s| s.trunk_height),
+        crossed: obstacle_end.map(|end| !fell && trace.samples.iter().any(|s| s.position[0] > end)),
+        trunk_height_target: target,
+        trunk_height_min: -max_of(&|s| -s.trunk_height),
         trunk_height_mean: settled.iter().map(|s| s.trunk_height).sum::<f64>() / n,
-        trunk_height_max: fold(f64::max, f64::NEG_INFINITY, &|s| s.trunk_height),
-        roll_max_deg: fold(f64::max, 0.0, &|s| s.roll.abs()).to_degrees(),
-        pitch_max_deg: fold(f64::max, 0.0, &|s| s.pitch.abs()).to_degrees(),
+        trunk_height_max: max_of(&|s| s.trunk_height),
+        trunk_height_dev_max: max_of(&|s| (s.trunk_height - target).abs()),
+        roll_max_deg: max_of(&|s| s.roll.abs()).to_degrees(),
+        pitch_max_deg: max_of(&|s| s.pitch.abs()).to_degrees(),
+        speed_mean: settled.iter().map(|s| s.velocity_h[0]).sum::<f64>() / n,
+        lateral_speed_mean: settled.iter().map(|s| s.velocity_h[1]).sum::<f64>() / n,
         realtime_factor: simulated / trace.wall_seconds.max(1e-9),
-        log_csv,
-        plot_png,
     }
+}
+
+/// One seeded run; `out` gets the CSV log and the plots when given.
+pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Result<RunSummary> {
+    let mut plant = Plant::load(&scene_path(&args.scene))?;
+    let mut push = args.push;
+    if seed != 0 || args.seeds > 1 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        plant.perturb_start(rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), rng.gen_range(-3f64..3.0).to_radians());
+        if let Some(p) = push.as_mut() {
+            p.start += rng.gen_range(0.0..0.6);
+        }
+    }
+    let csv = out.map(|o| o.join("log.csv"));
+    let mut inst = fmu.instantiate(&format!("hyq-{seed}"), false)?;
+    let cfg = LoopConfig {
+        duration: args.duration,
+        push,
+        command: args.command(),
+        trot: args.trotting(),
+        parameters: &args.parameters,
+        csv: csv.as_deref(),
+    };
+    let trace = closed_loop::run(fmu, &mut inst, &mut plant, &cfg)?;
+    if let Some(o) = out {
+        plots(args, &trace, o)?;
+    }
+    Ok(summarize(args, seed, &trace, plant.obstacle_end_x()))
+}
+
+const BLUE: RGBColor = RGBColor(31, 119, 180);
+const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+
+fn plots(args: &RunArgs, trace: &Trace, out: &Path) -> Result<()> {
+    let pts = |f: &dyn Fn(&Sample) -> (f64, f64)| trace.samples.iter().step_by(5).map(f).collect::<Vec<_>>();
+    plot::lines(
+        &out.join("trunk_height.png"),
+        &format!("Trunk height, scene {}", args.scene),
+        "time (s)",
+        "trunk height above terrain (m)",
+        &[plot::Series { name: "trunk height", points: pts(&|s| (s.time, s.trunk_height)), color: BLUE }],
+        Some((trace.trunk_height_target, "target")),
+    )?;
+    if args.trotting() {
+        plot::lines(
+            &out.join("speed.png"),
+            &format!("Forward speed, scene {}", args.scene),
+            "time (s)",
+            "forward speed, heading frame (m/s)",
+            &[plot::Series { name: "forward speed", points: pts(&|s| (s.time, s.velocity_h[0])), color: BLUE }],
+            Some((args.vx, "command")),
+        )?;
+        let feet: Vec<plot::Series> = model_description::LEGS
+            .iter()
+            .enumerate()
+            .map(|(l, name)| plot::Series { name, points: pts(&|s| (s.feet[l][0], s.feet[l][2])), color: COLORS[l] })
+            .collect();
+        plot::lines(&out.join("feet_side.png"), "Foot trajectories, side view", "x (m)", "z (m)", &feet, None)?;
+    }
+    Ok(())
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
     let fmu = Fmu::load(&args.fmu)?;
-    let mut plant = Plant::load(&scene_path(&args.scene))?;
     std::fs::create_dir_all(&args.out)?;
-    let csv = args.out.join("log.csv");
-    let png = args.out.join("trunk_height.png");
-    let mut inst = fmu.instantiate("hyq", false)?;
-    let cfg = LoopConfig { duration: args.duration, push: args.push, command: [0.0; 3], parameters: &args.parameters, csv: Some(&csv) };
-    let trace = closed_loop::run(&fmu, &mut inst, &mut plant, &cfg)?;
-    let height: Vec<(f64, f64)> = trace.samples.iter().map(|s| (s.time, s.trunk_height)).collect();
-    plot::lines(
-        &png,
-        &format!("Trunk height, scene {}", args.scene),
-        "time (s)",
-        "trunk height above terrain (m)",
-        &[plot::Series { name: "trunk height", points: height, color: RGBColor(31, 119, 180) }],
-        Some((trace.trunk_height_target, "target")),
-    )?;
-    let s = summarize(&args, &trace, csv, png);
-    if args.json {
-        println!("{}", serde_json::to_string(&s)?);
-    } else {
-        println!("scene {}  duration {} s  (metrics after {} s)", s.scene, s.duration, args.settle);
-        println!("{:<22} {}", "fell", s.fell);
-        if let Some(f) = &s.failure {
-            println!("{:<22} {f}", "failure");
+    if args.seeds <= 1 {
+        let s = run_one(&args, &fmu, args.seed, Some(&args.out))?;
+        if args.json {
+            println!("{}", serde_json::to_string(&s)?);
+        } else {
+            print_run(&args, &s);
         }
-        println!("{:<22} {:.4} m", "trunk height target", s.trunk_height_target);
-        println!("{:<22} {:.4} / {:.4} / {:.4} m", "trunk height min/mean/max", s.trunk_height_min, s.trunk_height_mean, s.trunk_height_max);
-        println!("{:<22} {:.3} deg", "roll max", s.roll_max_deg);
-        println!("{:<22} {:.3} deg", "pitch max", s.pitch_max_deg);
-        println!("{:<22} {:.1}", "real-time factor", s.realtime_factor);
-        println!("{:<22} {}", "log", s.log_csv.display());
-        println!("{:<22} {}", "plot", s.plot_png.display());
+        return Ok(());
+    }
+    let seeds: Vec<u64> = (args.seed..args.seed + args.seeds).collect();
+    let bar = ProgressBar::new(seeds.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs, ETA {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_message(format!("hyq run {}", args.scene));
+    let results: Vec<RunSummary> = seeds
+        .par_iter()
+        .map(|&seed| {
+            // A run that cannot even start is a failed trial, not the end of the batch.
+            let dir = args.out.join(format!("seed{seed}"));
+            let r = std::fs::create_dir_all(&dir).map_err(anyhow::Error::from).and_then(|_| run_one(&args, &fmu, seed, Some(&dir)));
+            bar.inc(1);
+            r.unwrap_or_else(|e| failed(&args, seed, &e.to_string()))
+        })
+        .collect();
+    bar.finish_and_clear();
+    let b = aggregate(&args, &results);
+    let rows: Vec<String> = results.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
+    std::fs::write(args.out.join("runs.jsonl"), rows.join("\n") + "\n")?;
+    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&b)?)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&b)?);
+    } else {
+        print_batch(&results, &b);
+        println!("rows: {}, summary: {}", args.out.join("runs.jsonl").display(), args.out.join("summary.json").display());
     }
     Ok(())
+}
+
+fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
+    RunSummary {
+        scene: args.scene.clone(),
+        seed,
+        duration: args.duration,
+        simulated: 0.0,
+        fell: true,
+        failure: Some(why.to_string()),
+        crossed: None,
+        trunk_height_target: f64::NAN,
+        trunk_height_min: f64::NAN,
+        trunk_height_mean: f64::NAN,
+        trunk_height_max: f64::NAN,
+        trunk_height_dev_max: f64::NAN,
+        roll_max_deg: f64::NAN,
+        pitch_max_deg: f64::NAN,
+        speed_mean: f64::NAN,
+        lateral_speed_mean: f64::NAN,
+        realtime_factor: 0.0,
+    }
+}
+
+pub fn aggregate(args: &RunArgs, r: &[RunSummary]) -> BatchSummary {
+    let ok: Vec<&RunSummary> = r.iter().filter(|x| x.failure.is_none()).collect();
+    let max = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).fold(0.0, f64::max);
+    let mean = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).sum::<f64>() / ok.len().max(1) as f64;
+    let vx = args.vx;
+    BatchSummary {
+        scene: args.scene.clone(),
+        command: args.command(),
+        runs: r.len(),
+        falls: r.iter().filter(|x| x.fell).count(),
+        failures: r.iter().filter(|x| x.failure.is_some()).count(),
+        crossed: r.iter().any(|x| x.crossed.is_some()).then(|| r.iter().filter(|x| x.crossed == Some(true)).count()),
+        speed_mean: mean(&|x| x.speed_mean),
+        speed_error_max_pct: max(&|x| if vx != 0.0 { (x.speed_mean - vx).abs() / vx.abs() * 100.0 } else { x.speed_mean.abs() * 100.0 }),
+        drift_max: max(&|x| x.lateral_speed_mean.abs().max(if vx == 0.0 { x.speed_mean.abs() } else { 0.0 })),
+        trunk_height_dev_max: max(&|x| x.trunk_height_dev_max),
+        roll_max_deg: max(&|x| x.roll_max_deg),
+        pitch_max_deg: max(&|x| x.pitch_max_deg),
+        realtime_factor_mean: mean(&|x| x.realtime_factor),
+        seeds: r.iter().map(|x| x.seed).collect(),
+    }
+}
+
+fn print_run(args: &RunArgs, s: &RunSummary) {
+    println!("scene {}  duration {} s  seed {}  (metrics after {} s)", s.scene, s.duration, s.seed, args.settle_time());
+    println!("{:<28} {}", "fell", s.fell);
+    if let Some(f) = &s.failure {
+        println!("{:<28} {f}", "failure");
+    }
+    if let Some(c) = s.crossed {
+        println!("{:<28} {c}", "crossed");
+    }
+    println!("{:<28} {:.4} m", "trunk height target", s.trunk_height_target);
+    println!("{:<28} {:.4} / {:.4} / {:.4} m", "trunk height min/mean/max", s.trunk_height_min, s.trunk_height_mean, s.trunk_height_max);
+    println!("{:<28} {:.3} / {:.3} deg", "roll / pitch max", s.roll_max_deg, s.pitch_max_deg);
+    if args.trotting() {
+        println!("{:<28} {:.3} / {:.3} m/s", "speed forward / lateral", s.speed_mean, s.lateral_speed_mean);
+    }
+    println!("{:<28} {:.1}", "real-time factor", s.realtime_factor);
+    println!("{:<28} {}", "log and plots", args.out.display());
+}
+
+fn print_batch(r: &[RunSummary], b: &BatchSummary) {
+    println!("{:>5} {:>6} {:>8} {:>9} {:>9} {:>9} {:>8} {:>8}", "seed", "fell", "crossed", "speed", "lateral", "h dev", "roll", "pitch");
+    for x in r {
+        let crossed = x.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into());
+        println!(
+            "{:>5} {:>6} {:>8} {:>9.3} {:>9.3} {:>9.4} {:>8.2} {:>8.2}{}",
+            x.seed, x.fell, crossed, x.speed_mean, x.lateral_speed_mean, x.trunk_height_dev_max, x.roll_max_deg, x.pitch_max_deg,
+            x.failure.as_ref().map(|f| format!("  {f}")).unwrap_or_default()
+        );
+    }
+    println!(
+        "runs {}  falls {}  crossed {}  speed mean {:.3} m/s  speed error max {:.1} %  height dev max {:.4} m  roll max {:.2} deg  pitch max {:.2} deg",
+        b.runs, b.falls, b.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into()), b.speed_mean, b.speed_error_max_pct,
+        b.trunk_height_dev_max, b.roll_max_deg, b.pitch_max_deg
+    );
 }

@@ -70,14 +70,24 @@ pub mod real {
     pub const KD: u32 = KP + 3;
     /// torque_limit: clip on every joint torque, N.m (never above the URDF's effort).
     pub const TORQUE_LIMIT: u32 = KD + 3;
+    /// gait.period (s), gait.duty_factor (1), gait.step_height (m), gait.coupling (1/s).
+    pub const GAIT: u32 = TORQUE_LIMIT + 1;
+    /// swing.kp (N/m), swing.kd (N.s/m): Cartesian PD of swing feet.
+    pub const SWING_GAINS: u32 = GAIT + 4;
+    /// foothold.velocity_gain (s): k in p = p_hip + v T_stance / 2 + k (v - v_cmd).
+    pub const FOOTHOLD_GAIN: u32 = SWING_GAINS + 2;
     // Outputs.
     /// joint.<leg>_<joint>.torque, N.m.
-    pub const JOINT_TORQUE: u32 = TORQUE_LIMIT + 1;
+    pub const JOINT_TORQUE: u32 = FOOTHOLD_GAIN + 1;
     /// estimate.trunk_height: the controller's own estimate, m.
     pub const TRUNK_HEIGHT_ESTIMATE: u32 = JOINT_TORQUE + N_JOINTS as u32;
     /// leg.<leg>.foot.{x,y,z}: measured foot centre in the horizontal frame, m.
     pub const FOOT_POSITION: u32 = TRUNK_HEIGHT_ESTIMATE + 1;
-    pub const COUNT: u32 = FOOT_POSITION + 3 * N_LEGS as u32;
+    /// leg.<leg>.phase: CPG phase in cycles (0 touchdown, duty factor lift-off).
+    pub const LEG_PHASE: u32 = FOOT_POSITION + 3 * N_LEGS as u32;
+    /// leg.<leg>.foothold.nominal.{x,y,z}: predicted foothold (foot centre), world frame, m.
+    pub const FOOTHOLD_NOMINAL: u32 = LEG_PHASE + N_LEGS as u32;
+    pub const COUNT: u32 = FOOTHOLD_NOMINAL + 3 * N_LEGS as u32;
 }
 
 /// Value references of Integer variables (none yet; the space exists for modes).
@@ -90,8 +100,10 @@ pub mod boolean {
     use super::N_LEGS;
     /// contact.<leg>: optional foot-contact input (true while the foot touches).
     pub const CONTACT: u32 = 0;
+    /// command.trot: true to trot, false to stand (legs in swing land first).
+    pub const TROT: u32 = CONTACT + N_LEGS as u32;
     /// leg.<leg>.stance: the controller treats the leg as a stance leg.
-    pub const STANCE: u32 = CONTACT + N_LEGS as u32;
+    pub const STANCE: u32 = TROT + 1;
     pub const COUNT: u32 = STANCE + N_LEGS as u32;
 }
 
@@ -134,6 +146,9 @@ pub struct Variable {
 pub const UNITS: &[(&str, [i32; 4])] = &[
     ("m", [0, 1, 0, 0]),
     ("m/s", [0, 1, -1, 0]),
+    ("1/s", [0, 0, -1, 0]),
+    ("N/m", [1, 0, -2, 0]),
+    ("N.s/m", [1, 0, -1, 0]),
     ("rad", [0, 0, 0, 1]),
     ("rad/s", [0, 0, -1, 1]),
     ("s", [0, 0, 1, 0]),
@@ -172,8 +187,13 @@ impl Table {
         self.push(VarType::Real, vr, name, Causality::Parameter, Variability::Fixed, Some(start), Some(unit), desc);
     }
 
-    fn real_output(&mut self, vr: u32, name: String, unit: &'static str, desc: String) {
-        self.push(VarType::Real, vr, name, Causality::Output, Variability::Continuous, None, Some(unit), desc);
+    /// A parameter a master may change between steps.
+    fn real_tunable(&mut self, vr: u32, name: &str, start: f64, unit: Option<&'static str>, desc: &str) {
+        self.push(VarType::Real, vr, name.into(), Causality::Parameter, Variability::Tunable, Some(start), unit, desc.into());
+    }
+
+    fn real_output(&mut self, vr: u32, name: String, unit: Option<&'static str>, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Output, Variability::Continuous, None, unit, desc);
     }
 }
 
@@ -226,16 +246,34 @@ pub fn variables() -> Vec<Variable> {
     }
     t.real_parameter(TORQUE_LIMIT, "torque_limit".into(), 150.0, "N.m",
         "Clip on every joint torque (the URDF's effort limit applies as well)".into());
+    t.real_tunable(GAIT, "gait.period", 0.6, Some("s"), "Trot cycle duration");
+    t.real_tunable(GAIT + 1, "gait.duty_factor", 0.6, None, "Share of the cycle each leg is in stance (0.5..0.9)");
+    t.real_tunable(GAIT + 2, "gait.step_height", 0.12, Some("m"), "Swing apex above the higher of lift-off and foothold");
+    t.real_tunable(GAIT + 3, "gait.coupling", 4.0, Some("1/s"), "CPG coupling strength towards the trot phase pattern");
+    t.real_tunable(SWING_GAINS, "swing.kp", 1500.0, Some("N/m"), "Cartesian stiffness of swing feet");
+    t.real_tunable(SWING_GAINS + 1, "swing.kd", 40.0, Some("N.s/m"), "Cartesian damping of swing feet");
+    t.real_tunable(FOOTHOLD_GAIN, "foothold.velocity_gain", 0.05, Some("s"),
+        "Foothold shift per velocity error, k in p = p_hip + v T_stance/2 + k (v - v_cmd)");
     for j in 0..N_JOINTS {
-        t.real_output(JOINT_TORQUE + j as u32, format!("joint.{}.torque", joint_name(j)), "N.m",
+        t.real_output(JOINT_TORQUE + j as u32, format!("joint.{}.torque", joint_name(j)), Some("N.m"),
             format!("Commanded torque of joint {}", joint_name(j)));
     }
-    t.real_output(TRUNK_HEIGHT_ESTIMATE, "estimate.trunk_height".into(), "m",
+    t.real_output(TRUNK_HEIGHT_ESTIMATE, "estimate.trunk_height".into(), Some("m"),
         "Controller's estimate of the base height above the stance feet' ground".into());
     for (l, leg) in LEGS.iter().enumerate() {
         for (i, a) in XYZ.iter().enumerate() {
-            t.real_output(FOOT_POSITION + (3 * l + i) as u32, format!("leg.{leg}.foot.{a}"), "m",
+            t.real_output(FOOT_POSITION + (3 * l + i) as u32, format!("leg.{leg}.foot.{a}"), Some("m"),
                 format!("Measured foot centre of {leg}, {a}, horizontal frame (at the trunk, yaw-aligned)"));
+        }
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.real_output(LEG_PHASE + l as u32, format!("leg.{leg}.phase"), None,
+            format!("CPG phase of {leg} in cycles: 0 at touchdown, gait.duty_factor at lift-off"));
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().enumerate() {
+            t.real_output(FOOTHOLD_NOMINAL + (3 * l + i) as u32, format!("leg.{leg}.foothold.nominal.{a}"), Some("m"),
+                format!("Nominal foothold of {leg} (foot centre at touchdown), {a}, world frame; the foot itself in stance"));
         }
     }
     assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Real).count() as u32, real::COUNT);
@@ -245,6 +283,8 @@ pub fn variables() -> Vec<Variable> {
             Variability::Discrete, Some(1.0), None,
             format!("Optional foot-contact flag of {leg} (true: touching); leave true if unknown"));
     }
+    t.push(VarType::Boolean, boolean::TROT, "command.trot".into(), Causality::Input, Variability::Discrete, Some(0.0),
+        None, "True: trot at the commanded velocity; false: stand (swinging legs land first)".into());
     for (l, leg) in LEGS.iter().enumerate() {
         t.push(VarType::Boolean, boolean::STANCE + l as u32, format!("leg.{leg}.stance"), Causality::Output,
             Variability::Discrete, None, None, format!("True while {leg} is controlled as a stance leg"));

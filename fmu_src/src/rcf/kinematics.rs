@@ -3,8 +3,7 @@
 //! joint limits, the foot radius and the masses all come from the URDF file.
 
 use model_description::{JOINTS, LEGS, N_LEGS};
-use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
-
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// One revolute joint: its fixed origin in the parent link, its axis, its limits.
 #[derive(Clone, Debug)]
@@ -197,6 +196,35 @@ impl Kinematics {
         IkSolution { q, error, within_limits }
     }
 
+    /// Joint torques that hold the leg's own links against gravity `g` (base frame).
+    pub fn gravity_torque(&self, leg: usize, q: &Vector3<f64>, g: &Vector3<f64>) -> Vector3<f64> {
+        let f = self.frames(leg, q);
+        let chain = &self.legs[leg];
+        let mut tau = Vector3::zeros();
+        for (k, link) in chain.links.iter().enumerate() {
+            let c = (f.joints[k] * Point3::from(link.com)).coords;
+            let weight = g * link.mass;
+            for j in 0..=k {
+                let axis = f.joints[j].rotation * chain.joints[j].axis.into_inner();
+                tau[j] -= axis.dot(&(c - f.joints[j].translation.vector).cross(&weight));
+            }
+        }
+        tau
+    }
+
+    /// Whole-body centre of mass in the base frame at joint angles `q` (leg-major).
+    pub fn centre_of_mass(&self, q: &[f64; 12]) -> Vector3<f64> {
+        let mut moment = self.trunk.com * self.trunk.mass;
+        for leg in 0..N_LEGS {
+            let ql = Vector3::new(q[3 * leg], q[3 * leg + 1], q[3 * leg + 2]);
+            let f = self.frames(leg, &ql);
+            for (k, link) in self.legs[leg].links.iter().enumerate() {
+                moment += (f.joints[k] * Point3::from(link.com)).coords * link.mass;
+            }
+        }
+        moment / self.total_mass
+    }
+
     /// Clamp a joint configuration of `leg` into its URDF limits.
     pub fn clamp_to_limits(&self, leg: usize, q: &Vector3<f64>) -> Vector3<f64> {
         let j = &self.legs[leg].joints;
@@ -240,6 +268,27 @@ mod tests {
                 dq[c] = 1e-6;
                 let num = (k.foot_position(leg, &(q + dq)) - k.foot_position(leg, &(q - dq))) / 2e-6;
                 assert!((num - j.column(c)).norm() < 1e-6, "leg {leg} col {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn gravity_torque_matches_virtual_work() {
+        // Compensation torque = -d(potential)/dq; check by finite differences.
+        let k = kin();
+        let g = Vector3::new(0.0, 0.0, -9.81);
+        let potential = |leg: usize, q: &Vector3<f64>| {
+            let f = k.frames(leg, q);
+            k.legs[leg].links.iter().enumerate().map(|(i, l)| -l.mass * g.dot(&(f.joints[i] * Point3::from(l.com)).coords)).sum::<f64>()
+        };
+        for leg in 0..4 {
+            let q = stand(leg) + Vector3::new(0.05, 0.1, -0.1);
+            let tau = k.gravity_torque(leg, &q, &g);
+            for c in 0..3 {
+                let mut dq = Vector3::zeros();
+                dq[c] = 1e-6;
+                let dv = (potential(leg, &(q + dq)) - potential(leg, &(q - dq))) / 2e-6;
+                assert!((tau[c] - dv).abs() < 1e-5, "leg {leg} joint {c}: {} vs {dv}", tau[c]);
             }
         }
     }

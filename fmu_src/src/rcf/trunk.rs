@@ -16,11 +16,16 @@ pub struct TrunkGains {
     /// Roll/pitch PD, 1/s^2 and 1/s, multiplied by the trunk inertia.
     pub attitude_kp: f64,
     pub attitude_kd: f64,
-    /// Horizontal velocity tracking, 1/s.
+    /// Horizontal velocity tracking, 1/s, and its integral, 1/s^2 (removes the lag that
+    /// friction and the gait's own dynamics leave with a proportional term alone).
     pub velocity_gain: f64,
+    pub velocity_ki: f64,
+    /// Bound on the integral term's acceleration, m/s^2.
+    pub velocity_integral_limit: f64,
     /// Horizontal position of the trunk over its support, 1/s^2 (standing only).
     pub support_kp: f64,
-    /// Yaw-rate tracking, 1/s.
+    /// Yaw PD: heading error, 1/s^2, and yaw-rate tracking, 1/s.
+    pub yaw_kp: f64,
     pub yaw_rate_gain: f64,
     /// Least-squares weights: force rows, moment rows, regularisation.
     pub force_weight: f64,
@@ -40,8 +45,11 @@ impl Default for TrunkGains {
             attitude_kp: 300.0,
             attitude_kd: 30.0,
             velocity_gain: 3.0,
+            velocity_ki: 4.0,
+            velocity_integral_limit: 1.5,
             support_kp: 20.0,
-            yaw_rate_gain: 5.0,
+            yaw_kp: 50.0,
+            yaw_rate_gain: 10.0,
             force_weight: 1.0,
             moment_weight: 10.0,
             regularisation: 1e-3,
@@ -57,8 +65,7 @@ pub struct TrunkReference {
     pub height: f64,
     pub velocity: Vector3<f64>,
     pub yaw_rate: f64,
-    /// Desired horizontal offset of the centre of mass from the support centre (standing),
-    /// or None to track velocity only.
+    /// Standing: hold the centre of mass over the support centre instead of tracking velocity.
     pub hold_over_support: bool,
 }
 
@@ -68,12 +75,16 @@ pub struct TrunkMeasurement {
     pub height: f64,
     pub roll: f64,
     pub pitch: f64,
+    /// Heading target minus heading, rad.
+    pub yaw_error: f64,
     /// Linear velocity, horizontal frame.
     pub velocity: Vector3<f64>,
     /// Angular velocity, horizontal frame.
     pub angular_velocity: Vector3<f64>,
     /// Centre of the stance feet relative to the centre of mass (horizontal frame).
     pub support_offset: Vector3<f64>,
+    /// Time integral of the horizontal velocity error (reference - measured), m.
+    pub velocity_error_integral: Vector3<f64>,
 }
 
 /// Desired net force and moment on the trunk about the centre of mass, horizontal frame.
@@ -82,7 +93,8 @@ pub fn desired_wrench(g: &TrunkGains, mass: f64, inertia_h: &Matrix3<f64>, r: &T
     let horizontal = if r.hold_over_support {
         Vector3::new(m.support_offset.x, m.support_offset.y, 0.0) * g.support_kp - m.velocity * g.velocity_gain
     } else {
-        (r.velocity - m.velocity) * g.velocity_gain
+        let integral = m.velocity_error_integral * g.velocity_ki;
+        (r.velocity - m.velocity) * g.velocity_gain + integral.map(|a| a.clamp(-g.velocity_integral_limit, g.velocity_integral_limit))
     };
     acc.x = horizontal.x;
     acc.y = horizontal.y;
@@ -90,7 +102,7 @@ pub fn desired_wrench(g: &TrunkGains, mass: f64, inertia_h: &Matrix3<f64>, r: &T
     let alpha = Vector3::new(
         -g.attitude_kp * m.roll - g.attitude_kd * m.angular_velocity.x,
         -g.attitude_kp * m.pitch - g.attitude_kd * m.angular_velocity.y,
-        g.yaw_rate_gain * (r.yaw_rate - m.angular_velocity.z),
+        g.yaw_kp * m.yaw_error + g.yaw_rate_gain * (r.yaw_rate - m.angular_velocity.z),
     );
     let force = mass * (acc + Vector3::new(0.0, 0.0, GRAVITY));
     (force, inertia_h * alpha)

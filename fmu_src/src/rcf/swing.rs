@@ -1,0 +1,126 @@
+//! Swing-foot trajectories in the world frame, recomputed every tick from the
+//! lift-off point, the swing progress and a target that may move during the swing.
+//! The target goes through a critically damped filter, so a target that jumps (a
+//! foothold correction) moves the reference with continuous position and velocity.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug)]
+pub struct SwingParams {
+    /// Apex above the higher of lift-off and target, m.
+    pub step_height: f64,
+    /// Share of the swing at each end with vertical motion only (lift, then set down).
+    pub vertical_share: f64,
+    /// Natural frequency of the target filter, rad/s.
+    pub target_bandwidth: f64,
+}
+
+/// The filtered target of one swing: position and velocity, world frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TargetFilter {
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+}
+
+impl TargetFilter {
+    pub fn start(at: &Vector3<f64>) -> Self {
+        Self { position: (*at).into(), velocity: [0.0; 3] }
+    }
+
+    /// One step of x'' = w^2 (target - x) - 2 w x' (semi-implicit Euler, stable for w dt < 1).
+    pub fn track(&mut self, target: &Vector3<f64>, bandwidth: f64, dt: f64) {
+        let mut x = Vector3::from(self.position);
+        let mut v = Vector3::from(self.velocity);
+        let w = bandwidth;
+        v += (w * w * (target - x) - 2.0 * w * v) * dt;
+        x += v * dt;
+        self.position = x.into();
+        self.velocity = v.into();
+    }
+}
+
+/// Minimum-jerk blend from 0 to 1 and its derivative.
+fn min_jerk(s: f64) -> (f64, f64) {
+    let s = s.clamp(0.0, 1.0);
+    let s2 = s * s;
+    (s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s))
+}
+
+/// Reference position and velocity of a swing foot, world frame.
+/// `s` is the swing progress 0..1 and `duration` the swing time, s.
+pub fn reference(p: &SwingParams, lift_off: &Vector3<f64>, target: &TargetFilter, s: f64, duration: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let goal = Vector3::from(target.position);
+    let goal_v = Vector3::from(target.velocity);
+    let a = p.vertical_share;
+    // Horizontal motion waits for the lift and ends before the set-down.
+    let sh = ((s - a) / (1.0 - 2.0 * a)).clamp(0.0, 1.0);
+    let (bh, dbh) = min_jerk(sh);
+    let dbh = if s > a && s < 1.0 - a { dbh / (1.0 - 2.0 * a) } else { 0.0 };
+    let mut pos = lift_off + (goal - lift_off) * bh;
+    let mut vel = (goal - lift_off) * (dbh / duration) + goal_v * bh;
+    // Vertical: a min-jerk line from lift-off to target height plus a bump to the apex,
+    // with the apex measured from the higher end.
+    let (bz, dbz) = min_jerk(s);
+    let top = lift_off.z.max(goal.z) + p.step_height;
+    let line = lift_off.z + (goal.z - lift_off.z) * bz;
+    let mid = lift_off.z + (goal.z - lift_off.z) * 0.5;
+    let bump = 64.0 * (s * (1.0 - s)).powi(3);
+    let dbump = 192.0 * (s * (1.0 - s)).powi(2) * (1.0 - 2.0 * s);
+    pos.z = line + (top - mid) * bump;
+    vel.z = ((goal.z - lift_off.z) * dbz + (top - mid) * dbump) / duration + goal_v.z * bz;
+    (pos, vel)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: SwingParams = SwingParams { step_height: 0.1, vertical_share: 0.1, target_bandwidth: 40.0 };
+
+    #[test]
+    fn starts_at_lift_off_ends_at_target_and_clears_the_apex() {
+        let a = Vector3::new(0.0, 0.0, 0.02);
+        let t = TargetFilter::start(&Vector3::new(0.2, 0.0, 0.02));
+        let (p0, v0) = reference(&P, &a, &t, 0.0, 0.24);
+        let (p1, v1) = reference(&P, &a, &t, 1.0, 0.24);
+        let (pm, _) = reference(&P, &a, &t, 0.5, 0.24);
+        assert!((p0 - a).norm() < 1e-12 && v0.norm() < 1e-12);
+        assert!((p1 - Vector3::from(t.position)).norm() < 1e-12 && v1.norm() < 1e-12);
+        assert!((pm.z - 0.12).abs() < 1e-9);
+    }
+
+    #[test]
+    fn velocity_is_the_derivative_of_position() {
+        let a = Vector3::new(0.0, 0.1, 0.0);
+        let t = TargetFilter::start(&Vector3::new(0.25, 0.12, 0.15));
+        for k in 1..99 {
+            let s = k as f64 / 100.0;
+            let ds = 1e-6;
+            let (pa, _) = reference(&P, &a, &t, s - ds, 0.3);
+            let (pb, _) = reference(&P, &a, &t, s + ds, 0.3);
+            let (_, v) = reference(&P, &a, &t, s, 0.3);
+            let num = (pb - pa) / (2.0 * ds) / 0.3;
+            assert!((num - v).norm() < 1e-4, "s {s}: {num} vs {v}");
+        }
+    }
+
+    #[test]
+    fn a_jumping_target_moves_the_reference_smoothly() {
+        let a = Vector3::zeros();
+        let mut f = TargetFilter::start(&Vector3::new(0.2, 0.0, 0.0));
+        let jumped = Vector3::new(0.26, 0.04, 0.0);
+        let dt = 0.001;
+        let (mut last_p, mut last_v) = reference(&P, &a, &f, 0.3, 0.24);
+        for k in 1..100 {
+            f.track(&jumped, P.target_bandwidth, dt);
+            let s = 0.3 + k as f64 * dt / 0.24;
+            let (p, v) = reference(&P, &a, &f, s, 0.24);
+            assert!((p - last_p).norm() < 0.01, "position step {}", (p - last_p).norm());
+            assert!((v - last_v).norm() < 0.2, "velocity step {}", (v - last_v).norm());
+            last_p = p;
+            last_v = v;
+        }
+        assert!((Vector3::from(f.position) - jumped).norm() < 0.01);
+    }
+}
