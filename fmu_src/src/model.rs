@@ -58,13 +58,16 @@ fn read_params(io: &Io) -> Result<LocomotionParams, String> {
         kd: std::array::from_fn(|k| r(real::KD + k as u32)),
         torque_limit: r(real::TORQUE_LIMIT),
         gait: GaitParams { period: r(real::GAIT), duty_factor, coupling: r(real::GAIT + 3) },
-        swing: SwingParams { step_height: r(real::GAIT + 2), vertical_share: 0.1, target_bandwidth: 60.0 },
+        swing: SwingParams { step_height: r(real::GAIT + 2), lift_share: 0.35, horizontal_window: (0.15, 0.9), target_bandwidth: 60.0 },
         swing_kp: r(real::SWING_GAINS),
         swing_kd: r(real::SWING_GAINS + 1),
         foothold_gain: r(real::FOOTHOLD_GAIN),
-        reach_depth: 0.15,
-        reach_speed: 0.5,
+        reach_depth: 0.25,
+        reach_speed: 1.0,
         acceleration_limit: 1.0,
+        stumble_raise: 0.06,
+        stumble_raise_max: 0.12,
+        stumble_time_constant: 0.02,
     })
 }
 

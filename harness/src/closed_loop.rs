@@ -140,6 +140,8 @@ pub struct LoopConfig<'a> {
     pub command: [f64; 3],
     /// Trot (true) or stand.
     pub trot: bool,
+    /// From this time on: stand (command.trot false, zero velocity command).
+    pub stop_at: Option<f64>,
     /// Parameters set by name before initialisation.
     pub parameters: &'a [(String, f64)],
     pub csv: Option<&'a Path>,
@@ -181,6 +183,9 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
         if let Some(p) = cfg.push {
             let on = t >= p.start && t < p.start + p.duration;
             plant.set_push(if on { p.force } else { [0.0; 3] });
+        }
+        if cfg.stop_at.is_some_and(|ts| (t - ts).abs() < dt / 2.0) {
+            inst.set_real(&io.command, &[0.0; 3]).and_then(|_| inst.set_boolean(&[io.trot], &[false]))?;
         }
         let stepped = inst
             .set_real(&io.state, &state_vector(&s))

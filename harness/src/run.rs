@@ -178,6 +178,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         push,
         command: args.command(),
         trot: args.trotting(),
+        stop_at: None,
         parameters: &args.parameters,
         csv: csv.as_deref(),
     };

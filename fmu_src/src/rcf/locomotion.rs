@@ -33,6 +33,10 @@ pub struct LocomotionParams {
     pub reach_speed: f64,
     /// Acceleration limit on the velocity command, m/s^2.
     pub acceleration_limit: f64,
+    /// Stumble reflex: apex raise per early contact, m, its cap, and the raise's time constant, s.
+    pub stumble_raise: f64,
+    pub stumble_raise_max: f64,
+    pub stumble_time_constant: f64,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -62,6 +66,10 @@ pub struct LegState {
     pub airborne: bool,
     /// Extra depth below the target while reaching, m.
     pub reach: f64,
+    /// Apex raise of the stumble reflex (a swing foot that hits something early), m,
+    /// and the filtered value the trajectory uses.
+    pub raise_target: f64,
+    pub raise: f64,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -153,13 +161,20 @@ impl Locomotion {
             let contact = s.contact[leg];
             match l.phase {
                 LegPhase::Stance if !scheduled => {
-                    *l = LegState { phase: LegPhase::Swing, lift_off: foot_w.into(), target: TargetFilter::start(&foot_w), airborne: !contact, reach: 0.0 };
+                    *l = LegState { phase: LegPhase::Swing, lift_off: foot_w.into(), target: TargetFilter::start(&foot_w), airborne: !contact, ..Default::default() };
                 }
                 LegPhase::Swing => {
+                    let touching = contact && l.airborne;
                     l.airborne |= !contact;
-                    if contact && l.airborne && progress > 0.5 {
+                    if touching && progress > 0.6 {
                         l.phase = LegPhase::Stance;
-                    } else if scheduled {
+                    } else if touching && l.raise_target < p.stumble_raise_max {
+                        // Hit something on the way: lift higher over it.
+                        l.raise_target = (l.raise_target + p.stumble_raise).min(p.stumble_raise_max);
+                        l.airborne = false;
+                    }
+                    l.raise += (l.raise_target - l.raise) * (dt / p.stumble_time_constant).min(1.0);
+                    if l.phase == LegPhase::Swing && scheduled {
                         l.phase = if contact { LegPhase::Stance } else { LegPhase::Reaching };
                     }
                 }
@@ -264,7 +279,7 @@ impl Locomotion {
                 if l.phase == LegPhase::Swing {
                     l.target.track(&out.foothold[leg], p.swing.target_bandwidth, dt);
                 }
-                let (mut pos_w, mut vel_w) = swing::reference(&p.swing, &Vector3::from(l.lift_off), &l.target, progress, swing_time);
+                let (mut pos_w, mut vel_w) = swing::reference(&p.swing, &Vector3::from(l.lift_off), &l.target, progress, swing_time, l.raise);
                 if l.phase == LegPhase::Reaching {
                     pos_w.z -= l.reach;
                     vel_w = Vector3::new(0.0, 0.0, -p.reach_speed);

@@ -10,8 +10,11 @@ use serde::{Deserialize, Serialize};
 pub struct SwingParams {
     /// Apex above the higher of lift-off and target, m.
     pub step_height: f64,
-    /// Share of the swing at each end with vertical motion only (lift, then set down).
-    pub vertical_share: f64,
+    /// Share of the swing spent rising to the apex (and, at the end, setting down).
+    pub lift_share: f64,
+    /// Window of the swing (start, end shares) in which the foot moves horizontally:
+    /// it starts after most of the lift, so a foot next to a step clears its edge.
+    pub horizontal_window: (f64, f64),
     /// Natural frequency of the target filter, rad/s.
     pub target_bandwidth: f64,
 }
@@ -47,28 +50,27 @@ fn min_jerk(s: f64) -> (f64, f64) {
     (s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) * (1.0 - s))
 }
 
-/// Reference position and velocity of a swing foot, world frame.
-/// `s` is the swing progress 0..1 and `duration` the swing time, s.
-pub fn reference(p: &SwingParams, lift_off: &Vector3<f64>, target: &TargetFilter, s: f64, duration: f64) -> (Vector3<f64>, Vector3<f64>) {
+/// A min-jerk blend over the window [a, b] of the progress s, and its derivative in s.
+fn window(s: f64, a: f64, b: f64) -> (f64, f64) {
+    let (v, d) = min_jerk((s - a) / (b - a));
+    (v, if s > a && s < b { d / (b - a) } else { 0.0 })
+}
+
+/// Reference position and velocity of a swing foot, world frame. `s` is the swing
+/// progress 0..1, `duration` the swing time in s, `extra_height` a raise of the apex
+/// (the stumble reflex). Vertically: rise to the apex, hold, set down on the target.
+pub fn reference(p: &SwingParams, lift_off: &Vector3<f64>, target: &TargetFilter, s: f64, duration: f64, extra_height: f64) -> (Vector3<f64>, Vector3<f64>) {
     let goal = Vector3::from(target.position);
     let goal_v = Vector3::from(target.velocity);
-    let a = p.vertical_share;
-    // Horizontal motion waits for the lift and ends before the set-down.
-    let sh = ((s - a) / (1.0 - 2.0 * a)).clamp(0.0, 1.0);
-    let (bh, dbh) = min_jerk(sh);
-    let dbh = if s > a && s < 1.0 - a { dbh / (1.0 - 2.0 * a) } else { 0.0 };
+    let (bh, dbh) = window(s, p.horizontal_window.0, p.horizontal_window.1);
     let mut pos = lift_off + (goal - lift_off) * bh;
     let mut vel = (goal - lift_off) * (dbh / duration) + goal_v * bh;
-    // Vertical: a min-jerk line from lift-off to target height plus a bump to the apex,
-    // with the apex measured from the higher end.
-    let (bz, dbz) = min_jerk(s);
-    let top = lift_off.z.max(goal.z) + p.step_height;
-    let line = lift_off.z + (goal.z - lift_off.z) * bz;
-    let mid = lift_off.z + (goal.z - lift_off.z) * 0.5;
-    let bump = 64.0 * (s * (1.0 - s)).powi(3);
-    let dbump = 192.0 * (s * (1.0 - s)).powi(2) * (1.0 - 2.0 * s);
-    pos.z = line + (top - mid) * bump;
-    vel.z = ((goal.z - lift_off.z) * dbz + (top - mid) * dbump) / duration + goal_v.z * bz;
+    let top = lift_off.z.max(goal.z) + p.step_height + extra_height;
+    let (up, dup) = window(s, 0.0, p.lift_share);
+    let (down, ddown) = window(s, 1.0 - p.lift_share, 1.0);
+    // z = lift_off + (top - lift_off) up - (top - goal) down
+    pos.z = lift_off.z + (top - lift_off.z) * up - (top - goal.z) * down;
+    vel.z = ((top - lift_off.z) * dup - (top - goal.z) * ddown) / duration + goal_v.z * down;
     (pos, vel)
 }
 
@@ -76,15 +78,15 @@ pub fn reference(p: &SwingParams, lift_off: &Vector3<f64>, target: &TargetFilter
 mod tests {
     use super::*;
 
-    const P: SwingParams = SwingParams { step_height: 0.1, vertical_share: 0.1, target_bandwidth: 40.0 };
+    const P: SwingParams = SwingParams { step_height: 0.1, lift_share: 0.35, horizontal_window: (0.15, 0.9), target_bandwidth: 40.0 };
 
     #[test]
     fn starts_at_lift_off_ends_at_target_and_clears_the_apex() {
         let a = Vector3::new(0.0, 0.0, 0.02);
         let t = TargetFilter::start(&Vector3::new(0.2, 0.0, 0.02));
-        let (p0, v0) = reference(&P, &a, &t, 0.0, 0.24);
-        let (p1, v1) = reference(&P, &a, &t, 1.0, 0.24);
-        let (pm, _) = reference(&P, &a, &t, 0.5, 0.24);
+        let (p0, v0) = reference(&P, &a, &t, 0.0, 0.24, 0.0);
+        let (p1, v1) = reference(&P, &a, &t, 1.0, 0.24, 0.0);
+        let (pm, _) = reference(&P, &a, &t, 0.5, 0.24, 0.0);
         assert!((p0 - a).norm() < 1e-12 && v0.norm() < 1e-12);
         assert!((p1 - Vector3::from(t.position)).norm() < 1e-12 && v1.norm() < 1e-12);
         assert!((pm.z - 0.12).abs() < 1e-9);
@@ -97,9 +99,9 @@ mod tests {
         for k in 1..99 {
             let s = k as f64 / 100.0;
             let ds = 1e-6;
-            let (pa, _) = reference(&P, &a, &t, s - ds, 0.3);
-            let (pb, _) = reference(&P, &a, &t, s + ds, 0.3);
-            let (_, v) = reference(&P, &a, &t, s, 0.3);
+            let (pa, _) = reference(&P, &a, &t, s - ds, 0.3, 0.0);
+            let (pb, _) = reference(&P, &a, &t, s + ds, 0.3, 0.0);
+            let (_, v) = reference(&P, &a, &t, s, 0.3, 0.0);
             let num = (pb - pa) / (2.0 * ds) / 0.3;
             assert!((num - v).norm() < 1e-4, "s {s}: {num} vs {v}");
         }
@@ -111,11 +113,11 @@ mod tests {
         let mut f = TargetFilter::start(&Vector3::new(0.2, 0.0, 0.0));
         let jumped = Vector3::new(0.26, 0.04, 0.0);
         let dt = 0.001;
-        let (mut last_p, mut last_v) = reference(&P, &a, &f, 0.3, 0.24);
+        let (mut last_p, mut last_v) = reference(&P, &a, &f, 0.3, 0.24, 0.0);
         for k in 1..100 {
             f.track(&jumped, P.target_bandwidth, dt);
             let s = 0.3 + k as f64 * dt / 0.24;
-            let (p, v) = reference(&P, &a, &f, s, 0.24);
+            let (p, v) = reference(&P, &a, &f, s, 0.24, 0.0);
             assert!((p - last_p).norm() < 0.01, "position step {}", (p - last_p).norm());
             assert!((v - last_v).norm() < 0.2, "velocity step {}", (v - last_v).norm());
             last_p = p;
