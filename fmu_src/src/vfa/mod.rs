@@ -1,1 +1,17 @@
-//! vfa
+//! Visual foothold adaptation: terrain templates, the heuristic evaluation, (later) the CNN corrector.
+//!
+//! - [`template`]: the 15 x 15 template around a nominal foothold, its cells and legs;
+//! - [`map`]: a borrowed elevation map and the extraction of templates from it;
+//! - [`nominal`]: the nominal motion the heuristics assume (trunk pose, swing, touchdown);
+//! - [`heuristics`]: the criteria, their parameters, and the optimal foothold.
+//!
+//! Nothing here allocates after construction: the FMU runs the same code per template.
+
+pub mod heuristics;
+pub mod map;
+pub mod nominal;
+pub mod template;
+
+pub use heuristics::{evaluate, Criterion, Evaluation, Heuristic, HeuristicParams};
+pub use map::{ElevationMap, MapError};
+pub use template::{Cell, Leg, Template, CELL_SIZE, TEMPLATE_CELLS, TEMPLATE_SIZE};
