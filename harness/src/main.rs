@@ -1,7 +1,7 @@
 //! `hyq`: run the hyq_vfa FMU against MuJoCo HyQ, package it, and work with templates.
 
 use clap::{Parser, Subcommand};
-use hyq::{bench, package, run, templates};
+use hyq::{bench, cnn, package, run, templates};
 
 #[derive(Parser, Debug)]
 #[command(name = "hyq", version, about = "HyQ foothold-correction FMU: closed-loop runs in MuJoCo, packaging, templates")]
@@ -21,6 +21,10 @@ enum Command {
     Templates(templates::TemplatesCmd),
     /// Time the foothold evaluators per template.
     Bench(bench::BenchArgs),
+    /// Train the CNN foothold corrector on a labelled template set.
+    Train(cnn::TrainArgs),
+    /// Evaluate the CNN against the heuristic labels (% optimal, % safe).
+    Evaluate(cnn::EvaluateArgs),
 }
 
 fn main() {
@@ -30,6 +34,8 @@ fn main() {
         Command::Package(a) => package::run(a),
         Command::Templates(c) => templates::run(c),
         Command::Bench(a) => bench::run(a),
+        Command::Train(a) => cnn::train(a),
+        Command::Evaluate(a) => cnn::evaluate(a),
     };
     if let Err(e) = result {
         eprintln!("hyq: error: {e:#}");

@@ -7,6 +7,7 @@
 //!
 //! Nothing here allocates after construction: the FMU runs the same code per template.
 
+pub mod cnn;
 pub mod heuristics;
 pub mod map;
 pub mod nominal;
