@@ -4,11 +4,15 @@
 use crate::fmi2::{Io, Model};
 use crate::rcf::gait::GaitParams;
 use crate::rcf::kinematics::Kinematics;
-use crate::rcf::locomotion::{Command, Locomotion, LocomotionParams, LocomotionState};
+use crate::rcf::locomotion::{Command, Locomotion, LocomotionParams, LocomotionState, NominalFootholds};
 use crate::rcf::state::RobotState;
 use crate::rcf::swing::SwingParams;
 use crate::rcf::trunk::TrunkGains;
-use model_description::{boolean, real, N_JOINTS, N_LEGS};
+use crate::vfa::corrector::{Correcting, CorrectorParams, CorrectorState, Mode};
+use crate::vfa::heuristics::{Heuristic, HeuristicParams};
+use crate::vfa::map::ElevationMap;
+use model_description::{boolean, integer, real, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, N_JOINTS, N_LEGS};
+use serde::{Deserialize, Serialize};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
 use std::sync::Arc;
@@ -20,8 +24,22 @@ pub const URDF_RESOURCE: &str = "hyq.urdf";
 pub struct HyqModel {
     kinematics: Arc<Kinematics>,
     locomotion: Arc<Locomotion>,
-    state: LocomotionState,
+    /// Built at the end of initialisation, from the parameters then set.
+    heuristic: Option<Arc<Heuristic>>,
+    state: ControllerState,
 }
+
+/// Everything dynamic, serialized with the FMU state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct ControllerState {
+    locomotion: LocomotionState,
+    corrector: CorrectorState,
+    time: f64,
+}
+
+/// The correction's timing: the paper's 4 ms command period, no new correction in the
+/// last 15 % of a swing.
+const CORRECTOR: fn(f64) -> CorrectorParams = |foot_radius| CorrectorParams { period: 0.004, last_progress: 0.85, foot_radius };
 
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
     let i = vr as usize;
@@ -76,11 +94,40 @@ fn read_command(io: &Io) -> Command {
     Command { velocity: [io.real[c], io.real[c + 1]], yaw_rate: io.real[c + 2], trot: io.boolean[boolean::TROT as usize] }
 }
 
+fn map(io: &Io) -> Result<ElevationMap<'_, f64>, String> {
+    let o = real::MAP_ORIGIN as usize;
+    let h = real::MAP_HEIGHT as usize;
+    ElevationMap::new([io.real[o], io.real[o + 1]], io.real[real::MAP_YAW as usize], MAP_RESOLUTION, MAP_ROWS, MAP_COLS, &io.real[h..h + MAP_ROWS * MAP_COLS])
+        .map_err(|e| e.to_string())
+}
+
 impl HyqModel {
     fn compute(&mut self, io: &mut Io, dt: f64) -> Result<(), String> {
         let s = read_state(io)?;
         let p = read_params(io)?;
-        let out = self.locomotion.update(&self.kinematics, &p, &mut self.state, &s, &read_command(io), dt);
+        let cmd = read_command(io);
+        let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
+        let st = &mut self.state;
+        st.time += dt;
+        let (out, evaluation_seconds) = match (mode, self.heuristic.as_deref()) {
+            (Mode::Heuristic, Some(h)) => {
+                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io)?), chooser: h, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
+                let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
+                (out, c.evaluation_seconds)
+            }
+            (Mode::Cnn, _) => return Err("correction.mode 1 (CNN) needs the CNN weights, which this FMU does not ship yet".into()),
+            _ => (self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut NominalFootholds), 0.0),
+        };
+        io.real[real::EVALUATION_TIME as usize] = evaluation_seconds;
+        for leg in 0..N_LEGS {
+            let i = real::FOOTHOLD_CORRECTED as usize + 3 * leg;
+            io.real[i..i + 3].copy_from_slice(out.target[leg].as_slice());
+            let c = real::CORRECTION as usize + 2 * leg;
+            let shift = UnitQuaternion::from_euler_angles(0.0, 0.0, -s.yaw()) * (out.target[leg] - out.foothold[leg]);
+            io.real[c] = shift.x;
+            io.real[c + 1] = shift.y;
+            io.boolean[boolean::SAFE as usize + leg] = mode == Mode::Off || st.corrector.legs[leg].safe || out.stance[leg];
+        }
         if let Some(j) = out.torque.iter().position(|t| !t.is_finite()) {
             return Err(format!("controller produced a non-finite torque on joint {}", model_description::joint_name(j)));
         }
@@ -106,10 +153,17 @@ impl Model for HyqModel {
         }
         let kinematics = Kinematics::from_urdf_file(&urdf)?;
         let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
-        Ok(Self { kinematics: Arc::new(kinematics), locomotion: Arc::new(locomotion), state: LocomotionState::default() })
+        Ok(Self { kinematics: Arc::new(kinematics), locomotion: Arc::new(locomotion), heuristic: None, state: ControllerState::default() })
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {
+        // The heuristics assume the gait the parameters now describe.
+        let params = HeuristicParams {
+            trunk_height: io.real[real::TRUNK_HEIGHT as usize],
+            step_height: io.real[(real::GAIT + 2) as usize],
+            ..HeuristicParams::default()
+        };
+        self.heuristic = Some(Arc::new(Heuristic::new(&self.kinematics, params)?));
         // Outputs at t0 without advancing the gait.
         self.compute(io, 0.0)
     }

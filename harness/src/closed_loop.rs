@@ -2,6 +2,7 @@
 //! physics step per FMU step, logged to CSV.
 
 use crate::fmu::{Fmu, Instance, ScalarType};
+use crate::perception::{Perception, MAP_PERIOD_STEPS};
 use crate::plant::{Plant, PlantState};
 use anyhow::{Context, Result};
 use model_description::{joint_name, LEGS, N_JOINTS};
@@ -156,8 +157,9 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
     inst.setup_experiment(0.0, Some(cfg.duration))?;
     inst.enter_initialization_mode()?;
     for (name, value) in cfg.parameters {
-        inst.set_real(&[d.vr(name, ScalarType::Real)?], &[*value])?;
+        inst.set_parameter(name, *value)?;
     }
+    let _ = d;
     let mut csv = match cfg.csv {
         Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot write {}", p.display()))?)),
         None => None,
@@ -165,7 +167,9 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
     if let Some(w) = csv.as_mut() {
         write_header(w, &io)?;
     }
+    let mut perception = Perception::new(fmu, plant)?;
     let mut s = plant.state();
+    perception.update(inst, &s)?;
     inst.set_real(&io.state, &state_vector(&s))?;
     inst.set_boolean(&io.contact, &s.contact)?;
     inst.set_real(&io.command, &cfg.command)?;
@@ -186,6 +190,12 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
         }
         if cfg.stop_at.is_some_and(|ts| (t - ts).abs() < dt / 2.0) {
             inst.set_real(&io.command, &[0.0; 3]).and_then(|_| inst.set_boolean(&[io.trot], &[false]))?;
+        }
+        if k % MAP_PERIOD_STEPS == 0 {
+            if let Err(e) = perception.update(inst, &s) {
+                trace.failure = Some(e.to_string());
+                break;
+            }
         }
         let stepped = inst
             .set_real(&io.state, &state_vector(&s))

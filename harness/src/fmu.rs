@@ -131,6 +131,8 @@ struct Api {
     reset: Simple,
     get_real: GetReal,
     set_real: SetReal,
+    get_integer: GetInt,
+    set_integer: SetInt,
     get_boolean: GetInt,
     set_boolean: SetInt,
     do_step: DoStep,
@@ -189,6 +191,8 @@ impl Fmu {
             reset: sym(&lib, "fmi2Reset")?,
             get_real: sym(&lib, "fmi2GetReal")?,
             set_real: sym(&lib, "fmi2SetReal")?,
+            get_integer: sym(&lib, "fmi2GetInteger")?,
+            set_integer: sym(&lib, "fmi2SetInteger")?,
             get_boolean: sym(&lib, "fmi2GetBoolean")?,
             set_boolean: sym(&lib, "fmi2SetBoolean")?,
             do_step: sym(&lib, "fmi2DoStep")?,
@@ -391,6 +395,30 @@ impl<'a> Instance<'a> {
         assert_eq!(vr.len(), values.len());
         let s = unsafe { (self.fmu.api.set_real)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
         self.check("fmi2SetReal", s)
+    }
+
+    pub fn get_integer(&self, vr: &[u32], out: &mut [i32]) -> Result<(), FmiError> {
+        assert_eq!(vr.len(), out.len());
+        let s = unsafe { (self.fmu.api.get_integer)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr()) };
+        self.check("fmi2GetInteger", s)
+    }
+
+    pub fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> Result<(), FmiError> {
+        assert_eq!(vr.len(), values.len());
+        let s = unsafe { (self.fmu.api.set_integer)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        self.check("fmi2SetInteger", s)
+    }
+
+    /// Set a Real or Integer parameter by name (an Integer takes the rounded value).
+    pub fn set_parameter(&mut self, name: &str, value: f64) -> Result<()> {
+        let v = self.fmu.description.variable(name)?.clone();
+        match v.scalar_type {
+            ScalarType::Real => self.set_real(&[v.vr], &[value])?,
+            ScalarType::Integer => self.set_integer(&[v.vr], &[value.round() as i32])?,
+            ScalarType::Boolean => self.set_boolean(&[v.vr], &[value != 0.0])?,
+            ScalarType::String => bail!("{name} is a String variable"),
+        }
+        Ok(())
     }
 
     pub fn get_boolean(&self, vr: &[u32], out: &mut [bool]) -> Result<(), FmiError> {

@@ -6,6 +6,7 @@ pub mod closed_loop;
 pub mod cnn;
 pub mod fmu;
 pub mod package;
+pub mod perception;
 pub mod plant;
 pub mod plot;
 pub mod run;

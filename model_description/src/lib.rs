@@ -61,9 +61,14 @@ pub mod real {
     pub const JOINT_VELOCITY: u32 = JOINT_POSITION + N_JOINTS as u32;
     /// command.velocity.{x,y} (m/s, horizontal frame) and command.yaw_rate (rad/s).
     pub const COMMAND: u32 = JOINT_VELOCITY + N_JOINTS as u32;
+    /// map.origin.{x,y}: world position of the centre of map cell [1,1], m; map.yaw, rad.
+    pub const MAP_ORIGIN: u32 = COMMAND + 3;
+    pub const MAP_YAW: u32 = MAP_ORIGIN + 2;
+    /// map.height[r,c]: terrain height (world z) of map cell r, c (1-based), m; NaN unknown.
+    pub const MAP_HEIGHT: u32 = MAP_YAW + 1;
     // Parameters.
     /// trunk_height: base height above the ground under the stance feet, m.
-    pub const TRUNK_HEIGHT: u32 = COMMAND + 3;
+    pub const TRUNK_HEIGHT: u32 = MAP_HEIGHT + super::MAP_CELLS as u32;
     /// gains.kp.{HAA,HFE,KFE}, N.m/rad.
     pub const KP: u32 = TRUNK_HEIGHT + 1;
     /// gains.kd.{HAA,HFE,KFE}, N.m.s/rad.
@@ -87,13 +92,28 @@ pub mod real {
     pub const LEG_PHASE: u32 = FOOT_POSITION + 3 * N_LEGS as u32;
     /// leg.<leg>.foothold.nominal.{x,y,z}: predicted foothold (foot centre), world frame, m.
     pub const FOOTHOLD_NOMINAL: u32 = LEG_PHASE + N_LEGS as u32;
-    pub const COUNT: u32 = FOOTHOLD_NOMINAL + 3 * N_LEGS as u32;
+    /// leg.<leg>.foothold.corrected.{x,y,z}: the foothold the swing aims at, world frame, m.
+    pub const FOOTHOLD_CORRECTED: u32 = FOOTHOLD_NOMINAL + 3 * N_LEGS as u32;
+    /// leg.<leg>.correction.{x,y}: corrected minus nominal foothold, horizontal frame, m.
+    pub const CORRECTION: u32 = FOOTHOLD_CORRECTED + 3 * N_LEGS as u32;
+    /// correction.evaluation_time: time spent evaluating templates in the last doStep, s.
+    pub const EVALUATION_TIME: u32 = CORRECTION + 2 * N_LEGS as u32;
+    pub const COUNT: u32 = EVALUATION_TIME + 1;
 }
 
-/// Value references of Integer variables (none yet; the space exists for modes).
+/// Value references of Integer variables.
 pub mod integer {
-    pub const COUNT: u32 = 0;
+    /// correction.mode: 0 off (nominal footholds), 1 CNN, 2 heuristics (reference, slow).
+    pub const CORRECTION_MODE: u32 = 0;
+    pub const COUNT: u32 = CORRECTION_MODE + 1;
 }
+
+/// The elevation-map input: rows along the map's x axis, columns along its y axis.
+pub const MAP_ROWS: usize = 80;
+pub const MAP_COLS: usize = 64;
+pub const MAP_CELLS: usize = MAP_ROWS * MAP_COLS;
+/// Cell side of the map (and of the templates), m.
+pub const MAP_RESOLUTION: f64 = 0.02;
 
 /// Value references of Boolean variables.
 pub mod boolean {
@@ -104,7 +124,9 @@ pub mod boolean {
     pub const TROT: u32 = CONTACT + N_LEGS as u32;
     /// leg.<leg>.stance: the controller treats the leg as a stance leg.
     pub const STANCE: u32 = TROT + 1;
-    pub const COUNT: u32 = STANCE + N_LEGS as u32;
+    /// leg.<leg>.safe: the last template of this leg had a safe cell.
+    pub const SAFE: u32 = STANCE + N_LEGS as u32;
+    pub const COUNT: u32 = SAFE + N_LEGS as u32;
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -140,6 +162,9 @@ pub struct Variable {
     pub start: Option<f64>,
     pub unit: Option<&'static str>,
     pub description: String,
+    /// NaN is a legal value (elevation-map cells never observed); everything else
+    /// must be finite.
+    pub accepts_nan: bool,
 }
 
 /// Units used by the variables, with their SI base-unit exponents (kg, m, s, rad).
@@ -176,7 +201,7 @@ impl Table {
     ) {
         let next = self.vars.iter().filter(|v| v.var_type == var_type).count() as u32;
         assert_eq!(vr, next, "layout constant out of order at {name}");
-        self.vars.push(Variable { name, var_type, vr, causality, variability, start, unit, description });
+        self.vars.push(Variable { name, var_type, vr, causality, variability, start, unit, description, accepts_nan: false });
     }
 
     fn real_input(&mut self, vr: u32, name: String, start: f64, unit: Option<&'static str>, desc: String) {
@@ -232,6 +257,17 @@ pub fn variables() -> Vec<Variable> {
     t.real_input(COMMAND + 1, "command.velocity.y".into(), 0.0, Some("m/s"),
         "Commanded lateral velocity, horizontal frame".into());
     t.real_input(COMMAND + 2, "command.yaw_rate".into(), 0.0, Some("rad/s"), "Commanded yaw rate".into());
+    t.real_input(MAP_ORIGIN, "map.origin.x".into(), 0.0, Some("m"), "World x of the centre of map cell [1,1]".into());
+    t.real_input(MAP_ORIGIN + 1, "map.origin.y".into(), 0.0, Some("m"), "World y of the centre of map cell [1,1]".into());
+    t.real_input(MAP_YAW, "map.yaw".into(), 0.0, Some("rad"),
+        "Rotation of the map's axes about world z (rows run along the map's x axis)".into());
+    for r in 0..MAP_ROWS {
+        for c in 0..MAP_COLS {
+            t.real_input(MAP_HEIGHT + (r * MAP_COLS + c) as u32, format!("map.height[{},{}]", r + 1, c + 1), f64::NAN,
+                Some("m"), format!("Terrain height (world z) of map cell row {} column {} (2 cm cells); NaN if never observed", r + 1, c + 1));
+            t.vars.last_mut().expect("just pushed").accepts_nan = true;
+        }
+    }
     t.real_parameter(TRUNK_HEIGHT, "trunk_height".into(), 0.59, "m",
         "Target height of the base frame origin above the ground under the stance feet \
          (the nominal pose puts the foot centres 0.574 m below the base; feet have r = 0.02175 m)".into());
@@ -248,7 +284,7 @@ pub fn variables() -> Vec<Variable> {
         "Clip on every joint torque (the URDF's effort limit applies as well)".into());
     t.real_tunable(GAIT, "gait.period", 0.6, Some("s"), "Trot cycle duration");
     t.real_tunable(GAIT + 1, "gait.duty_factor", 0.6, None, "Share of the cycle each leg is in stance (0.5..0.9)");
-    t.real_tunable(GAIT + 2, "gait.step_height", 0.12, Some("m"), "Swing apex above the higher of lift-off and foothold");
+    t.real_tunable(GAIT + 2, "gait.step_height", 0.15, Some("m"), "Swing apex above the higher of lift-off and foothold");
     t.real_tunable(GAIT + 3, "gait.coupling", 4.0, Some("1/s"), "CPG coupling strength towards the trot phase pattern");
     t.real_tunable(SWING_GAINS, "swing.kp", 1500.0, Some("N/m"), "Cartesian stiffness of swing feet");
     t.real_tunable(SWING_GAINS + 1, "swing.kd", 40.0, Some("N.s/m"), "Cartesian damping of swing feet");
@@ -276,7 +312,23 @@ pub fn variables() -> Vec<Variable> {
                 format!("Nominal foothold of {leg} (foot centre at touchdown), {a}, world frame; the foot itself in stance"));
         }
     }
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().enumerate() {
+            t.real_output(FOOTHOLD_CORRECTED + (3 * l + i) as u32, format!("leg.{leg}.foothold.corrected.{a}"), Some("m"),
+                format!("Corrected foothold of {leg} (where the swing aims), {a}, world frame"));
+        }
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().take(2).enumerate() {
+            t.real_output(CORRECTION + (2 * l + i) as u32, format!("leg.{leg}.correction.{a}"), Some("m"),
+                format!("Correction of {leg}'s foothold (corrected - nominal), {a}, horizontal frame"));
+        }
+    }
+    t.real_output(EVALUATION_TIME, "correction.evaluation_time".into(), Some("s"),
+        "Wall-clock time spent evaluating templates (CNN or heuristics) in the last doStep".into());
     assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Real).count() as u32, real::COUNT);
+    t.push(VarType::Integer, integer::CORRECTION_MODE, "correction.mode".into(), Causality::Parameter, Variability::Tunable,
+        Some(0.0), None, "Foothold correction: 0 off (nominal footholds), 1 CNN, 2 heuristics (the reference, slower)".into());
 
     for (l, leg) in LEGS.iter().enumerate() {
         t.push(VarType::Boolean, boolean::CONTACT + l as u32, format!("contact.{leg}"), Causality::Input,
@@ -288,6 +340,10 @@ pub fn variables() -> Vec<Variable> {
     for (l, leg) in LEGS.iter().enumerate() {
         t.push(VarType::Boolean, boolean::STANCE + l as u32, format!("leg.{leg}.stance"), Causality::Output,
             Variability::Discrete, None, None, format!("True while {leg} is controlled as a stance leg"));
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.push(VarType::Boolean, boolean::SAFE + l as u32, format!("leg.{leg}.safe"), Causality::Output,
+            Variability::Discrete, None, None, format!("True if {leg}'s last evaluated template had a safe cell"));
     }
     assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Boolean).count() as u32, boolean::COUNT);
     t.vars

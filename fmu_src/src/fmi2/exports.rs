@@ -208,7 +208,7 @@ pub unsafe fn get_boolean<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, 
 /// FMI 2.0 contract.
 pub unsafe fn set_real<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const f64) -> Fmi2Status {
     with::<M>(c, "fmi2SetReal", |i| match (slice(vr, n), slice(v, n)) {
-        (Some(vr), Some(v)) => i.set("fmi2SetReal", VarType::Real, vr, v, f64::is_finite, |io, k, x| io.real[k] = x),
+        (Some(vr), Some(v)) => i.set("fmi2SetReal", VarType::Real, vr, v, |x, var| x.is_finite() || (var.accepts_nan && x.is_nan()), |io, k, x| io.real[k] = x),
         _ => Err(null_arg(i, "fmi2SetReal")),
     })
 }
@@ -217,7 +217,7 @@ pub unsafe fn set_real<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: 
 /// FMI 2.0 contract.
 pub unsafe fn set_integer<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const i32) -> Fmi2Status {
     with::<M>(c, "fmi2SetInteger", |i| match (slice(vr, n), slice(v, n)) {
-        (Some(vr), Some(v)) => i.set("fmi2SetInteger", VarType::Integer, vr, v, |_| true, |io, k, x| io.integer[k] = x),
+        (Some(vr), Some(v)) => i.set("fmi2SetInteger", VarType::Integer, vr, v, |_, _| true, |io, k, x| io.integer[k] = x),
         _ => Err(null_arg(i, "fmi2SetInteger")),
     })
 }
@@ -226,7 +226,7 @@ pub unsafe fn set_integer<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, 
 /// FMI 2.0 contract.
 pub unsafe fn set_boolean<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2Boolean) -> Fmi2Status {
     with::<M>(c, "fmi2SetBoolean", |i| match (slice(vr, n), slice(v, n)) {
-        (Some(vr), Some(v)) => i.set("fmi2SetBoolean", VarType::Boolean, vr, v, |_| true, |io, k, x| io.boolean[k] = x != 0),
+        (Some(vr), Some(v)) => i.set("fmi2SetBoolean", VarType::Boolean, vr, v, |_, _| true, |io, k, x| io.boolean[k] = x != 0),
         _ => Err(null_arg(i, "fmi2SetBoolean")),
     })
 }

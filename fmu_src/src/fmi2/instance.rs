@@ -167,7 +167,7 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], finite: impl Fn(T) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
+    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, &Variable) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
         self.check(function, SETTABLE)?;
         for (&vr, &value) in vrs.iter().zip(values) {
             let v = self.variable(function, t, vr)?;
@@ -181,8 +181,9 @@ impl<M: Model> Instance<M> {
                 let state = self.state;
                 return Err(self.fail(&format!("{function}: {} ({:?}, {:?}) cannot be set in state {state:?}", v.name, v.causality, v.variability)));
             }
-            if !finite(value) {
-                return Err(self.fail(&format!("{function}: {} must be finite; the value was refused", v.name)));
+            if !legal(value, v) {
+                let what = if v.accepts_nan { "finite or NaN (unknown)" } else { "finite" };
+                return Err(self.fail(&format!("{function}: {} must be {what}; the value was refused", v.name)));
             }
         }
         for (&vr, &value) in vrs.iter().zip(values) {

@@ -39,6 +39,38 @@ pub struct LocomotionParams {
     pub stumble_time_constant: f64,
 }
 
+/// What the foothold adjustment is asked, once per tick for every swinging leg.
+#[derive(Clone, Copy, Debug)]
+pub struct FootholdQuery {
+    pub leg: usize,
+    /// Nominal foothold (foot centre at touchdown), world frame.
+    pub nominal: Vector3<f64>,
+    /// World z of the ground the foot lifted off from.
+    pub ground: f64,
+    /// Heading of the horizontal frame, rad.
+    pub yaw: f64,
+    /// Swing progress 0..1.
+    pub progress: f64,
+    /// The swing began this tick.
+    pub new_swing: bool,
+}
+
+/// Moves nominal footholds to better ones (the vision side plugs in here); the
+/// controller itself knows nothing of terrain.
+pub trait FootholdAdjuster {
+    /// The foothold (foot centre, world frame) the swing should aim at.
+    fn adjust(&mut self, q: &FootholdQuery) -> Vector3<f64>;
+}
+
+/// No adjustment: every swing aims at its nominal foothold.
+pub struct NominalFootholds;
+
+impl FootholdAdjuster for NominalFootholds {
+    fn adjust(&mut self, q: &FootholdQuery) -> Vector3<f64> {
+        q.nominal
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Command {
     /// Forward and lateral velocity (horizontal frame), m/s, and yaw rate, rad/s.
@@ -94,6 +126,8 @@ pub struct LocomotionOutput {
     pub phase: [f64; N_LEGS],
     /// Nominal footholds (foot centre at touchdown), world frame; the current foot in stance.
     pub foothold: [Vector3<f64>; N_LEGS],
+    /// Where the swing aims: the adjusted foothold; the nominal one in stance.
+    pub target: [Vector3<f64>; N_LEGS],
 }
 
 #[derive(Clone, Debug)]
@@ -125,7 +159,8 @@ impl Locomotion {
         w
     }
 
-    pub fn update(&self, kin: &Kinematics, p: &LocomotionParams, st: &mut LocomotionState, s: &RobotState, cmd: &Command, dt: f64) -> LocomotionOutput {
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(&self, kin: &Kinematics, p: &LocomotionParams, st: &mut LocomotionState, s: &RobotState, cmd: &Command, dt: f64, adjuster: &mut dyn FootholdAdjuster) -> LocomotionOutput {
         if !st.initialized {
             st.yaw_target = s.yaw();
             st.initialized = true;
@@ -153,6 +188,7 @@ impl Locomotion {
         }
 
         // Leg phases: lift-off from the schedule, touchdown from contact.
+        let mut new_swing = [false; N_LEGS];
         for leg in 0..N_LEGS {
             let scheduled = st.cpg.scheduled_stance(&p.gait, leg);
             let progress = st.cpg.swing_progress(&p.gait, leg).unwrap_or(1.0);
@@ -161,6 +197,7 @@ impl Locomotion {
             let contact = s.contact[leg];
             match l.phase {
                 LegPhase::Stance if !scheduled => {
+                    new_swing[leg] = true;
                     *l = LegState { phase: LegPhase::Swing, lift_off: foot_w.into(), target: TargetFilter::start(&foot_w), airborne: !contact, ..Default::default() };
                 }
                 LegPhase::Swing => {
@@ -193,13 +230,29 @@ impl Locomotion {
         for leg in 0..N_LEGS {
             let l = st.legs[leg];
             out.stance[leg] = l.phase == LegPhase::Stance;
-            out.foothold[leg] = match l.phase {
-                LegPhase::Stance => s.position + orientation * feet_b[leg],
-                _ => {
-                    let progress = st.cpg.swing_progress(&p.gait, leg).unwrap_or(1.0);
-                    self.predict_foothold(p, st, s, leg, (1.0 - progress) * swing_time, l.lift_off[2])
+            match l.phase {
+                LegPhase::Stance => {
+                    out.foothold[leg] = s.position + orientation * feet_b[leg];
+                    out.target[leg] = out.foothold[leg];
                 }
-            };
+                LegPhase::Swing => {
+                    let progress = st.cpg.swing_progress(&p.gait, leg).unwrap_or(1.0);
+                    out.foothold[leg] = self.predict_foothold(p, st, s, leg, (1.0 - progress) * swing_time, l.lift_off[2]);
+                    let query = FootholdQuery {
+                        leg,
+                        nominal: out.foothold[leg],
+                        ground: l.lift_off[2] - kin.foot_radius,
+                        yaw: s.yaw(),
+                        progress,
+                        new_swing: new_swing[leg],
+                    };
+                    out.target[leg] = adjuster.adjust(&query);
+                }
+                LegPhase::Reaching => {
+                    out.foothold[leg] = Vector3::from(l.target.position);
+                    out.target[leg] = out.foothold[leg];
+                }
+            }
         }
 
         // Trunk: height over the stance feet, attitude level, velocity or support hold.
@@ -277,7 +330,7 @@ impl Locomotion {
             } else {
                 let progress = if l.phase == LegPhase::Reaching { 1.0 } else { st.cpg.swing_progress(&p.gait, leg).unwrap_or(1.0) };
                 if l.phase == LegPhase::Swing {
-                    l.target.track(&out.foothold[leg], p.swing.target_bandwidth, dt);
+                    l.target.track(&out.target[leg], p.swing.target_bandwidth, dt);
                 }
                 let (mut pos_w, mut vel_w) = swing::reference(&p.swing, &Vector3::from(l.lift_off), &l.target, progress, swing_time, l.raise);
                 if l.phase == LegPhase::Reaching {

@@ -8,6 +8,7 @@
 //! Nothing here allocates after construction: the FMU runs the same code per template.
 
 pub mod cnn;
+pub mod corrector;
 pub mod heuristics;
 pub mod map;
 pub mod nominal;
