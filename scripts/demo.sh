@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The main job: set-up (idempotent), then HyQ dropped onto flat ground stands for 10 s
-# and takes a 300 N lateral push, through the packaged FMU and MuJoCo.
+# The main job: set-up (idempotent), then the paper's gap course (15 cm pallet, 10 cm
+# gap, 15 cm beam) trotted at 0.5 m/s blind and with foothold correction, seeded runs
+# in parallel; prints the result table and writes it with the plots under out/demo/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh
-./target/release/hyq run --scene flat --duration 10 --out out/stand
-./target/release/hyq run --scene flat --duration 10 --push 3,0,300,0,0.1 --out out/stand_push
+./target/release/hyq demo --seeds "${SEEDS:-10}" --out out/demo

@@ -1,7 +1,7 @@
 //! `hyq`: run the hyq_vfa FMU against MuJoCo HyQ, package it, and work with templates.
 
 use clap::{Parser, Subcommand};
-use hyq::{bench, cnn, package, run, templates};
+use hyq::{bench, cnn, demo, package, run, templates};
 
 #[derive(Parser, Debug)]
 #[command(name = "hyq", version, about = "HyQ foothold-correction FMU: closed-loop runs in MuJoCo, packaging, templates")]
@@ -14,6 +14,8 @@ struct Cli {
 enum Command {
     /// Run the FMU closed-loop against MuJoCo HyQ in a scene.
     Run(run::RunArgs),
+    /// The gap-crossing demo: blind against corrected footholds, table and plots.
+    Demo(demo::DemoArgs),
     /// Build the .fmu from the release library.
     Package(package::PackageArgs),
     /// Generate, label and show terrain templates.
@@ -31,6 +33,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => run::run(a),
+        Command::Demo(a) => demo::run(a),
         Command::Package(a) => package::run(a),
         Command::Templates(c) => templates::run(c),
         Command::Bench(a) => bench::run(a),

@@ -69,3 +69,38 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
 }
+
+/// A bar chart of named values.
+pub fn bars(path: &Path, title: &str, y_label: &str, values: &[(String, f64)], color: RGBColor) -> Result<()> {
+    let root = BitMapBackend::new(path, (700, 450)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let top = values.iter().map(|v| v.1).fold(0.0, f64::max).max(1.0) * 1.15;
+    let n = values.len().max(1);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..n as f64, 0.0..top)
+        .map_err(|e| anyhow!("{e}"))?;
+    let names: Vec<String> = values.iter().map(|v| v.0.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = x.floor() as usize;
+            if (x - i as f64 - 0.5).abs() < 0.01 { names.get(i).cloned().unwrap_or_default() } else { String::new() }
+        })
+        .y_desc(y_label)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(values.iter().enumerate().map(|(i, v)| Rectangle::new([(i as f64 + 0.2, 0.0), (i as f64 + 0.8, v.1)], color.filled())))
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(values.iter().enumerate().map(|(i, v)| Text::new(format!("{:.0}", v.1), (i as f64 + 0.42, v.1 + top * 0.02), ("sans-serif", 16))))
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}

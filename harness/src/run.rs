@@ -184,7 +184,14 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
     };
     let trace = closed_loop::run(fmu, &mut inst, &mut plant, &cfg)?;
     if let Some(o) = out {
-        plots(args, &trace, o)?;
+        // The terrain under the path, for the side view of the feet.
+        let x0 = trace.samples.iter().map(|s| s.position[0]).fold(f64::INFINITY, f64::min) - 0.5;
+        let x1 = trace.samples.iter().map(|s| s.position[0]).fold(f64::NEG_INFINITY, f64::max) + 0.5;
+        let profile: Vec<(f64, f64)> = (0..=((x1 - x0).max(0.0) / 0.005) as usize)
+            .map(|i| x0 + i as f64 * 0.005)
+            .map(|x| (x, plant.terrain_height_below([x, 0.0, 5.0]).unwrap_or(0.0)))
+            .collect();
+        plots(args, &trace, &profile, o)?;
     }
     Ok(summarize(args, seed, &trace, plant.obstacle_end_x()))
 }
@@ -192,7 +199,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
 const BLUE: RGBColor = RGBColor(31, 119, 180);
 const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
 
-fn plots(args: &RunArgs, trace: &Trace, out: &Path) -> Result<()> {
+fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> Result<()> {
     let pts = |f: &dyn Fn(&Sample) -> (f64, f64)| trace.samples.iter().step_by(5).map(f).collect::<Vec<_>>();
     plot::lines(
         &out.join("trunk_height.png"),
@@ -211,11 +218,12 @@ fn plots(args: &RunArgs, trace: &Trace, out: &Path) -> Result<()> {
             &[plot::Series { name: "forward speed", points: pts(&|s| (s.time, s.velocity_h[0])), color: BLUE }],
             Some((args.vx, "command")),
         )?;
-        let feet: Vec<plot::Series> = model_description::LEGS
+        let mut feet: Vec<plot::Series> = model_description::LEGS
             .iter()
             .enumerate()
             .map(|(l, name)| plot::Series { name, points: pts(&|s| (s.feet[l][0], s.feet[l][2])), color: COLORS[l] })
             .collect();
+        feet.push(plot::Series { name: "terrain (y = 0)", points: terrain.to_vec(), color: RGBColor(0, 0, 0) });
         plot::lines(&out.join("feet_side.png"), "Foot trajectories, side view", "x (m)", "z (m)", &feet, None)?;
     }
     Ok(())
@@ -261,7 +269,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
-fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
+pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
     RunSummary {
         scene: args.scene.clone(),
         seed,
