@@ -135,6 +135,21 @@ pub struct Trace {
     pub trunk_height_target: f64,
 }
 
+/// The FMU's Real outputs (other than torques) after a step, by name.
+pub struct Diagnostics<'a> {
+    pub names: &'a [String],
+    pub values: &'a [f64],
+}
+
+impl Diagnostics<'_> {
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.names.iter().position(|n| n == name).map(|i| self.values[i])
+    }
+}
+
+/// Called after every FMU step with the plant state the step used.
+pub type Observer<'a> = &'a mut dyn FnMut(&PlantState, &Diagnostics);
+
 pub struct LoopConfig<'a> {
     pub duration: f64,
     pub push: Option<Push>,
@@ -146,11 +161,12 @@ pub struct LoopConfig<'a> {
     /// Parameters set by name before initialisation.
     pub parameters: &'a [(String, f64)],
     pub csv: Option<&'a Path>,
+    pub observer: Option<Observer<'a>>,
 }
 
 /// Set up `inst`, run the loop, and return the trace. An FMU error or a diverging
 /// plant ends the run with `failure` set; it is not an Err.
-pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) -> Result<Trace> {
+pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let d = &fmu.description;
     let dt = plant.timestep();
@@ -208,6 +224,9 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &LoopConfig) 
             break;
         }
         plant.set_torques(&tau);
+        if let Some(obs) = cfg.observer.as_mut() {
+            obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag });
+        }
         if let Some(w) = csv.as_mut() {
             write_row(w, &s, &tau, &diag)?;
         }

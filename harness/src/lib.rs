@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod closed_loop;
+pub mod course;
 pub mod demo;
 pub mod cnn;
 pub mod fmu;

@@ -173,7 +173,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
     }
     let csv = out.map(|o| o.join("log.csv"));
     let mut inst = fmu.instantiate(&format!("hyq-{seed}"), false)?;
-    let cfg = LoopConfig {
+    let mut cfg = LoopConfig {
         duration: args.duration,
         push,
         command: args.command(),
@@ -181,8 +181,9 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         stop_at: None,
         parameters: &args.parameters,
         csv: csv.as_deref(),
+        observer: None,
     };
-    let trace = closed_loop::run(fmu, &mut inst, &mut plant, &cfg)?;
+    let trace = closed_loop::run(fmu, &mut inst, &mut plant, &mut cfg)?;
     if let Some(o) = out {
         // The terrain under the path, for the side view of the feet.
         let x0 = trace.samples.iter().map(|s| s.position[0]).fold(f64::INFINITY, f64::min) - 0.5;

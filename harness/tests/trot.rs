@@ -14,8 +14,8 @@ fn trot_then_stop(scene: &str, command: [f64; 3], duration: f64, stop_at: Option
     let fmu = common::load();
     let mut plant = Plant::load(&scene_path(scene)).unwrap();
     let mut inst = fmu.instantiate("trot", false).unwrap();
-    let cfg = LoopConfig { duration, push: None, command, trot: true, stop_at, parameters: &[], csv: None };
-    let trace = closed_loop::run(&fmu, &mut inst, &mut plant, &cfg).unwrap();
+    let mut cfg = LoopConfig { duration, push: None, command, trot: true, stop_at, parameters: &[], csv: None, observer: None };
+    let trace = closed_loop::run(&fmu, &mut inst, &mut plant, &mut cfg).unwrap();
     assert!(trace.failure.is_none(), "{:?}", trace.failure);
     (trace, plant.obstacle_end_x())
 }

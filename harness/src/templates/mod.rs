@@ -5,6 +5,7 @@
 //! - [`label`]: the heuristics over a set, and the summary of their verdicts;
 //! - [`show`]: one evaluated template as a PNG.
 
+pub mod collect;
 pub mod dataset;
 pub mod generate;
 pub mod label;
@@ -28,6 +29,8 @@ pub enum TemplatesCmd {
     Label(LabelArgs),
     /// Draw one template with its evaluation and the leg at touchdown as a PNG.
     Show(ShowArgs),
+    /// Collect templates while HyQ trots over seeded random courses in MuJoCo.
+    Collect(collect::CollectArgs),
 }
 
 #[derive(Args, Debug)]
@@ -81,6 +84,7 @@ pub fn run(cmd: TemplatesCmd) -> Result<()> {
         TemplatesCmd::Generate(a) => generate_cmd(&a).map(|_| ()),
         TemplatesCmd::Label(a) => label_cmd(&a),
         TemplatesCmd::Show(a) => show_cmd(&a),
+        TemplatesCmd::Collect(a) => collect::collect_cmd(&a).map(|_| ()),
     }
 }
 
@@ -104,7 +108,7 @@ pub(crate) fn progress_bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-fn create_parent(path: &Path) -> Result<()> {
+pub(crate) fn create_parent(path: &Path) -> Result<()> {
     match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
