@@ -1,5 +1,5 @@
 //! Simulated perception: the terrain's height field scanned once from MuJoCo (rays on
-//! the static terrain geoms), then, every vision period, the robot-centred,
+//! the static terrain geoms), then, every map period, the robot-centred,
 //! gravity-aligned elevation map the FMU takes as input. The map is the exact terrain
 //! height: no sensor noise or occlusion model yet; cells outside the scan are unknown.
 
@@ -10,8 +10,11 @@ use hyq_vfa::vfa::map::ElevationMap;
 use model_description::{MAP_COLS, MAP_RESOLUTION, MAP_ROWS};
 use nalgebra::{Rotation2, Vector2};
 
-/// The map is refreshed every 4 physics steps: the paper's 4 ms command period.
-pub const MAP_PERIOD_STEPS: usize = 4;
+/// The map is refreshed every 20 physics steps (50 Hz, an elevation-mapping rate). It
+/// is in world coordinates (its origin and yaw are inputs), so between refreshes it stays
+/// right; only its window lags the trunk by a centimetre. The FMU still evaluates
+/// templates every 4 ms.
+pub const MAP_PERIOD_STEPS: usize = 20;
 
 /// The terrain's height on a world-aligned grid.
 pub struct TerrainScan {
