@@ -1,7 +1,8 @@
 """Closed loop in Python: the hyq_vfa FMU (through fmpy) drives MuJoCo HyQ (through the
 mujoco wheel), one physics step per FMU step, the same exchange as `hyq run`.
 
-    python -m hyq_vfa.closed_loop --scene flat --duration 10 [--push T,FX,FY,FZ,DUR] [--json]
+    python -m hyq_vfa.closed_loop --scene flat --duration 10 [--vx 0.5] [--correction 2]
+                                  [--push T,FX,FY,FZ,DUR] [--json]
 """
 from __future__ import annotations
 
@@ -71,6 +72,63 @@ class Plant:
             raise RuntimeError(f"the simulation diverged at t = {self.data.time:.3f} s")
 
 
+class Terrain:
+    """The scene's static terrain as a height grid (world frame, 1 cm), computed from its
+    box geoms; the robot-centred elevation map the FMU takes is sampled from it."""
+
+    RES = 0.01
+
+    def __init__(self, model, x=(-3.0, 12.0), y=(-3.0, 3.0)):
+        self.x0, self.y0 = x[0], y[0]
+        xs = np.arange(x[0], x[1] + 1e-9, self.RES)
+        ys = np.arange(y[0], y[1] + 1e-9, self.RES)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        h = np.zeros_like(gx)  # the ground plane
+        for g in range(model.ngeom):
+            if model.geom_bodyid[g] != 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+                continue
+            pos, size = model.geom_pos[g], model.geom_size[g]
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+            r = rot.reshape(3, 3)
+            # Cell centres in the box frame (boxes here are only yawed).
+            dx, dy = gx - pos[0], gy - pos[1]
+            lx = r[0, 0] * dx + r[1, 0] * dy
+            ly = r[0, 1] * dx + r[1, 1] * dy
+            inside = (np.abs(lx) <= size[0]) & (np.abs(ly) <= size[1])
+            h = np.where(inside, np.maximum(h, pos[2] + size[2]), h)
+        self.h = h
+
+    def sample(self, px, py):
+        """Bilinear heights at world points; NaN outside the grid."""
+        fx, fy = (px - self.x0) / self.RES, (py - self.y0) / self.RES
+        i0, j0 = np.floor(fx).astype(int), np.floor(fy).astype(int)
+        ok = (i0 >= 0) & (j0 >= 0) & (i0 < self.h.shape[0] - 1) & (j0 < self.h.shape[1] - 1)
+        i0, j0 = np.clip(i0, 0, self.h.shape[0] - 2), np.clip(j0, 0, self.h.shape[1] - 2)
+        tx, ty = fx - i0, fy - j0
+        v = (self.h[i0, j0] * (1 - tx) * (1 - ty) + self.h[i0 + 1, j0] * tx * (1 - ty)
+             + self.h[i0, j0 + 1] * (1 - tx) * ty + self.h[i0 + 1, j0 + 1] * tx * ty)
+        return np.where(ok, v, np.nan)
+
+
+MAP_ROWS, MAP_COLS, MAP_RES = 80, 64, 0.02
+MAP_NAMES = (["map.origin.x", "map.origin.y", "map.yaw"]
+             + [f"map.height[{r},{c}]" for r in range(1, MAP_ROWS + 1) for c in range(1, MAP_COLS + 1)])
+
+
+def robot_map(terrain: Terrain, position, quat) -> list[float]:
+    """The FMU's map inputs: centred on the trunk, aligned with its heading."""
+    w, x, y, z = quat
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    c, s = math.cos(yaw), math.sin(yaw)
+    hx, hy = (MAP_ROWS - 1) * MAP_RES / 2, (MAP_COLS - 1) * MAP_RES / 2
+    ox = position[0] - (c * hx - s * hy)
+    oy = position[1] - (s * hx + c * hy)
+    r, k = np.meshgrid(np.arange(MAP_ROWS) * MAP_RES, np.arange(MAP_COLS) * MAP_RES, indexing="ij")
+    heights = terrain.sample(ox + c * r - s * k, oy + s * r + c * k)
+    return [ox, oy, yaw] + heights.ravel().tolist()
+
+
 def roll_pitch(q) -> tuple[float, float]:
     w, x, y, z = q
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -78,7 +136,8 @@ def roll_pitch(q) -> tuple[float, float]:
     return roll, pitch
 
 
-def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0) -> dict:
+def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0,
+        vx=0.0, trot=False, correction=0) -> dict:
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipdir = extract(str(fmu_path))
@@ -89,14 +148,23 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0
     state_vr = [vr[n] for n in STATE_NAMES]
     contact_vr = [vr[f"contact.{leg}"] for leg in LEGS]
     torque_vr = [vr[f"joint.{j}.torque"] for j in JOINTS]
-    heights, rolls, pitches = [], [], []
+    map_vr = [vr[n] for n in MAP_NAMES]
+    correction_vr = [vr[f"leg.{leg}.correction.{a}"] for leg in LEGS for a in "xy"]
+    terrain = Terrain(plant.model)
+    trot = trot or vx != 0.0
+    max_correction = 0.0
+    heights, grounds, rolls, pitches = [], [], [], []
     failure = None
     wall = time.perf_counter()
     try:
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0, stopTime=duration)
         fmu.enterInitializationMode()
+        fmu.setInteger([vr["correction.mode"]], [correction])
+        fmu.setReal([vr["command.velocity.x"]], [vx])
+        fmu.setBoolean([vr["command.trot"]], [trot])
         fmu.setReal(state_vr, list(plant.state()))
+        fmu.setReal(map_vr, robot_map(terrain, plant.data.qpos[0:3], plant.data.qpos[3:7]))
         fmu.exitInitializationMode()
         target = fmu.getReal([vr["trunk_height"]])[0]
         for k in range(int(round(duration / dt))):
@@ -104,13 +172,18 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0
             f = np.zeros(3)
             if push is not None and push[0] <= t < push[0] + push[4]:
                 f = np.array(push[1:4])
+            if k % 20 == 0:  # the map at 50 Hz, as the Rust harness sends it
+                fmu.setReal(map_vr, robot_map(terrain, plant.data.qpos[0:3], plant.data.qpos[3:7]))
             fmu.setReal(state_vr, list(plant.state()))
             fmu.setBoolean(contact_vr, plant.contacts())
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            if correction and k % 20 == 0:
+                max_correction = max(max_correction, max(abs(c) for c in fmu.getReal(correction_vr)))
             plant.step(np.array(fmu.getReal(torque_vr)), f)
             if plant.data.time >= settle:
                 base = plant.data.qpos
                 heights.append(base[2])
+                grounds.append(float(terrain.sample(np.array([base[0]]), np.array([base[1]]))[0]))
                 r, p = roll_pitch(base[3:7])
                 rolls.append(abs(r))
                 pitches.append(abs(p))
@@ -122,7 +195,7 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0
         shutil.rmtree(unzipdir, ignore_errors=True)
     wall = time.perf_counter() - wall
     h = np.array(heights) if heights else np.array([math.nan])
-    fell = failure is not None or bool(np.any(h < 0.3))
+    fell = failure is not None or bool(np.any(h - np.array(grounds) < 0.3)) if heights else True
     return {
         "scene": scene, "duration": duration, "fell": fell, "failure": failure,
         "trunk_height_target": target if failure is None else math.nan,
@@ -130,6 +203,8 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=1.0
         "trunk_height_max": float(np.max(h)),
         "roll_max_deg": math.degrees(max(rolls, default=math.nan)),
         "pitch_max_deg": math.degrees(max(pitches, default=math.nan)),
+        "distance": float(plant.data.qpos[0]),
+        "max_correction": max_correction,
         "realtime_factor": plant.data.time / wall,
     }
 
@@ -140,6 +215,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="flat", help="flat, step, gap or an MJCF path")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
+    ap.add_argument("--vx", type=float, default=0.0, help="forward velocity command, m/s (trots)")
+    ap.add_argument("--trot", action="store_true", help="trot even at zero command")
+    ap.add_argument("--correction", type=int, default=0, help="0 off, 1 CNN, 2 heuristics")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     push = None
@@ -147,7 +225,7 @@ def main(argv=None) -> int:
         push = [float(x) for x in a.push.split(",")]
         if len(push) != 5:
             ap.error("--push needs T,FX,FY,FZ,DURATION")
-    r = run(a.fmu, a.scene, a.duration, push)
+    r = run(a.fmu, a.scene, a.duration, push, vx=a.vx, trot=a.trot, correction=a.correction)
     if a.json:
         print(json.dumps(r))
     else:

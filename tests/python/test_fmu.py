@@ -60,3 +60,20 @@ def test_python_closed_loop_stands():
     assert not r["fell"]
     assert abs(r["trunk_height_mean"] - r["trunk_height_target"]) < 0.01
     assert r["roll_max_deg"] < 1 and r["pitch_max_deg"] < 1
+
+
+def test_python_terrain_matches_the_rust_harness_scan():
+    plant = closed_loop.Plant("gap")
+    t = closed_loop.Terrain(plant.model)
+    # Pallet top 0.15 m, gap to the ground, beam top 0.15 m (scenes/gap.xml).
+    h = t.sample(np.array([1.5, 1.95, 2.15, 3.0]), np.array([0.0, 0.0, 0.0, 0.0]))
+    assert np.allclose(h, [0.15, 0.0, 0.15, 0.0], atol=1e-9)
+
+
+def test_python_closed_loop_trots_onto_the_pallet_with_corrections():
+    r = closed_loop.run(scene="step", duration=3.5, vx=0.5, correction=2)
+    assert r["failure"] is None, r["failure"]
+    assert not r["fell"]
+    assert r["distance"] > 1.2  # on the pallet
+    # The map reached the FMU: near the pallet's edge the footholds were moved.
+    assert r["max_correction"] > 0.01
