@@ -58,7 +58,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             trot: true,
             push: None,
             seeds: a.seeds,
-            seed: 0,
+            seed: Some(0),
             json: false,
             fmu: a.fmu.clone(),
             out: a.out.join(name),

@@ -41,9 +41,10 @@ pub struct RunArgs {
     /// (x, y within 2 cm, yaw within 3 deg) and shifts the push start within one gait period.
     #[arg(long, default_value_t = 1)]
     pub seeds: u64,
-    /// First seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Seed of a single run, or the first seed of a batch. A seeded run perturbs its
+    /// start (see --seeds); without --seed a single run starts exactly at the keyframe.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -164,7 +165,7 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
 pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Result<RunSummary> {
     let mut plant = Plant::load(&scene_path(&args.scene))?;
     let mut push = args.push;
-    if seed != 0 || args.seeds > 1 {
+    if args.seed.is_some() || args.seeds > 1 {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         plant.perturb_start(rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), rng.gen_range(-3f64..3.0).to_radians());
         if let Some(p) = push.as_mut() {
@@ -234,7 +235,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     let fmu = Fmu::load(&args.fmu)?;
     std::fs::create_dir_all(&args.out)?;
     if args.seeds <= 1 {
-        let s = run_one(&args, &fmu, args.seed, Some(&args.out))?;
+        let s = run_one(&args, &fmu, args.seed.unwrap_or(0), Some(&args.out))?;
         if args.json {
             println!("{}", serde_json::to_string(&s)?);
         } else {
@@ -242,7 +243,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let seeds: Vec<u64> = (args.seed..args.seed + args.seeds).collect();
+    let first = args.seed.unwrap_or(0);
+    let seeds: Vec<u64> = (first..first + args.seeds).collect();
     let bar = ProgressBar::new(seeds.len() as u64);
     bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs, ETA {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     bar.set_message(format!("hyq run {}", args.scene));

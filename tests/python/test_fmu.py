@@ -77,3 +77,24 @@ def test_python_closed_loop_trots_onto_the_pallet_with_corrections():
     assert r["distance"] > 1.2  # on the pallet
     # The map reached the FMU: near the pallet's edge the footholds were moved.
     assert r["max_correction"] > 0.01
+
+
+def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
+    from hyq_vfa import batch
+
+    args = {"scene": "flat", "vx": 0.5, "duration": 2.0, "correction": 0, "push": None, "timeout": 300,
+            "out": str(tmp_path)}
+    rows = batch.run_batch([0, 1], args, dask="local", workers=2)
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert all(not r.get("failure") and not r["fell"] for r in rows), rows
+    # Reproducible: a trial is the same run as that seed's row of `hyq run --seeds`.
+    out = tmp_path / "seeds"
+    subprocess.run([str(batch.HYQ), "run", "--seeds", "2", "--vx", "0.5", "--duration", "2", "--out", str(out), "--json"],
+                   check=True, capture_output=True, cwd=batch.ROOT)
+    import json
+    rows_cli = [json.loads(l) for l in (out / "runs.jsonl").read_text().splitlines()]
+    assert [r["speed_mean"] for r in rows_cli] == [r["speed_mean"] for r in rows]
+    bad = dict(args, scene="no_such_scene")
+    rows = batch.run_batch([3], bad, workers=1)
+    assert rows[0]["failure"] and "no scene file" in rows[0]["failure"]
+    assert batch.summarize(rows)["failures"] == 1
