@@ -35,7 +35,12 @@ struct ControllerState {
     locomotion: LocomotionState,
     corrector: CorrectorState,
     time: f64,
+    /// What the heuristics were built from, so a restored state rebuilds the same ones.
+    heuristic: Option<HeuristicParams>,
 }
+
+/// The controller runs in slices of at most this long, whatever the communication step.
+const MAX_TICK: f64 = 0.001;
 
 /// The correction's timing: the paper's 4 ms command period, no new correction in the
 /// last 15 % of a swing.
@@ -67,8 +72,15 @@ fn read_state(io: &Io) -> Result<RobotState, String> {
 fn read_params(io: &Io) -> Result<LocomotionParams, String> {
     let r = |vr: u32| io.real[vr as usize];
     let duty_factor = r(real::GAIT + 1);
-    if !(0.5..=0.9).contains(&duty_factor) || r(real::GAIT) <= 0.0 {
-        return Err(format!("gait.period must be > 0 and gait.duty_factor in 0.5..0.9 (got {} s, {duty_factor})", r(real::GAIT)));
+    // Above 0.5: with a duty factor of exactly 0.5 a trot never has all four feet down,
+    // so it could never stop.
+    if !(0.55..=0.9).contains(&duty_factor) || r(real::GAIT) <= 0.0 {
+        return Err(format!("gait.period must be > 0 and gait.duty_factor in 0.55..0.9 (got {} s, {duty_factor})", r(real::GAIT)));
+    }
+    for (name, vr) in [("torque_limit", real::TORQUE_LIMIT), ("gait.step_height", real::GAIT + 2), ("swing.kp", real::SWING_GAINS), ("swing.kd", real::SWING_GAINS + 1)] {
+        if r(vr) < 0.0 {
+            return Err(format!("{name} must not be negative (got {})", r(vr)));
+        }
     }
     Ok(LocomotionParams {
         trunk_height: r(real::TRUNK_HEIGHT),
@@ -116,7 +128,8 @@ impl HyqModel {
                 (out, c.evaluation_seconds)
             }
             (Mode::Cnn, _) => return Err("correction.mode 1 (CNN) needs the CNN weights, which this FMU does not ship yet".into()),
-            _ => (self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut NominalFootholds), 0.0),
+            (Mode::Heuristic, None) => return Err("correction.mode 2: the heuristics are built at the end of initialisation".into()),
+            (Mode::Off, _) => (self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut NominalFootholds), 0.0),
         };
         io.real[real::EVALUATION_TIME as usize] = evaluation_seconds;
         for leg in 0..N_LEGS {
@@ -126,7 +139,7 @@ impl HyqModel {
             let shift = UnitQuaternion::from_euler_angles(0.0, 0.0, -s.yaw()) * (out.target[leg] - out.foothold[leg]);
             io.real[c] = shift.x;
             io.real[c + 1] = shift.y;
-            io.boolean[boolean::SAFE as usize + leg] = mode == Mode::Off || st.corrector.legs[leg].safe || out.stance[leg];
+            io.boolean[boolean::SAFE as usize + leg] = mode == Mode::Off || st.corrector.legs[leg].safe;
         }
         if let Some(j) = out.torque.iter().position(|t| !t.is_finite()) {
             return Err(format!("controller produced a non-finite torque on joint {}", model_description::joint_name(j)));
@@ -164,12 +177,21 @@ impl Model for HyqModel {
             ..HeuristicParams::default()
         };
         self.heuristic = Some(Arc::new(Heuristic::new(&self.kinematics, params)?));
+        self.state.heuristic = Some(params);
         // Outputs at t0 without advancing the gait.
         self.compute(io, 0.0)
     }
 
     fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<(), String> {
-        self.compute(io, h)
+        // Long communication steps are cut into ticks the filters are stable with.
+        let n = (h / MAX_TICK).ceil().max(1.0) as usize;
+        let mut evaluation = 0.0;
+        for _ in 0..n {
+            self.compute(io, h / n as f64)?;
+            evaluation += io.real[real::EVALUATION_TIME as usize];
+        }
+        io.real[real::EVALUATION_TIME as usize] = evaluation;
+        Ok(())
     }
 
     fn save(&self) -> Vec<u8> {
@@ -177,7 +199,12 @@ impl Model for HyqModel {
     }
 
     fn restore(&self, bytes: &[u8]) -> Result<Self, String> {
-        let state = postcard::from_bytes(bytes).map_err(|e| format!("controller state does not decode: {e}"))?;
-        Ok(Self { state, ..self.clone() })
+        let state: ControllerState = postcard::from_bytes(bytes).map_err(|e| format!("controller state does not decode: {e}"))?;
+        let heuristic = match state.heuristic {
+            Some(p) if Some(p) == self.state.heuristic => self.heuristic.clone(),
+            Some(p) => Some(Arc::new(Heuristic::new(&self.kinematics, p)?)),
+            None => None,
+        };
+        Ok(Self { state, heuristic, ..self.clone() })
     }
 }

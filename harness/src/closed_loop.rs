@@ -3,6 +3,7 @@
 
 use crate::fmu::{Fmu, Instance, ScalarType};
 use crate::perception::{Perception, MAP_PERIOD_STEPS};
+use hyq_vfa::vfa::map::ElevationMap;
 use crate::plant::{Plant, PlantState};
 use anyhow::{Context, Result};
 use model_description::{joint_name, LEGS, N_JOINTS};
@@ -135,10 +136,11 @@ pub struct Trace {
     pub trunk_height_target: f64,
 }
 
-/// The FMU's Real outputs (other than torques) after a step, by name.
+/// The FMU's Real outputs (other than torques) after a step, by name, and the map it has.
 pub struct Diagnostics<'a> {
     pub names: &'a [String],
     pub values: &'a [f64],
+    pub map: ElevationMap<'a, f64>,
 }
 
 impl Diagnostics<'_> {
@@ -185,7 +187,6 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
     }
     let mut perception = Perception::new(fmu, plant)?;
     let mut s = plant.state();
-    perception.update(inst, &s)?;
     inst.set_real(&io.state, &state_vector(&s))?;
     inst.set_boolean(&io.contact, &s.contact)?;
     inst.set_real(&io.command, &cfg.command)?;
@@ -225,7 +226,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
         }
         plant.set_torques(&tau);
         if let Some(obs) = cfg.observer.as_mut() {
-            obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag });
+            obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag, map: perception.map() });
         }
         if let Some(w) = csv.as_mut() {
             write_row(w, &s, &tau, &diag)?;

@@ -4,7 +4,7 @@
 
 use crate::fmu::Fmu;
 use crate::plot;
-use crate::run::{aggregate, run_one, BatchSummary, RunArgs, RunSummary};
+use crate::run::{aggregate, trial, BatchSummary, RunArgs, RunSummary};
 use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -73,12 +73,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .map(|&(m, seed)| {
             // Seed 0 of each mode keeps its log and plots.
             let dir = (seed == 0).then(|| args[m].out.clone());
-            let r = dir
-                .as_ref()
-                .map_or(Ok(()), std::fs::create_dir_all)
-                .map_err(anyhow::Error::from)
-                .and_then(|_| run_one(&args[m], &fmu, seed, dir.as_deref()))
-                .unwrap_or_else(|e| crate::run::failed(&args[m], seed, &e.to_string()));
+            let r = trial(&args[m], &fmu, seed, dir.as_deref());
             bar.inc(1);
             (m, r)
         })
@@ -91,15 +86,16 @@ pub fn run(a: DemoArgs) -> Result<()> {
         })
         .collect();
     let mut table = String::new();
-    let _ = writeln!(table, "| correction | runs | crossed | falls | mean speed (m/s) | roll max (deg) | pitch max (deg) |");
-    let _ = writeln!(table, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(table, "| correction | runs | crossed | falls | failed to run | mean speed (m/s) | roll max (deg) | pitch max (deg) |");
+    let _ = writeln!(table, "|---|---|---|---|---|---|---|---|");
     for ((name, _), b) in modes.iter().zip(&batches) {
         let _ = writeln!(
             table,
-            "| {name} | {} | {} | {} | {:.3} | {:.1} | {:.1} |",
+            "| {name} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} |",
             b.runs,
             b.crossed.unwrap_or(0),
-            b.falls,
+            b.falls - b.failures,
+            b.failures,
             b.speed_mean,
             b.roll_max_deg,
             b.pitch_max_deg

@@ -6,7 +6,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use hyq_vfa::fmi2::types::*;
 use libloading::Library;
 use std::collections::HashMap;
-use std::ffi::{c_char, c_void, CStr, CString};
+use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -106,19 +106,19 @@ impl ModelDescription {
 
 type Instantiate = unsafe extern "C" fn(Fmi2String, Fmi2Type, Fmi2String, Fmi2String, *const Fmi2CallbackFunctions, Fmi2Boolean, Fmi2Boolean) -> Fmi2Component;
 type Free = unsafe extern "C" fn(Fmi2Component);
-type Setup = unsafe extern "C" fn(Fmi2Component, Fmi2Boolean, f64, f64, Fmi2Boolean, f64) -> Fmi2Status;
-type Simple = unsafe extern "C" fn(Fmi2Component) -> Fmi2Status;
-type GetReal = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut f64) -> Fmi2Status;
-type SetReal = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const f64) -> Fmi2Status;
-type GetInt = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut i32) -> Fmi2Status;
-type SetInt = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const i32) -> Fmi2Status;
-type DoStep = unsafe extern "C" fn(Fmi2Component, f64, f64, Fmi2Boolean) -> Fmi2Status;
-type GetState = unsafe extern "C" fn(Fmi2Component, *mut Fmi2FmuState) -> Fmi2Status;
-type SetState = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState) -> Fmi2Status;
-type StateSize = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState, *mut usize) -> Fmi2Status;
-type Serialize = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState, *mut Fmi2Byte, usize) -> Fmi2Status;
-type Deserialize = unsafe extern "C" fn(Fmi2Component, *const Fmi2Byte, usize, *mut Fmi2FmuState) -> Fmi2Status;
-type DebugLogging = unsafe extern "C" fn(Fmi2Component, Fmi2Boolean, usize, *const Fmi2String) -> Fmi2Status;
+type Setup = unsafe extern "C" fn(Fmi2Component, Fmi2Boolean, f64, f64, Fmi2Boolean, f64) -> c_int;
+type Simple = unsafe extern "C" fn(Fmi2Component) -> c_int;
+type GetReal = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut f64) -> c_int;
+type SetReal = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const f64) -> c_int;
+type GetInt = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut i32) -> c_int;
+type SetInt = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const i32) -> c_int;
+type DoStep = unsafe extern "C" fn(Fmi2Component, f64, f64, Fmi2Boolean) -> c_int;
+type GetState = unsafe extern "C" fn(Fmi2Component, *mut Fmi2FmuState) -> c_int;
+type SetState = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState) -> c_int;
+type StateSize = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState, *mut usize) -> c_int;
+type Serialize = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState, *mut Fmi2Byte, usize) -> c_int;
+type Deserialize = unsafe extern "C" fn(Fmi2Component, *const Fmi2Byte, usize, *mut Fmi2FmuState) -> c_int;
+type DebugLogging = unsafe extern "C" fn(Fmi2Component, Fmi2Boolean, usize, *const Fmi2String) -> c_int;
 
 struct Api {
     instantiate: Instantiate,
@@ -225,7 +225,7 @@ impl Fmu {
             // a variadic call exactly; we print the message without expanding its format.
             logger: Some(unsafe {
                 std::mem::transmute::<
-                    unsafe extern "C" fn(Fmi2ComponentEnvironment, Fmi2String, Fmi2Status, Fmi2String, Fmi2String),
+                    unsafe extern "C" fn(Fmi2ComponentEnvironment, Fmi2String, c_int, Fmi2String, Fmi2String),
                     unsafe extern "C" fn(Fmi2ComponentEnvironment, Fmi2String, Fmi2Status, Fmi2String, Fmi2String, ...),
                 >(log_message)
             }),
@@ -279,12 +279,24 @@ unsafe fn text(s: Fmi2String) -> String {
     }
 }
 
-unsafe extern "C" fn log_message(env: Fmi2ComponentEnvironment, name: Fmi2String, status: Fmi2Status, category: Fmi2String, message: Fmi2String) {
+/// An FMU's status as an int: any value a C library returns is representable.
+fn status_of(s: c_int) -> Fmi2Status {
+    match s {
+        0 => Fmi2Status::Ok,
+        1 => Fmi2Status::Warning,
+        2 => Fmi2Status::Discard,
+        3 => Fmi2Status::Error,
+        5 => Fmi2Status::Pending,
+        _ => Fmi2Status::Fatal,
+    }
+}
+
+unsafe extern "C" fn log_message(env: Fmi2ComponentEnvironment, name: Fmi2String, status: c_int, category: Fmi2String, message: Fmi2String) {
     let _ = std::panic::catch_unwind(|| {
         let sink = &*(env as *const LogSink);
-        let m = LogMessage { status: status as i32, category: text(category), message: text(message).replace("%%", "%") };
-        if sink.echo || status as i32 >= Fmi2Status::Warning as i32 {
-            eprintln!("[fmu {} {:?} {}] {}", text(name), status, m.category, m.message);
+        let m = LogMessage { status, category: text(category), message: text(message).replace("%%", "%") };
+        if sink.echo || status >= Fmi2Status::Warning as i32 {
+            eprintln!("[fmu {} {:?} {}] {}", text(name), status_of(status), m.category, m.message);
         }
         if let Ok(mut v) = sink.messages.lock() {
             v.push(m);
@@ -335,7 +347,8 @@ pub struct Instance<'a> {
 pub struct FmuState(Fmi2FmuState);
 
 impl<'a> Instance<'a> {
-    fn check(&self, function: &'static str, s: Fmi2Status) -> std::result::Result<(), FmiError> {
+    fn check(&self, function: &'static str, s: c_int) -> std::result::Result<(), FmiError> {
+        let s = status_of(s);
         if matches!(s, Fmi2Status::Ok | Fmi2Status::Warning) {
             Ok(())
         } else {

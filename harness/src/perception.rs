@@ -16,6 +16,9 @@ use nalgebra::{Rotation2, Vector2};
 /// templates every 4 ms.
 pub const MAP_PERIOD_STEPS: usize = 20;
 
+/// The map's centre lies this far ahead of the trunk, m (it covers -0.54 .. +1.04 m).
+pub const MAP_LOOK_AHEAD: f64 = 0.25;
+
 /// The terrain's height on a world-aligned grid.
 pub struct TerrainScan {
     origin: [f64; 2],
@@ -64,9 +67,17 @@ impl Perception {
             }
         }
         let vrs = d.vrs(&names, ScalarType::Real)?;
-        // The courses run along +x from the origin; 1 cm keeps edges sharp.
-        let scan = TerrainScan::new(plant, (-3.0, 12.0), (-3.0, 3.0), 0.01);
+        // The courses run along +x from the origin: scan past their last obstacle. 1 cm
+        // keeps edges sharp.
+        let end = plant.obstacle_end_x().unwrap_or(0.0).max(8.0) + 4.0;
+        let scan = TerrainScan::new(plant, (-3.0, end), (-3.0, 3.0), 0.01);
         Ok(Self { scan, values: vec![0.0; vrs.len()], vrs })
+    }
+
+    /// The map the FMU was sent last (the same values), for templates cut outside it.
+    pub fn map(&self) -> ElevationMap<'_, f64> {
+        ElevationMap::new([self.values[0], self.values[1]], self.values[2], MAP_RESOLUTION, MAP_ROWS, MAP_COLS, &self.values[3..])
+            .expect("the map's size matches its grid by construction")
     }
 
     /// Centre the map on the trunk, aligned with its heading, and send it.
@@ -74,7 +85,9 @@ impl Perception {
         let yaw = crate::closed_loop::heading(&s.orientation);
         let rot = Rotation2::new(yaw);
         let half = Vector2::new((MAP_ROWS - 1) as f64, (MAP_COLS - 1) as f64) * (MAP_RESOLUTION / 2.0);
-        let origin = Vector2::new(s.position[0], s.position[1]) - rot * half;
+        // The window looks ahead: footholds lie up to ~0.9 m in front of the trunk at 1 m/s.
+        let centre = Vector2::new(s.position[0], s.position[1]) + rot * Vector2::new(MAP_LOOK_AHEAD, 0.0);
+        let origin = centre - rot * half;
         self.values[0] = origin.x;
         self.values[1] = origin.y;
         self.values[2] = yaw;

@@ -51,7 +51,12 @@ impl Plant {
         if !scene.is_file() {
             bail!("no scene file {}", scene.display());
         }
-        let model = Arc::new(MjModel::from_xml(scene).map_err(|e| anyhow!("MuJoCo cannot load {}: {e}", scene.display()))?);
+        let mut model = MjModel::from_xml(scene).map_err(|e| anyhow!("MuJoCo cannot load {}: {e}", scene.display()))?;
+        // MuJoCo resets a diverging simulation to its initial state by default, which would
+        // make a blow-up look like a teleport; without the reset, the state turns
+        // non-finite and `step` reports it.
+        model.opt_mut().disableflags |= mujoco_rs::wrappers::mj_model::MjtDisableBit::mjDSBL_AUTORESET as i32;
+        let model = Arc::new(model);
         let data = MjData::new(model.clone());
         let id = |t: mjtObj, name: &str| model.name_to_id(t, name).ok_or_else(|| anyhow!("scene has no {t:?} named {name}"));
         let trunk = id(mjtObj::mjOBJ_BODY, "trunk")?;

@@ -185,6 +185,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         observer: None,
     };
     let trace = closed_loop::run(fmu, &mut inst, &mut plant, &mut cfg)?;
+    let summary = summarize(args, seed, &trace, plant.obstacle_end_x());
     if let Some(o) = out {
         // The terrain under the path, for the side view of the feet.
         let x0 = trace.samples.iter().map(|s| s.position[0]).fold(f64::INFINITY, f64::min) - 0.5;
@@ -193,9 +194,28 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
             .map(|i| x0 + i as f64 * 0.005)
             .map(|x| (x, plant.terrain_height_below([x, 0.0, 5.0]).unwrap_or(0.0)))
             .collect();
-        plots(args, &trace, &profile, o)?;
+        // A plot that cannot be drawn loses the picture, not the trial.
+        if let Err(e) = plots(args, &trace, &profile, o) {
+            eprintln!("seed {seed}: plots not written: {e:#}");
+        }
     }
-    Ok(summarize(args, seed, &trace, plant.obstacle_end_x()))
+    Ok(summary)
+}
+
+/// One trial of a batch: whatever goes wrong (an error, even a panic) is that trial's
+/// failure row, never the end of the batch.
+pub fn trial(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> RunSummary {
+    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        if let Some(o) = out {
+            std::fs::create_dir_all(o)?;
+        }
+        run_one(args, fmu, seed, out)
+    }));
+    match attempt {
+        Ok(Ok(s)) => s,
+        Ok(Err(e)) => failed(args, seed, &format!("{e:#}")),
+        Err(_) => failed(args, seed, "the trial panicked"),
+    }
 }
 
 const BLUE: RGBColor = RGBColor(31, 119, 180);
@@ -251,11 +271,9 @@ pub fn run(args: RunArgs) -> Result<()> {
     let results: Vec<RunSummary> = seeds
         .par_iter()
         .map(|&seed| {
-            // A run that cannot even start is a failed trial, not the end of the batch.
-            let dir = args.out.join(format!("seed{seed}"));
-            let r = std::fs::create_dir_all(&dir).map_err(anyhow::Error::from).and_then(|_| run_one(&args, &fmu, seed, Some(&dir)));
+            let r = trial(&args, &fmu, seed, Some(&args.out.join(format!("seed{seed}"))));
             bar.inc(1);
-            r.unwrap_or_else(|e| failed(&args, seed, &e.to_string()))
+            r
         })
         .collect();
     bar.finish_and_clear();

@@ -114,10 +114,23 @@ fn nan_or_inf_input_is_refused_with_its_name() {
     }
 }
 
+/// Trotting with heuristic correction, so the gait, the swings and the corrector's
+/// state all have to come back.
+fn ready_trotting(fmu: &Fmu) -> Instance<'_> {
+    let mut i = fmu.instantiate("t", false).unwrap();
+    i.setup_experiment(0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.set_parameter("correction.mode", 2.0).unwrap();
+    i.set_parameter("command.trot", 1.0).unwrap();
+    i.set_parameter("command.velocity.x", 0.5).unwrap();
+    i.exit_initialization_mode().unwrap();
+    i
+}
+
 #[test]
 fn restored_state_reproduces_outputs_bit_for_bit() {
     let fmu = common::load();
-    let mut i = ready(&fmu);
+    let mut i = ready_trotting(&fmu);
     let d = i.description().clone();
     let q_vr = d.vr("joint.LF_HFE.position", ScalarType::Real).unwrap();
     let drive = |i: &mut Instance, t0: f64| -> Vec<Vec<f64>> {
@@ -137,8 +150,8 @@ fn restored_state_reproduces_outputs_bit_for_bit() {
     i.set_state(&state).unwrap();
     let again = drive(&mut i, 0.05);
     assert_eq!(bits(&first), bits(&again));
-    // Serialized into a fresh instance.
-    let mut j = ready(&fmu);
+    // Serialized into a fresh instance, even one not yet initialised.
+    let mut j = fmu.instantiate("fresh", false).unwrap();
     let restored = j.deserialize_state(&bytes).unwrap();
     j.set_state(&restored).unwrap();
     let third = drive(&mut j, 0.05);

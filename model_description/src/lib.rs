@@ -79,7 +79,7 @@ pub mod real {
     pub const GAIT: u32 = TORQUE_LIMIT + 1;
     /// swing.kp (N/m), swing.kd (N.s/m): Cartesian PD of swing feet.
     pub const SWING_GAINS: u32 = GAIT + 4;
-    /// foothold.velocity_gain (s): k in p = p_hip + v T_stance / 2 + k (v - v_cmd).
+    /// foothold.velocity_gain (s): k in p = p_nominal + v t_remaining + v T_stance / 2 + k (v - v_cmd).
     pub const FOOTHOLD_GAIN: u32 = SWING_GAINS + 2;
     // Outputs.
     /// joint.<leg>_<joint>.torque, N.m.
@@ -283,13 +283,13 @@ pub fn variables() -> Vec<Variable> {
     t.real_parameter(TORQUE_LIMIT, "torque_limit".into(), 150.0, "N.m",
         "Clip on every joint torque (the URDF's effort limit applies as well)".into());
     t.real_tunable(GAIT, "gait.period", 0.6, Some("s"), "Trot cycle duration");
-    t.real_tunable(GAIT + 1, "gait.duty_factor", 0.6, None, "Share of the cycle each leg is in stance (0.5..0.9)");
+    t.real_tunable(GAIT + 1, "gait.duty_factor", 0.6, None, "Share of the cycle each leg is in stance (0.55..0.9)");
     t.real_tunable(GAIT + 2, "gait.step_height", 0.15, Some("m"), "Swing apex above the higher of lift-off and foothold");
     t.real_tunable(GAIT + 3, "gait.coupling", 4.0, Some("1/s"), "CPG coupling strength towards the trot phase pattern");
     t.real_tunable(SWING_GAINS, "swing.kp", 1500.0, Some("N/m"), "Cartesian stiffness of swing feet");
     t.real_tunable(SWING_GAINS + 1, "swing.kd", 40.0, Some("N.s/m"), "Cartesian damping of swing feet");
     t.real_tunable(FOOTHOLD_GAIN, "foothold.velocity_gain", 0.05, Some("s"),
-        "Foothold shift per velocity error, k in p = p_hip + v T_stance/2 + k (v - v_cmd)");
+        "Foothold shift per velocity error, k in p = p_nominal + v t_remaining + v T_stance/2 + k (v - v_cmd)");
     for j in 0..N_JOINTS {
         t.real_output(JOINT_TORQUE + j as u32, format!("joint.{}.torque", joint_name(j)), Some("N.m"),
             format!("Commanded torque of joint {}", joint_name(j)));

@@ -58,7 +58,7 @@ pub fn xml() -> String {
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         x,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="{MODEL_NAME}" guid="{}" description="HyQ trotting controller with vision-based foothold correction (RCF + CNN templates)" generationTool="hyq-vfa model_description {}" variableNamingConvention="structured" numberOfEventIndicators="0">"#,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="{MODEL_NAME}" guid="{}" description="HyQ trotting controller with vision-based foothold correction (RCF trot, templates evaluated by heuristics or a CNN)" generationTool="hyq-vfa model_description {}" variableNamingConvention="structured" numberOfEventIndicators="0">"#,
         guid(),
         env!("CARGO_PKG_VERSION")
     );

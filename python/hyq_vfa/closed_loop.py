@@ -111,7 +111,7 @@ class Terrain:
         return np.where(ok, v, np.nan)
 
 
-MAP_ROWS, MAP_COLS, MAP_RES = 80, 64, 0.02
+MAP_ROWS, MAP_COLS, MAP_RES, MAP_LOOK_AHEAD = 80, 64, 0.02, 0.25
 MAP_NAMES = (["map.origin.x", "map.origin.y", "map.yaw"]
              + [f"map.height[{r},{c}]" for r in range(1, MAP_ROWS + 1) for c in range(1, MAP_COLS + 1)])
 
@@ -121,7 +121,8 @@ def robot_map(terrain: Terrain, position, quat) -> list[float]:
     w, x, y, z = quat
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     c, s = math.cos(yaw), math.sin(yaw)
-    hx, hy = (MAP_ROWS - 1) * MAP_RES / 2, (MAP_COLS - 1) * MAP_RES / 2
+    # Centred MAP_LOOK_AHEAD ahead of the trunk, as the Rust harness does.
+    hx, hy = (MAP_ROWS - 1) * MAP_RES / 2 - MAP_LOOK_AHEAD, (MAP_COLS - 1) * MAP_RES / 2
     ox = position[0] - (c * hx - s * hy)
     oy = position[1] - (s * hx + c * hy)
     r, k = np.meshgrid(np.arange(MAP_ROWS) * MAP_RES, np.arange(MAP_COLS) * MAP_RES, indexing="ij")

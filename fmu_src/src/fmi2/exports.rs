@@ -291,7 +291,7 @@ pub unsafe fn serialized_size<M: Model>(c: Fmi2Component, state: Fmi2FmuState, s
         if state.is_null() || size.is_null() {
             return Err(null_arg(i, "fmi2SerializedFMUstateSize"));
         }
-        *size = i.serialize(&*(state as *const Snapshot<M>)).len();
+        *size = i.serialize(&*(state as *const Snapshot<M>))?.len();
         Ok(())
     })
 }
@@ -303,7 +303,7 @@ pub unsafe fn serialize<M: Model>(c: Fmi2Component, state: Fmi2FmuState, bytes: 
         if state.is_null() || bytes.is_null() {
             return Err(null_arg(i, "fmi2SerializeFMUstate"));
         }
-        let data = i.serialize(&*(state as *const Snapshot<M>));
+        let data = i.serialize(&*(state as *const Snapshot<M>))?;
         if data.len() > size {
             i.logger.error(&format!("fmi2SerializeFMUstate: buffer of {size} bytes, {} needed", data.len()));
             return Err(Logged);
@@ -342,7 +342,9 @@ pub fn unsupported<M: Model>(c: Fmi2Component, function: &str) -> Fmi2Status {
 }
 
 pub fn do_step<M: Model>(c: Fmi2Component, t: f64, h: f64, _no_prior: Fmi2Boolean) -> Fmi2Status {
-    with::<M>(c, "fmi2DoStep", |i| i.do_step(t, h))
+    let mut warned = false;
+    let s = with::<M>(c, "fmi2DoStep", |i| i.do_step(t, h).map(|w| warned = w));
+    if s == Fmi2Status::Ok && warned { Fmi2Status::Warning } else { s }
 }
 
 /// # Safety

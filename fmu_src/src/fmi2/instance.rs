@@ -28,6 +28,9 @@ pub const SETTABLE: u32 = State::Instantiated as u32 | State::InitializationMode
 /// FMU-state functions are allowed in every state (FMI 2.0 table, Co-Simulation).
 pub const STATE_OPS: u32 = ANY;
 
+/// Bump when the serialized layout of the FMU state (or the model's state) changes.
+const STATE_VERSION: u32 = 2;
+
 /// An error already logged; the FMI function returns fmi2Error.
 #[derive(Debug)]
 pub struct Logged;
@@ -47,6 +50,8 @@ pub struct Snapshot<M> {
 /// serializes its own dynamic state.
 #[derive(Serialize, Deserialize)]
 struct Wire {
+    /// Layout version of this struct and of the model's state bytes.
+    version: u32,
     guid: String,
     state: State,
     time: f64,
@@ -161,6 +166,14 @@ impl<M: Model> Instance<M> {
         for &vr in vrs {
             self.variable(function, t, vr)?;
         }
+        if self.state == State::InitializationMode {
+            // Outputs are initial unknowns: computed from the inputs and parameters set so
+            // far, on a copy, so the model itself starts at fmi2ExitInitializationMode.
+            if let Err(e) = self.model.clone().initialize(&mut self.io) {
+                self.logger.error(&format!("{function}: outputs cannot be computed yet: {e}"));
+                return Err(Logged);
+            }
+        }
         for (o, &vr) in out.iter_mut().zip(vrs) {
             *o = read(&self.io, vr as usize);
         }
@@ -192,13 +205,15 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult {
+    /// Ok(true) when the step was taken with a warning.
+    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult<bool> {
         self.check("fmi2DoStep", State::StepComplete as u32)?;
         if !(h > 0.0 && h.is_finite() && t.is_finite()) {
             self.logger.error(&format!("fmi2DoStep: communication step {h} from {t} is not a positive finite step"));
             return Err(Logged);
         }
-        if (t - self.time).abs() > 1e-9 * (1.0 + self.time.abs()) {
+        let warned = (t - self.time).abs() > 1e-9 * (1.0 + self.time.abs());
+        if warned {
             self.logger.log(Fmi2Status::Warning, Category::Warning,
                 &format!("fmi2DoStep: communication point {t} differs from the FMU time {}; continuing from {t}", self.time));
         }
@@ -206,7 +221,7 @@ impl<M: Model> Instance<M> {
             return Err(self.fail(&format!("fmi2DoStep at t = {t}: {e}")));
         }
         self.time = t + h;
-        Ok(())
+        Ok(warned)
     }
 
     pub fn snapshot(&mut self) -> FmiResult<Snapshot<M>> {
@@ -223,9 +238,12 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    pub fn serialize(&self, s: &Snapshot<M>) -> Vec<u8> {
-        let wire = Wire { guid: Variables::get().guid.clone(), state: s.state, time: s.time, io: s.io.clone(), model: s.model.save() };
-        postcard::to_allocvec(&wire).unwrap_or_default()
+    pub fn serialize(&self, s: &Snapshot<M>) -> FmiResult<Vec<u8>> {
+        let wire = Wire { version: STATE_VERSION, guid: Variables::get().guid.clone(), state: s.state, time: s.time, io: s.io.clone(), model: s.model.save() };
+        postcard::to_allocvec(&wire).map_err(|e| {
+            self.logger.error(&format!("fmi2SerializeFMUstate: {e}"));
+            Logged
+        })
     }
 
     pub fn deserialize(&mut self, bytes: &[u8]) -> FmiResult<Snapshot<M>> {
@@ -237,6 +255,10 @@ impl<M: Model> Instance<M> {
                 return Err(Logged);
             }
         };
+        if wire.version != STATE_VERSION {
+            self.logger.error(&format!("fmi2DeSerializeFMUstate: state layout version {}, this FMU reads {STATE_VERSION}", wire.version));
+            return Err(Logged);
+        }
         if wire.guid != Variables::get().guid {
             self.logger.error(&format!("fmi2DeSerializeFMUstate: state is from another FMU (GUID {})", wire.guid));
             return Err(Logged);

@@ -29,7 +29,7 @@ impl Category {
 pub struct Logger {
     callbacks: Fmi2CallbackFunctions,
     instance_name: CString,
-    logging_on: bool,
+    /// Per category: logged (errors are logged whatever this says).
     enabled: [bool; LOG_CATEGORIES.len()],
 }
 
@@ -38,25 +38,29 @@ impl Logger {
         Self {
             callbacks,
             instance_name: to_cstring(instance_name),
-            logging_on,
-            enabled: [true; LOG_CATEGORIES.len()],
+            enabled: [logging_on; LOG_CATEGORIES.len()],
         }
     }
 
-    /// fmi2SetDebugLogging: no categories given means all of them.
+    /// fmi2SetDebugLogging: with no categories, logging of every category goes on or
+    /// off; with categories, those go on (loggingOn true) or off (false), the rest stay.
     pub fn set_debug_logging(&mut self, logging_on: bool, categories: &[String]) -> Result<(), String> {
-        let mut enabled = [categories.is_empty(); LOG_CATEGORIES.len()];
+        let mut chosen = [false; LOG_CATEGORIES.len()];
         for c in categories {
             match LOG_CATEGORIES.iter().position(|(name, _)| name == c) {
-                Some(i) => enabled[i] = true,
+                Some(i) => chosen[i] = true,
                 None => return Err(format!("unknown log category '{c}'")),
             }
         }
-        if enabled[LOG_CATEGORIES.len() - 1] {
-            enabled = [true; LOG_CATEGORIES.len()];
+        let all = LOG_CATEGORIES.len() - 1;
+        if categories.is_empty() || chosen[all] {
+            chosen = [true; LOG_CATEGORIES.len()];
         }
-        self.logging_on = logging_on;
-        self.enabled = enabled;
+        for (e, c) in self.enabled.iter_mut().zip(chosen) {
+            if c {
+                *e = logging_on;
+            }
+        }
         Ok(())
     }
 
@@ -64,7 +68,7 @@ impl Logger {
     /// importer that gets fmi2Error should be able to tell why.
     pub fn log(&self, status: Fmi2Status, category: Category, message: &str) {
         let always = matches!(status, Fmi2Status::Error | Fmi2Status::Fatal);
-        if !(always || (self.logging_on && self.enabled[category as usize])) {
+        if !(always || self.enabled[category as usize]) {
             return;
         }
         emit(&self.callbacks, &self.instance_name, status, category, message);

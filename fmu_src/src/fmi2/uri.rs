@@ -24,7 +24,9 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, String> {
     let decoded = percent_encoding::percent_decode_str(path)
         .decode_utf8()
         .map_err(|e| format!("resource location '{uri}' is not valid UTF-8 after decoding: {e}"))?;
-    Ok(PathBuf::from(decoded.trim_end_matches('/').to_string()))
+    // Trailing slashes go, but the root stays the root.
+    let trimmed = decoded.trim_end_matches('/');
+    Ok(PathBuf::from(if trimmed.is_empty() { "/" } else { trimmed }))
 }
 
 #[cfg(test)]
@@ -50,5 +52,6 @@ mod tests {
         assert!(resource_dir("http://x/y").is_err());
         assert!(resource_dir("file://server/share").is_err());
         assert!(resource_dir("file:relative/path").is_err());
+        assert_eq!(resource_dir("file:///").unwrap(), Path::new("/"));
     }
 }

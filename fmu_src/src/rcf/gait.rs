@@ -36,7 +36,7 @@ pub struct Cpg {
 
 impl Default for Cpg {
     fn default() -> Self {
-        // Start at lift-off of the first pair minus a little: the first swing begins soon.
+        // Standing; `advance` places the phases when the trot starts.
         Self { phase: [0.0; N_LEGS], mode: GaitMode::Standing }
     }
 }

@@ -274,7 +274,7 @@ mod tests {
 
     #[test]
     fn gravity_torque_matches_virtual_work() {
-        // Compensation torque = -d(potential)/dq; check by finite differences.
+        // Holding the links against gravity takes tau = +dV/dq (V the potential energy).
         let k = kin();
         let g = Vector3::new(0.0, 0.0, -9.81);
         let potential = |leg: usize, q: &Vector3<f64>| {

@@ -12,7 +12,7 @@ use model_description::{stand_angle, N_JOINTS, N_LEGS};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-const GRAVITY: f64 = 9.81;
+use super::trunk::GRAVITY;
 
 #[derive(Clone, Copy, Debug)]
 pub struct LocomotionParams {
@@ -26,7 +26,7 @@ pub struct LocomotionParams {
     /// Cartesian PD of swing feet, N/m and N s/m.
     pub swing_kp: f64,
     pub swing_kd: f64,
-    /// Foothold correction for velocity error, s: k in p = p_hip + v T_st / 2 + k (v - v_cmd).
+    /// Foothold correction for velocity error, s: k in p = p_nominal + v t_remaining + v T_st / 2 + k (v - v_cmd).
     pub foothold_gain: f64,
     /// How far below its target a late foot keeps reaching, m, and how fast, m/s.
     pub reach_depth: f64,
@@ -102,6 +102,9 @@ pub struct LegState {
     /// and the filtered value the trajectory uses.
     pub raise_target: f64,
     pub raise: f64,
+    /// The gait scheduled this leg in swing at the last tick: lift-off happens on the
+    /// schedule's edge, so a foot that touched down early stays down until its next swing.
+    pub scheduled_swing: bool,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -195,11 +198,22 @@ impl Locomotion {
             let foot_w = s.position + orientation * feet_b[leg];
             let l = &mut st.legs[leg];
             let contact = s.contact[leg];
+            let lift_off = !scheduled && !l.scheduled_swing;
+            l.scheduled_swing = !scheduled;
+            if lift_off && l.phase != LegPhase::Swing {
+                // From stance, or from reaching for ground that never came: a fresh swing.
+                new_swing[leg] = true;
+                *l = LegState {
+                    phase: LegPhase::Swing,
+                    lift_off: foot_w.into(),
+                    target: TargetFilter::start(&foot_w),
+                    airborne: !contact,
+                    scheduled_swing: true,
+                    ..Default::default()
+                };
+                continue;
+            }
             match l.phase {
-                LegPhase::Stance if !scheduled => {
-                    new_swing[leg] = true;
-                    *l = LegState { phase: LegPhase::Swing, lift_off: foot_w.into(), target: TargetFilter::start(&foot_w), airborne: !contact, ..Default::default() };
-                }
                 LegPhase::Swing => {
                     let touching = contact && l.airborne;
                     l.airborne |= !contact;
@@ -219,9 +233,6 @@ impl Locomotion {
                     l.reach = (l.reach + p.reach_speed * dt).min(p.reach_depth);
                     if contact {
                         l.phase = LegPhase::Stance;
-                    } else if !scheduled {
-                        l.phase = LegPhase::Swing;
-                        l.lift_off = foot_w.into();
                     }
                 }
                 _ => {}
@@ -290,6 +301,7 @@ impl Locomotion {
         if standing {
             st.velocity_error_integral = [0.0; 2];
         } else {
+            // Anti-windup: the integral stops where its term reaches the trunk's bound.
             let limit = self.gains.velocity_integral_limit / self.gains.velocity_ki.max(1e-9);
             for (k, e) in st.velocity_error_integral.iter_mut().enumerate() {
                 *e = (*e + (st.command[k] - v_h[k]) * dt).clamp(-limit, limit);

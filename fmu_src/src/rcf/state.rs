@@ -36,10 +36,4 @@ impl RobotState {
     pub fn tilt(&self) -> UnitQuaternion<f64> {
         UnitQuaternion::from_euler_angles(0.0, 0.0, -self.yaw()) * self.orientation
     }
-
-    /// Roll and pitch, rad.
-    pub fn roll_pitch(&self) -> (f64, f64) {
-        let (r, p, _) = self.orientation.euler_angles();
-        (r, p)
-    }
 }

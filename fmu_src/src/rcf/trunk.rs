@@ -5,7 +5,7 @@
 use nalgebra::{SMatrix, SVector, Matrix3, Vector3};
 use model_description::N_LEGS;
 
-const GRAVITY: f64 = 9.81;
+pub const GRAVITY: f64 = 9.81;
 
 /// Gains of the trunk controller (FACTS.md's measured recipe).
 #[derive(Clone, Copy, Debug)]
@@ -13,8 +13,8 @@ pub struct TrunkGains {
     /// Height PD, 1/s^2 and 1/s (acceleration per metre, per m/s).
     pub height_kp: f64,
     pub height_kd: f64,
-    /// Roll/pitch PD, 1/s^2 and 1/s, multiplied by the trunk inertia (twice FACTS.md's
-    /// 300/30: halves the trot's roll, 3.0 to 1.8 deg at 0.5 m/s).
+    /// Roll/pitch PD, 1/s^2 and 1/s, multiplied by the trunk inertia (FACTS.md's 300/30
+    /// raised to 600/50: halves the trot's roll, 3.0 to 1.8 deg at 0.5 m/s).
     pub attitude_kp: f64,
     pub attitude_kd: f64,
     /// Horizontal velocity tracking, 1/s, and its integral, 1/s^2 (removes the lag that

@@ -6,6 +6,7 @@
 use super::heuristics::Heuristic;
 use super::map::ElevationMap;
 use super::template::{Cell, Leg, Template};
+
 use crate::rcf::locomotion::{FootholdAdjuster, FootholdQuery};
 use model_description::N_LEGS;
 use nalgebra::{Rotation2, Vector2, Vector3};
@@ -86,17 +87,17 @@ impl<C: CellChooser> FootholdAdjuster for Correcting<'_, C> {
             *lc = LegCorrection { next_evaluation: self.time, ..Default::default() };
         }
         if let (Some(map), Some(leg)) = (self.map.as_ref(), Leg::from_index(q.leg)) {
-            if self.time >= lc.next_evaluation && q.progress <= self.params.last_progress {
+            // A microsecond of slack: the FMU's clock is a sum of steps, not exact.
+            if self.time + 1e-6 >= lc.next_evaluation && q.progress <= self.params.last_progress {
                 lc.next_evaluation = self.time + self.params.period;
                 let template = Template::extract(map, leg, [q.nominal.x, q.nominal.y], q.yaw, q.ground);
                 let started = std::time::Instant::now();
                 let choice = self.chooser.choose(&template);
                 self.evaluation_seconds += started.elapsed().as_secs_f64();
                 lc.safe = choice.is_some();
-                // No safe cell: keep the nominal foothold (the paper's fallback).
-                let cell = choice.unwrap_or(Cell::CENTRE);
-                lc.offset = cell.position().into();
-                lc.height = template.height(cell);
+                // No safe cell: keep the nominal foothold, height included (the paper's fallback).
+                lc.offset = choice.map_or([0.0; 2], |c| c.position().into());
+                lc.height = choice.and_then(|c| template.height(c));
             }
         }
         let shift = Rotation2::new(q.yaw) * Vector2::from(lc.offset);

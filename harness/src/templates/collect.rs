@@ -8,7 +8,6 @@ use super::{create_parent, progress_bar};
 use crate::closed_loop::{self, Diagnostics, LoopConfig};
 use crate::course;
 use crate::fmu::Fmu;
-use crate::perception::TerrainScan;
 use crate::plant::{Plant, PlantState};
 use anyhow::{bail, Result};
 use clap::Args;
@@ -46,22 +45,23 @@ pub struct CollectArgs {
     pub fmu: PathBuf,
 }
 
-/// Duty factor the phase outputs are compared with (the FMU's default).
-const DUTY_FACTOR: f64 = 0.6;
-
 /// One course: every template seen, with its terrain kind.
 fn collect_course(a: &CollectArgs, fmu: &Fmu, course_seed: u64, dir: &std::path::Path) -> Result<Vec<(Template, u8)>> {
     let course = course::random(course_seed);
     let scene = course.write(dir, &format!("course{course_seed}"))?;
     let mut plant = Plant::load(&scene)?;
-    let scan = TerrainScan::new(&plant, (-3.0, 12.0), (-3.0, 3.0), 0.01);
-    let map = scan.map();
     let foot_radius = super::kinematics()?.foot_radius;
+    // A leg swings while its phase is past the duty factor (the FMU's, as described).
+    let duty_factor: f64 = fmu.description.variable("gait.duty_factor")?.start.as_deref().unwrap_or("0.6").parse()?;
     let mut inst = fmu.instantiate(&format!("collect-{course_seed}"), false)?;
     let mut found: Vec<(Template, u8)> = Vec::new();
     let mut next = 0.0;
+    let mut fallen = false;
     let mut observe = |s: &PlantState, d: &Diagnostics| {
-        if s.time < next {
+        // After a fall the gait goes on, but what it sees is no longer a trot's view.
+        let (roll, pitch) = closed_loop::roll_pitch(&s.orientation);
+        fallen |= s.position[2] < 0.3 || roll.abs() > 0.8 || pitch.abs() > 0.8;
+        if fallen || s.time < next {
             return;
         }
         next = s.time + a.every;
@@ -75,12 +75,13 @@ fn collect_course(a: &CollectArgs, fmu: &Fmu, course_seed: u64, dir: &std::path:
             ) else {
                 continue;
             };
-            if phase < DUTY_FACTOR {
+            if phase < duty_factor {
                 continue;
             }
             let Some(leg) = Leg::from_index(l) else { continue };
-            // In swing the nominal foothold's z is the lift-off foot centre.
-            let t = Template::extract(&map, leg, [x, y], yaw, z - foot_radius);
+            // In swing the nominal foothold's z is the lift-off foot centre; the template
+            // comes from the very map the FMU was sent.
+            let t = Template::extract(&d.map, leg, [x, y], yaw, z - foot_radius);
             let kind = Terrain::from_name(course.kind_at(x)).unwrap_or(Terrain::Flat);
             found.push((t, kind.id()));
         }
@@ -116,8 +117,12 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<TemplateSet> {
         let batch: Vec<u64> = (k..k + 2).map(|i| a.seed * 1000 + i).collect();
         k += 2;
         let results: Vec<Result<Vec<(Template, u8)>>> = batch.par_iter().map(|&s| collect_course(a, &fmu, s, dir.path())).collect();
-        for r in results {
-            all.extend(r?);
+        for (r, s) in results.into_iter().zip(&batch) {
+            // A course that cannot run is skipped, not the end of the collection.
+            match r {
+                Ok(found) => all.extend(found),
+                Err(e) => eprintln!("course {s} skipped: {e:#}"),
+            }
         }
         bar.set_position(all.len().min(a.count) as u64);
         if k > 2000 {
