@@ -8,7 +8,8 @@ use crate::rcf::locomotion::{Command, Locomotion, LocomotionParams, LocomotionSt
 use crate::rcf::state::RobotState;
 use crate::rcf::swing::SwingParams;
 use crate::rcf::trunk::TrunkGains;
-use crate::vfa::corrector::{Correcting, CorrectorParams, CorrectorState, Mode};
+use crate::vfa::cnn::{Cnn, CnnScratch};
+use crate::vfa::corrector::{CnnChooser, Correcting, CorrectorParams, CorrectorState, Mode};
 use crate::vfa::heuristics::{Heuristic, HeuristicParams};
 use crate::vfa::map::ElevationMap;
 use model_description::{boolean, integer, real, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, N_JOINTS, N_LEGS};
@@ -19,6 +20,8 @@ use std::sync::Arc;
 
 /// The URDF the kinematics are read from, inside the FMU's resources/.
 pub const URDF_RESOURCE: &str = "hyq.urdf";
+/// The CNN's weights, inside the FMU's resources/ (optional: without them mode 1 is refused).
+pub const CNN_RESOURCE: &str = "cnn.safetensors";
 
 #[derive(Clone)]
 pub struct HyqModel {
@@ -26,6 +29,8 @@ pub struct HyqModel {
     locomotion: Arc<Locomotion>,
     /// Built at the end of initialisation, from the parameters then set.
     heuristic: Option<Arc<Heuristic>>,
+    cnn: Option<Arc<Cnn>>,
+    cnn_scratch: CnnScratch,
     state: ControllerState,
 }
 
@@ -127,7 +132,15 @@ impl HyqModel {
                 let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
                 (out, c.evaluation_seconds)
             }
-            (Mode::Cnn, _) => return Err("correction.mode 1 (CNN) needs the CNN weights, which this FMU does not ship yet".into()),
+            (Mode::Cnn, _) => {
+                let Some(cnn) = self.cnn.as_deref() else {
+                    return Err(format!("correction.mode 1 (CNN): the FMU has no resources/{CNN_RESOURCE}"));
+                };
+                let chooser = CnnChooser { cnn, scratch: &mut self.cnn_scratch };
+                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io)?), chooser, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
+                let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
+                (out, c.evaluation_seconds)
+            }
             (Mode::Heuristic, None) => return Err("correction.mode 2: the heuristics are built at the end of initialisation".into()),
             (Mode::Off, _) => (self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut NominalFootholds), 0.0),
         };
@@ -166,7 +179,17 @@ impl Model for HyqModel {
         }
         let kinematics = Kinematics::from_urdf_file(&urdf)?;
         let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
-        Ok(Self { kinematics: Arc::new(kinematics), locomotion: Arc::new(locomotion), heuristic: None, state: ControllerState::default() })
+        let weights = resources.join(CNN_RESOURCE);
+        // Shipped but unreadable weights are an error; absent weights only disable mode 1.
+        let cnn = if weights.exists() { Some(Arc::new(Cnn::load(&weights)?)) } else { None };
+        Ok(Self {
+            kinematics: Arc::new(kinematics),
+            locomotion: Arc::new(locomotion),
+            heuristic: None,
+            cnn,
+            cnn_scratch: CnnScratch::new(),
+            state: ControllerState::default(),
+        })
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {

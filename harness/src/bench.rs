@@ -3,12 +3,19 @@
 //! The templates are the generator's default mix (a realistic spread of flat ground and
 //! obstacles), or a template set given with --templates. Each template is evaluated once
 //! after a warm-up pass; min, median and max are over the templates.
+//!
+//! The CNN (the FMU's own forward pass and selection, `hyq_vfa::vfa::cnn`, with the shipped
+//! weights or --weights) is timed per template as median and p99 over `--repeat` passes
+//! over the same templates, next to the heuristic, with the ratio of the medians. The FMU
+//! runs the corrector for each swing leg every command period (4 ms on HyQ): the table
+//! also gives four legs' worth of p99 against that period.
 
 use crate::templates::dataset::TemplateSet;
 use crate::templates::generate::{Generator, GeneratorConfig};
 use crate::templates::heuristic;
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
+use hyq_vfa::vfa::cnn::{arch_string, Cnn, CnnScratch};
 use hyq_vfa::vfa::Template;
 use serde::Serialize;
 use std::hint::black_box;
@@ -29,6 +36,28 @@ pub struct BenchArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// CNN weights to time [default: models/cnn/cnn.safetensors, skipped when absent].
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Passes over the templates for the CNN timings (its per-call time is short).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+}
+
+/// The CNN's share of the --json object.
+#[derive(Serialize, Debug, Clone, PartialEq)]
+pub struct CnnTiming {
+    pub cnn_arch: String,
+    pub cnn_macs: usize,
+    pub cnn_us_median: f64,
+    pub cnn_us_p99: f64,
+    pub cnn_us_max: f64,
+    /// Heuristic median / CNN median.
+    pub speedup_median: f64,
+    /// Four legs at the CNN's p99, against the 4 ms command period, %.
+    pub four_legs_p99_pct_of_4ms: f64,
+    /// The SIMD path the CPU runs ("avx512f", "avx2+fma" or "portable").
+    pub simd: String,
 }
 
 /// The --json object: microseconds per template.
@@ -39,6 +68,45 @@ pub struct BenchSummary {
     pub heuristic_us_min: f64,
     pub heuristic_us_median: f64,
     pub heuristic_us_max: f64,
+    #[serde(flatten)]
+    pub cnn: Option<CnnTiming>,
+}
+
+/// The p-th percentile (0..100) of sorted timings.
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// The SIMD path `Cnn::scores` takes on this CPU.
+pub fn simd_path() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return "avx2+fma";
+        }
+    }
+    "portable"
+}
+
+/// Per-template CNN timings (forward pass and selection), µs, over `repeat` passes.
+pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize) -> Vec<f64> {
+    let mut scratch = CnnScratch::new();
+    for t in templates.iter().take(200) {
+        black_box(cnn.best(black_box(t), &mut scratch));
+    }
+    let mut us = Vec::with_capacity(templates.len() * repeat.max(1));
+    for _ in 0..repeat.max(1) {
+        for t in templates {
+            let start = Instant::now();
+            black_box(cnn.best(black_box(t), &mut scratch));
+            us.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    us
 }
 
 /// Min, median and max of per-item timings, µs.
@@ -81,12 +149,47 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })
         .collect();
     let (min, median, max) = spread(us);
-    let s = BenchSummary { count: templates.len(), seed, heuristic_us_min: min, heuristic_us_median: median, heuristic_us_max: max };
+    let weights = args.weights.clone().unwrap_or_else(|| crate::package::repository_root().join(crate::cnn::WEIGHTS));
+    let cnn = if args.weights.is_some() || weights.exists() { Some(Cnn::load(&weights).map_err(|e| anyhow!("{e}"))?) } else { None };
+    let cnn_timing = cnn.as_ref().map(|cnn| {
+        let mut us = time_cnn(cnn, &templates, args.repeat);
+        us.sort_by(f64::total_cmp);
+        let (_, cnn_median, cnn_max) = spread(us.clone());
+        let p99 = percentile(&us, 99.0);
+        CnnTiming {
+            cnn_arch: arch_string(cnn.arch()),
+            cnn_macs: cnn.macs(),
+            cnn_us_median: cnn_median,
+            cnn_us_p99: p99,
+            cnn_us_max: cnn_max,
+            speedup_median: median / cnn_median,
+            four_legs_p99_pct_of_4ms: 100.0 * 4.0 * p99 / 4000.0,
+            simd: simd_path().to_string(),
+        }
+    });
+    let s = BenchSummary {
+        count: templates.len(),
+        seed,
+        heuristic_us_min: min,
+        heuristic_us_median: median,
+        heuristic_us_max: max,
+        cnn: cnn_timing.clone(),
+    };
     if args.json {
         println!("{}", serde_json::to_string(&s)?);
     } else {
-        println!("{:<12} {:>10} {:>10} {:>10}   (us per template)", "evaluator", "min", "median", "max");
-        println!("{:<12} {:>10.1} {:>10.1} {:>10.1}", "heuristic", min, median, max);
+        println!("{:<12} {:>10} {:>10} {:>10} {:>10}   (us per template)", "evaluator", "min", "median", "p99", "max");
+        println!("{:<12} {:>10.1} {:>10.1} {:>10} {:>10.1}", "heuristic", min, median, "", max);
+        match &cnn_timing {
+            Some(c) => {
+                println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}", "cnn", "", c.cnn_us_median, c.cnn_us_p99, c.cnn_us_max);
+                println!(
+                    "cnn {} ({} MACs, {}): {:.0}x faster at the median; four legs at p99 take {:.2} % of the 4 ms command period",
+                    c.cnn_arch, c.cnn_macs, c.simd, c.speedup_median, c.four_legs_p99_pct_of_4ms
+                );
+            }
+            None => println!("cnn: no weights at {} (train them with hyq train)", weights.display()),
+        }
     }
     Ok(())
 }
@@ -99,5 +202,9 @@ mod tests {
     fn spread_is_min_median_max() {
         assert_eq!(spread(vec![3.0, 1.0, 2.0]), (1.0, 2.0, 3.0));
         assert_eq!(spread(vec![4.0, 1.0, 2.0, 3.0]), (1.0, 2.5, 4.0));
+        let sorted: Vec<f64> = (0..101).map(f64::from).collect();
+        assert_eq!(percentile(&sorted, 99.0), 99.0);
+        assert_eq!(percentile(&sorted, 0.0), 0.0);
+        assert_eq!(percentile(&[3.0], 99.0), 3.0);
     }
 }

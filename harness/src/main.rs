@@ -23,6 +23,8 @@ enum Command {
     Templates(templates::TemplatesCmd),
     /// Time the foothold evaluators per template.
     Bench(bench::BenchArgs),
+    /// Build the CNN's dataset: artificial and collected templates, labelled, de-duplicated, split 50/50.
+    Dataset(cnn::DatasetArgs),
     /// Train the CNN foothold corrector on a labelled template set.
     Train(cnn::TrainArgs),
     /// Evaluate the CNN against the heuristic labels (% optimal, % safe).
@@ -37,6 +39,7 @@ fn main() {
         Command::Package(a) => package::run(a),
         Command::Templates(c) => templates::run(c),
         Command::Bench(a) => bench::run(a),
+        Command::Dataset(a) => cnn::dataset(a),
         Command::Train(a) => cnn::train(a),
         Command::Evaluate(a) => cnn::evaluate(a),
     };

@@ -22,7 +22,10 @@ pub struct PackageArgs {
 pub const DEFAULT_FMU: &str = "target/fmu/hyq_vfa.fmu";
 
 /// Files shipped in resources/ (source path in the repository, name inside the FMU).
-pub const RESOURCES: &[(&str, &str)] = &[("models/hyq/hyq.urdf", hyq_vfa::model::URDF_RESOURCE)];
+pub const RESOURCES: &[(&str, &str)] = &[
+    ("models/hyq/hyq.urdf", hyq_vfa::model::URDF_RESOURCE),
+    ("models/cnn/cnn.safetensors", hyq_vfa::model::CNN_RESOURCE),
+];
 
 pub fn run(args: PackageArgs) -> Result<()> {
     let root = repository_root();

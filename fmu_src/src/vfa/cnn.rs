@@ -1,1 +1,804 @@
+//! The CNN foothold corrector's inference: a small fully convolutional network from a
+//! template to a safety score per cell, and the heuristics' own rule to pick a cell.
+//!
+//! **What the network says.** For every cell of the template a logit: > `threshold`
+//! means "this cell is a safe foothold" (the heuristics' `safe` mask is the training
+//! target). The chosen foothold is, as in the heuristics, the cell predicted safe that is
+//! nearest the nominal foothold (ties: the shorter step, then the wider stance); None when
+//! no cell is predicted safe (keep the nominal foothold). Learning the 225 safety bits
+//! instead of the 225-way argmin gives the network 225 labels per template instead of one,
+//! and keeps the selection rule exact.
+//!
+//! **Margin.** The network itself predicts whether each cell passes the heuristics' own
+//! criteria (roughness, collisions, reachability, known); the safety margin is then
+//! applied as the heuristics define it: a cell's safety logit is the smallest "passes"
+//! logit within `margin_cells` (metadata; the disk of `heuristics::HeuristicParams::
+//! safety_margin`), cells beyond the template not counting. A fixed min-pooling, exact
+//! where the network is right, instead of geometry the network would have to learn.
+//!
+//! **Legs.** The robot is left-right symmetric and so are the heuristics: a right leg's
+//! template is mirrored into the left leg's frame before the network sees it, and the
+//! scores are mirrored back. Front and hind legs differ (their shins lean opposite ways):
+//! the first layer has a learned per-position bias map for each ([`LegKind`]), which also
+//! tells the network where each cell lies relative to the lift-off point.
+//!
+//! **Input.** Two planes of 15 x 15: the height `clamp(h, -1, 1) * 10` (0 where unknown) and
+//! the known mask (1 known, 0 unknown); see [`input_features`].
+//!
+//! **Layers.** `arch` is a comma list of hidden layers, each `C[kK][dD]` (C output
+//! channels, K x K kernel, default 3, dilation D, default 1), each with "same" zero padding
+//! and a ReLU, followed by a 1 x 1 head to one channel: e.g. `8,8d2,8`.
+//!
+//! **Weights file** (safetensors, F32, row-major): `layer0.weight` [C0, 2, K, K],
+//! `layer0.bias_map` [2, C0, 15, 15] (front, hind), `layer{i}.weight` [Ci, Ci-1, K, K] and
+//! `layer{i}.bias` [Ci] for the other layers (the last is the head, [1, C, 1, 1]);
+//! metadata `format` = [`FORMAT`], `arch`, `threshold`, `margin_cells`, and whatever training records.
+//!
+//! **Cost.** Loading reads and checks the file (allocates; done once at instantiation).
+//! [`Cnn::scores`] and [`Cnn::best`] allocate nothing and cannot panic: the buffers live
+//! in a [`CnnScratch`] of fixed size. The inner loop runs 16 lanes per template row; it
+//! is compiled three times (AVX-512F, AVX2 + FMA, portable) and the widest one the CPU
+//! has is picked at run time (`is_x86_feature_detected!`), so the binary runs on any
+//! x86-64.
 
+use super::template::{Cell, Leg, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
+use safetensors::tensor::{Dtype, SafeTensors};
+use std::path::Path;
+
+/// The value of the weights file's `format` metadata entry.
+pub const FORMAT: &str = "hyq-vfa-cnn/1";
+/// Input planes: height and known mask.
+pub const INPUT_CHANNELS: usize = 2;
+/// Heights are clipped to +- this, m, then scaled by [`HEIGHT_SCALE`].
+pub const HEIGHT_CLIP: f32 = 1.0;
+pub const HEIGHT_SCALE: f32 = 10.0;
+/// Limits of the architectures this inference runs.
+pub const MAX_CHANNELS: usize = 32;
+pub const MAX_LAYERS: usize = 10;
+/// Largest "same" padding, (K - 1) / 2 * D.
+pub const MAX_PAD: usize = 4;
+
+const N: usize = TEMPLATE_SIZE;
+/// Lanes per row: a template row (15) plus one unused lane.
+const LANES: usize = 16;
+/// A plane with MAX_PAD zeros around the 15 x 15 interior; rows long enough for 16 lanes at any shift.
+const ROW: usize = 2 * MAX_PAD + LANES;
+const ROWS: usize = N + 2 * MAX_PAD;
+const PLANE: usize = ROWS * ROW;
+
+/// Front or hind leg: the bias map of the first layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LegKind {
+    Front = 0,
+    Hind = 1,
+}
+
+impl LegKind {
+    pub fn of(leg: Leg) -> LegKind {
+        if leg.is_front() {
+            LegKind::Front
+        } else {
+            LegKind::Hind
+        }
+    }
+}
+
+/// One hidden layer of an architecture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LayerSpec {
+    pub channels: usize,
+    pub kernel: usize,
+    pub dilation: usize,
+}
+
+impl LayerSpec {
+    /// "Same" padding.
+    pub fn pad(&self) -> usize {
+        (self.kernel - 1) / 2 * self.dilation
+    }
+}
+
+/// Parse an architecture (`8,8d2,8k5`): the hidden layers; the head is implicit.
+pub fn parse_arch(s: &str) -> Result<Vec<LayerSpec>, String> {
+    let mut layers = Vec::new();
+    for token in s.split(',').map(str::trim) {
+        let bad = || format!("architecture '{s}': layer '{token}' is not C[kK][dD] (e.g. 8, 8d2, 8k5)");
+        let digits_end = token.find(|c: char| !c.is_ascii_digit()).unwrap_or(token.len());
+        let channels: usize = token[..digits_end].parse().map_err(|_| bad())?;
+        let (mut kernel, mut dilation) = (3usize, 1usize);
+        let mut rest = &token[digits_end..];
+        while !rest.is_empty() {
+            let key = rest.as_bytes()[0];
+            let end = rest[1..].find(|c: char| !c.is_ascii_digit()).map_or(rest.len(), |e| e + 1);
+            let v: usize = rest[1..end].parse().map_err(|_| bad())?;
+            match key {
+                b'k' => kernel = v,
+                b'd' => dilation = v,
+                _ => return Err(bad()),
+            }
+            rest = &rest[end..];
+        }
+        let spec = LayerSpec { channels, kernel, dilation };
+        if !(1..=MAX_CHANNELS).contains(&channels) {
+            return Err(format!("architecture '{s}': {channels} channels, expected 1..{MAX_CHANNELS}"));
+        }
+        if kernel % 2 == 0 || dilation == 0 || spec.pad() > MAX_PAD {
+            return Err(format!("architecture '{s}': layer '{token}' needs an odd kernel and padding (K-1)/2*D <= {MAX_PAD}"));
+        }
+        layers.push(spec);
+    }
+    if layers.len() + 1 > MAX_LAYERS {
+        return Err(format!("architecture '{s}': at most {} hidden layers", MAX_LAYERS - 1));
+    }
+    Ok(layers)
+}
+
+/// The canonical form of an architecture.
+pub fn arch_string(layers: &[LayerSpec]) -> String {
+    let parts: Vec<String> = layers
+        .iter()
+        .map(|l| {
+            let mut s = l.channels.to_string();
+            if l.kernel != 3 {
+                s += &format!("k{}", l.kernel);
+            }
+            if l.dilation != 1 {
+                s += &format!("d{}", l.dilation);
+            }
+            s
+        })
+        .collect();
+    parts.join(",")
+}
+
+/// Multiply-accumulates of one forward pass of `layers` (+ head), at 15 x 15.
+pub fn macs(layers: &[LayerSpec]) -> usize {
+    let mut cin = INPUT_CHANNELS;
+    let mut total = 0;
+    for l in layers {
+        total += TEMPLATE_CELLS * cin * l.channels * l.kernel * l.kernel;
+        cin = l.channels;
+    }
+    total + TEMPLATE_CELLS * cin
+}
+
+/// The network's input for one template, in the left leg's frame (right legs mirrored):
+/// `out[0..225]` heights, `out[225..450]` the known mask, cell index `row * 15 + col`.
+pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CELLS]) {
+    let mirror = !t.leg.is_left();
+    for row in 0..N {
+        for col in 0..N {
+            let h = t.heights[row][if mirror { N - 1 - col } else { col }];
+            let i = row * N + col;
+            let known = h.is_finite();
+            out[i] = if known { h.clamp(-HEIGHT_CLIP, HEIGHT_CLIP) * HEIGHT_SCALE } else { 0.0 };
+            out[TEMPLATE_CELLS + i] = known as u8 as f32;
+        }
+    }
+}
+
+/// The cell of the network's (left-leg) frame that shows `cell` of a template of `leg`;
+/// its own inverse.
+pub fn canonical_cell(leg: Leg, cell: Cell) -> Cell {
+    if leg.is_left() {
+        cell
+    } else {
+        cell.mirrored()
+    }
+}
+
+/// The heuristics' order of preference among cells (`vfa::heuristics`): nearest the
+/// centre, then the shorter step, then the wider stance.
+fn preference(leg: Leg, cell: Cell) -> (i32, i32, i32) {
+    let (forward, left) = cell.offset();
+    let outward = if leg.is_left() { left } else { -left };
+    (forward * forward + left * left, forward, -outward)
+}
+
+/// One layer's weights.
+#[derive(Clone, Debug)]
+struct Layer {
+    cin: usize,
+    cout: usize,
+    kernel: usize,
+    dilation: usize,
+    /// [cout][cin][k][k]
+    #[cfg_attr(not(test), allow(dead_code))]
+    weight: Vec<f32>,
+    /// The same, regrouped by [`blocked`].
+    blocked: Vec<f32>,
+    /// [cout] (zeros for layer 0, whose bias is the map)
+    bias: Vec<f32>,
+}
+
+/// A loaded network, ready for allocation-free inference.
+#[derive(Clone, Debug)]
+pub struct Cnn {
+    arch: Vec<LayerSpec>,
+    layers: Vec<Layer>,
+    /// [kind][c0][225]
+    bias_map: Vec<f32>,
+    threshold: f32,
+    /// Per side (left, right), every cell in order of preference.
+    order: [[Cell; TEMPLATE_CELLS]; 2],
+    /// Radius of the margin, cells; its offsets (row, col).
+    margin: f32,
+    disk: Vec<(i32, i32)>,
+    metadata: Vec<(String, String)>,
+}
+
+/// Scores are logits clamped to +- this: the choice only asks which side of the
+/// threshold a cell is, and far from it f32 rounding of large activations is all that differs.
+pub const SCORE_LIMIT: f32 = 16.0;
+
+/// Largest safety margin, cells.
+pub const MAX_MARGIN: usize = 5;
+
+/// The offsets within `cells` of a cell, as the heuristics count them (a hair more, for exact multiples).
+pub fn margin_disk(cells: f32) -> Vec<(i32, i32)> {
+    let r = cells as f64 + 1e-9;
+    let reach = r.floor() as i32;
+    let mut out = Vec::new();
+    for dr in -reach..=reach {
+        for dc in -reach..=reach {
+            if ((dr * dr + dc * dc) as f64) <= r * r {
+                out.push((dr, dc));
+            }
+        }
+    }
+    out
+}
+
+/// Per-instance buffers of the forward pass (fixed size, any network fits).
+#[derive(Clone)]
+pub struct CnnScratch {
+    a: Box<[f32; MAX_CHANNELS * PLANE]>,
+    b: Box<[f32; MAX_CHANNELS * PLANE]>,
+}
+
+impl Default for CnnScratch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Debug for CnnScratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("CnnScratch")
+    }
+}
+
+impl CnnScratch {
+    /// Allocates once (about 140 kB); the padding stays zero for its whole life.
+    pub fn new() -> Self {
+        let zeros = || -> Box<[f32; MAX_CHANNELS * PLANE]> {
+            vec![0.0f32; MAX_CHANNELS * PLANE].into_boxed_slice().try_into().unwrap_or_else(|_| unreachable!())
+        };
+        Self { a: zeros(), b: zeros() }
+    }
+}
+
+/// The tensors of a network, as the trainer hands them over (name, shape, values).
+pub type NamedTensor = (String, Vec<usize>, Vec<f32>);
+
+impl Cnn {
+    /// Read a weights file (see the module documentation).
+    pub fn load(path: &Path) -> Result<Cnn, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read CNN weights {}: {e}", path.display()))?;
+        Self::from_bytes(&bytes).map_err(|e| format!("CNN weights {}: {e}", path.display()))
+    }
+
+    /// Parse the bytes of a weights file.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Cnn, String> {
+        let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a safetensors file ({e})"))?;
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("not a safetensors file ({e})"))?;
+        let mut metadata: Vec<(String, String)> = header.metadata().clone().unwrap_or_default().into_iter().collect();
+        metadata.sort();
+        let meta = |k: &str| metadata.iter().find(|(key, _)| key == k).map(|(_, v)| v.as_str());
+        match meta("format") {
+            Some(FORMAT) => {}
+            Some(f) => return Err(format!("its format is '{f}', expected {FORMAT}")),
+            None => return Err(format!("it has no 'format' metadata (expected {FORMAT})")),
+        }
+        let arch = parse_arch(meta("arch").ok_or("it has no 'arch' metadata")?)?;
+        let threshold: f32 = match meta("threshold") {
+            Some(t) => t.parse().map_err(|_| format!("threshold '{t}' is not a number"))?,
+            None => 0.0,
+        };
+        let margin: f32 = match meta("margin_cells") {
+            Some(t) => t.parse().map_err(|_| format!("margin_cells '{t}' is not a number"))?,
+            None => 0.0,
+        };
+        let mut tensors = Vec::new();
+        for (name, view) in st.tensors() {
+            if view.dtype() != Dtype::F32 {
+                return Err(format!("tensor '{name}' is {:?}, expected F32", view.dtype()));
+            }
+            let values = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            tensors.push((name, view.shape().to_vec(), values));
+        }
+        let mut cnn = Self::from_tensors(&arch, &tensors, threshold, metadata)?;
+        cnn.set_margin(margin)?;
+        Ok(cnn)
+    }
+
+    /// Build from named tensors (the trainer's export); checks every shape and value.
+    pub fn from_tensors(
+        arch: &[LayerSpec],
+        tensors: &[NamedTensor],
+        threshold: f32,
+        metadata: Vec<(String, String)>,
+    ) -> Result<Cnn, String> {
+        let get = |name: &str, shape: &[usize]| -> Result<Vec<f32>, String> {
+            let (_, s, v) = tensors.iter().find(|(n, _, _)| n == name).ok_or_else(|| format!("it has no tensor '{name}'"))?;
+            if s.as_slice() != shape {
+                return Err(format!("tensor '{name}' has shape {s:?}, expected {shape:?}"));
+            }
+            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                return Err(format!("tensor '{name}' holds {x}"));
+            }
+            Ok(v.clone())
+        };
+        if arch.is_empty() || arch.len() + 1 > MAX_LAYERS {
+            return Err(format!("{} hidden layers, expected 1..{}", arch.len(), MAX_LAYERS - 1));
+        }
+        let head = LayerSpec { channels: 1, kernel: 1, dilation: 1 };
+        let mut layers = Vec::new();
+        let mut cin = INPUT_CHANNELS;
+        let mut bias_map = Vec::new();
+        for (i, spec) in arch.iter().chain(std::iter::once(&head)).enumerate() {
+            if spec.channels > MAX_CHANNELS || spec.pad() > MAX_PAD || spec.kernel % 2 == 0 {
+                return Err(format!("layer {i} ({spec:?}) is outside the limits of this inference"));
+            }
+            let k = spec.kernel;
+            let weight = get(&format!("layer{i}.weight"), &[spec.channels, cin, k, k])?;
+            let bias = if i == 0 {
+                bias_map = get("layer0.bias_map", &[2, spec.channels, N, N])?;
+                vec![0.0; spec.channels]
+            } else {
+                get(&format!("layer{i}.bias"), &[spec.channels])?
+            };
+            let blocked = blocked(&weight, spec.channels, cin, k);
+            layers.push(Layer { cin, cout: spec.channels, kernel: k, dilation: spec.dilation, weight, blocked, bias });
+            cin = spec.channels;
+        }
+        if !threshold.is_finite() {
+            return Err(format!("threshold {threshold} is not finite"));
+        }
+        let ordered = |leg: Leg| {
+            let mut cells: [Cell; TEMPLATE_CELLS] = std::array::from_fn(|i| Cell { row: i / N, col: i % N });
+            cells.sort_by_key(|&c| preference(leg, c));
+            cells
+        };
+        Ok(Cnn {
+            arch: arch.to_vec(),
+            layers,
+            bias_map,
+            threshold,
+            order: [ordered(Leg::LF), ordered(Leg::RF)],
+            margin: 0.0,
+            disk: Vec::new(),
+            metadata,
+        })
+    }
+
+    /// The safety margin, in cells: a cell's safety logit is the least "passes" logit
+    /// within this radius (the heuristics' criterion 5 as a fixed min-pooling).
+    pub fn set_margin(&mut self, cells: f32) -> Result<(), String> {
+        if !(cells.is_finite() && (0.0..=MAX_MARGIN as f32).contains(&cells)) {
+            return Err(format!("margin_cells {cells} must be within 0..{MAX_MARGIN}"));
+        }
+        self.margin = cells;
+        self.disk = margin_disk(cells);
+        Ok(())
+    }
+
+    pub fn margin(&self) -> f32 {
+        self.margin
+    }
+
+    pub fn arch(&self) -> &[LayerSpec] {
+        &self.arch
+    }
+
+    pub fn threshold(&self) -> f32 {
+        self.threshold
+    }
+
+    /// Change the logit above which a cell counts as safe.
+    pub fn set_threshold(&mut self, threshold: f32) -> Result<(), String> {
+        if !threshold.is_finite() {
+            return Err(format!("threshold {threshold} is not finite"));
+        }
+        self.threshold = threshold;
+        Ok(())
+    }
+
+    /// Multiply-accumulates per template.
+    pub fn macs(&self) -> usize {
+        macs(&self.arch)
+    }
+
+    /// A metadata entry of the weights file.
+    pub fn metadata(&self, key: &str) -> Option<&str> {
+        self.metadata.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
+    }
+
+    /// The per-cell safety logits of a template, in the template's frame (index
+    /// `row * 15 + col`), clamped to +- [`SCORE_LIMIT`]. Allocation-free.
+    pub fn scores(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F.
+                return unsafe { self.forward_avx512(t, scratch, out) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has AVX2 and FMA.
+                return unsafe { self.forward_avx2(t, scratch, out) };
+            }
+        }
+        self.forward::<false>(t, scratch, out)
+    }
+
+    /// The portable forward pass (no SIMD beyond what the baseline target has), for tests.
+    pub fn scores_portable(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+        self.forward::<false>(t, scratch, out)
+    }
+
+    /// The foothold the network picks: the cell predicted safe nearest the nominal one;
+    /// None when it predicts no safe cell. Allocation-free.
+    pub fn best(&self, t: &Template, scratch: &mut CnnScratch) -> Option<Cell> {
+        let mut s = [0.0; TEMPLATE_CELLS];
+        self.scores(t, scratch, &mut s);
+        self.select(t.leg, &s)
+    }
+
+    /// The selection rule on given scores (template frame).
+    pub fn select(&self, leg: Leg, scores: &[f32; TEMPLATE_CELLS]) -> Option<Cell> {
+        let side = !leg.is_left() as usize;
+        self.order[side].iter().copied().find(|c| scores[c.index()] > self.threshold)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn forward_avx512(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+        self.forward::<true>(t, scratch, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+        self.forward::<true>(t, scratch, out)
+    }
+
+    /// The forward pass; `FMA`: fused multiply-add (only where the CPU has it).
+    #[inline(always)]
+    fn forward<const FMA: bool>(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+        let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
+        input_features(t, &mut features);
+        let (a, b) = (&mut scratch.a[..], &mut scratch.b[..]);
+        for (c, plane) in features.chunks_exact(TEMPLATE_CELLS).enumerate() {
+            let dst = &mut a[c * PLANE..(c + 1) * PLANE];
+            for (y, row) in plane.chunks_exact(N).enumerate() {
+                let o = (MAX_PAD + y) * ROW + MAX_PAD;
+                dst[o..o + N].copy_from_slice(row);
+            }
+        }
+        let kind = LegKind::of(t.leg) as usize;
+        let last = self.layers.len() - 1;
+        let (mut src, mut dst) = (a, b);
+        for (i, layer) in self.layers.iter().enumerate() {
+            let map = if i == 0 { self.bias_map.get(kind * layer.cout * TEMPLATE_CELLS..(kind + 1) * layer.cout * TEMPLATE_CELLS) } else { None };
+            conv::<FMA>(layer, map, src, dst, i != last);
+            std::mem::swap(&mut src, &mut dst);
+        }
+        // The head's plane is in `src` now, in the left-leg frame: "passes" logits; the
+        // margin's min-pooling (symmetric, so in either frame) makes them safety logits.
+        let mirror = !t.leg.is_left();
+        for y in 0..N {
+            for x in 0..N {
+                let mut v = f32::INFINITY;
+                for &(dr, dc) in &self.disk {
+                    let (r, c) = (y as i32 + dr, x as i32 + dc);
+                    if (0..N as i32).contains(&r) && (0..N as i32).contains(&c) {
+                        v = v.min(src[(MAX_PAD + r as usize) * ROW + MAX_PAD + c as usize]);
+                    }
+                }
+                if self.disk.is_empty() {
+                    v = src[(MAX_PAD + y) * ROW + MAX_PAD + x];
+                }
+                out[y * N + if mirror { N - 1 - x } else { x }] = v.clamp(-SCORE_LIMIT, SCORE_LIMIT);
+            }
+        }
+    }
+}
+
+/// Output channels computed together: each input load feeds this many accumulators.
+const BLOCK: usize = 4;
+
+/// The weights of a layer regrouped for [`conv`]: [cout / BLOCK][cin][k][k][BLOCK], the
+/// output channels padded with zeros to a multiple of BLOCK.
+fn blocked(weight: &[f32], cout: usize, cin: usize, k: usize) -> Vec<f32> {
+    let blocks = cout.div_ceil(BLOCK);
+    let mut out = vec![0.0; blocks * cin * k * k * BLOCK];
+    for co in 0..cout {
+        for tap in 0..cin * k * k {
+            out[((co / BLOCK) * cin * k * k + tap) * BLOCK + co % BLOCK] = weight[co * cin * k * k + tap];
+        }
+    }
+    out
+}
+
+/// One "same" convolution of padded planes, 16 lanes per output row and BLOCK output
+/// channels at a time, ReLU if asked. `map`: a per-position bias [cout][225] instead of
+/// the layer's scalar bias.
+#[inline(always)]
+fn conv<const FMA: bool>(l: &Layer, map: Option<&[f32]>, input: &[f32], output: &mut [f32], relu: bool) {
+    let (k, d) = (l.kernel, l.dilation);
+    let pad = (k - 1) / 2 * d;
+    let taps = l.cin * k * k;
+    for blk in 0..l.cout.div_ceil(BLOCK) {
+        let Some(w) = l.blocked.get(blk * taps * BLOCK..(blk + 1) * taps * BLOCK) else { return };
+        let channels = (l.cout - blk * BLOCK).min(BLOCK);
+        for y in 0..N {
+            let mut acc = [[0.0f32; LANES]; BLOCK];
+            for (b, a) in acc.iter_mut().enumerate().take(channels) {
+                let co = blk * BLOCK + b;
+                match map.and_then(|m| m.get(co * TEMPLATE_CELLS + y * N..co * TEMPLATE_CELLS + (y + 1) * N)) {
+                    Some(m) => a[..N].copy_from_slice(m),
+                    None => *a = [l.bias.get(co).copied().unwrap_or(0.0); LANES],
+                }
+            }
+            let mut wi = w.chunks_exact(BLOCK);
+            for ci in 0..l.cin {
+                let Some(plane) = input.get(ci * PLANE..(ci + 1) * PLANE) else { return };
+                for ky in 0..k {
+                    let start = (MAX_PAD + y + ky * d - pad) * ROW + MAX_PAD - pad;
+                    let Some(row) = plane.get(start..start + ROW - (MAX_PAD - pad)) else { return };
+                    for kx in 0..k {
+                        let Some(wv) = wi.next() else { return };
+                        let Some(src) = row.get(kx * d..kx * d + LANES) else { return };
+                        let Ok(src) = <&[f32; LANES]>::try_from(src) else { return };
+                        for b in 0..BLOCK {
+                            let wb = wv[b];
+                            let a = &mut acc[b];
+                            for lane in 0..LANES {
+                                a[lane] = if FMA { wb.mul_add(src[lane], a[lane]) } else { a[lane] + wb * src[lane] };
+                            }
+                        }
+                    }
+                }
+            }
+            for (b, a) in acc.iter().enumerate().take(channels) {
+                let o = (blk * BLOCK + b) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD;
+                if let Some(dst) = output.get_mut(o..o + N) {
+                    for (dv, &av) in dst.iter_mut().zip(a) {
+                        *dv = if relu { av.max(0.0) } else { av };
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A network with seeded pseudo-random weights (a tiny LCG; no dependencies).
+    pub(crate) fn random_net(arch: &str, seed: u64) -> Cnn {
+        let layers = parse_arch(arch).unwrap();
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        let mut tensors = Vec::new();
+        let mut cin = INPUT_CHANNELS;
+        let head = LayerSpec { channels: 1, kernel: 1, dilation: 1 };
+        for (i, l) in layers.iter().chain(std::iter::once(&head)).enumerate() {
+            let n = l.channels * cin * l.kernel * l.kernel;
+            tensors.push((format!("layer{i}.weight"), vec![l.channels, cin, l.kernel, l.kernel], (0..n).map(|_| next()).collect()));
+            if i == 0 {
+                tensors.push(("layer0.bias_map".into(), vec![2, l.channels, N, N], (0..2 * l.channels * 225).map(|_| next()).collect()));
+            } else {
+                tensors.push((format!("layer{i}.bias"), vec![l.channels], (0..l.channels).map(|_| next()).collect()));
+            }
+            cin = l.channels;
+        }
+        Cnn::from_tensors(&layers, &tensors, 0.0, vec![]).unwrap()
+    }
+
+    /// A direct, obviously correct convolution stack in f64, for reference.
+    fn reference(net: &Cnn, t: &Template) -> [f32; TEMPLATE_CELLS] {
+        let mut f = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
+        input_features(t, &mut f);
+        let mut x: Vec<Vec<f64>> = f.chunks(TEMPLATE_CELLS).map(|p| p.iter().map(|&v| v as f64).collect()).collect();
+        let kind = LegKind::of(t.leg) as usize;
+        for (i, l) in net.layers.iter().enumerate() {
+            let (k, d) = (l.kernel as i32, l.dilation as i32);
+            let pad = (k - 1) / 2 * d;
+            let mut y = vec![vec![0.0f64; TEMPLATE_CELLS]; l.cout];
+            for co in 0..l.cout {
+                for r in 0..N as i32 {
+                    for c in 0..N as i32 {
+                        let mut s = if i == 0 { net.bias_map[(kind * l.cout + co) * 225 + (r * 15 + c) as usize] as f64 } else { l.bias[co] as f64 };
+                        for ci in 0..l.cin {
+                            for ky in 0..k {
+                                for kx in 0..k {
+                                    let (rr, cc) = (r + ky * d - pad, c + kx * d - pad);
+                                    if (0..15).contains(&rr) && (0..15).contains(&cc) {
+                                        let w = l.weight[((co * l.cin + ci) * l.kernel + ky as usize) * l.kernel + kx as usize] as f64;
+                                        s += w * x[ci][(rr * 15 + cc) as usize];
+                                    }
+                                }
+                            }
+                        }
+                        y[co][(r * 15 + c) as usize] = if i + 1 < net.layers.len() { s.max(0.0) } else { s };
+                    }
+                }
+            }
+            x = y;
+        }
+        let mut out = [0.0f32; TEMPLATE_CELLS];
+        for c in Cell::all() {
+            out[c.index()] = (x[0][canonical_cell(t.leg, c).index()] as f32).clamp(-SCORE_LIMIT, SCORE_LIMIT);
+        }
+        out
+    }
+
+    fn bumpy(leg: Leg, seed: u32) -> Template {
+        let mut t = Template::flat(leg);
+        for c in Cell::all() {
+            let (f, l) = c.offset();
+            t.heights[c.row][c.col] = 0.05 * (((3 * f + 5 * l) as f32 + seed as f32) * 0.7).sin() + if f > 2 { 0.12 } else { 0.0 };
+        }
+        t.heights[2][3] = f32::NAN;
+        t.heights[0][14] = 5.0;
+        t
+    }
+
+    #[test]
+    fn forward_pass_matches_a_direct_convolution_on_every_path() {
+        for arch in ["4", "6,5d2", "8,8k5,3k1,4d4"] {
+            let net = random_net(arch, 3);
+            let mut scratch = CnnScratch::new();
+            for leg in Leg::ALL {
+                for seed in 0..3 {
+                    let t = bumpy(leg, seed);
+                    let want = reference(&net, &t);
+                    let (mut fast, mut portable) = ([0.0; 225], [0.0; 225]);
+                    net.scores(&t, &mut scratch, &mut fast);
+                    net.scores_portable(&t, &mut scratch, &mut portable);
+                    for i in 0..225 {
+                        let tol = 1e-4 * (1.0 + want[i].abs());
+                        assert!((fast[i] - want[i]).abs() < tol, "{arch} {leg:?} cell {i}: {} vs {}", fast[i], want[i]);
+                        assert!((portable[i] - want[i]).abs() < tol, "{arch} {leg:?} cell {i}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn mirrored_templates_give_mirrored_scores_and_choices() {
+        let net = random_net("6,6", 9);
+        let mut s = CnnScratch::new();
+        for leg in [Leg::LF, Leg::LH] {
+            let t = bumpy(leg, 1);
+            let (mut a, mut b) = ([0.0; 225], [0.0; 225]);
+            net.scores(&t, &mut s, &mut a);
+            net.scores(&t.mirrored(), &mut s, &mut b);
+            for c in Cell::all() {
+                assert_eq!(a[c.index()], b[c.mirrored().index()]);
+            }
+            assert_eq!(net.best(&t, &mut s).map(Cell::mirrored), net.best(&t.mirrored(), &mut s));
+        }
+    }
+
+    #[test]
+    fn selection_follows_the_heuristics_preference() {
+        let net = random_net("2", 1);
+        let mut scores = [-1.0f32; 225];
+        assert_eq!(net.select(Leg::LF, &scores), None);
+        scores[Cell::CENTRE.index()] = 0.5;
+        scores[0] = 3.0;
+        assert_eq!(net.select(Leg::RH, &scores), Some(Cell::CENTRE));
+        // Four cells one step away: behind wins; between left and right, outward.
+        scores = [-1.0; 225];
+        for (r, c) in [(7, 6), (7, 8), (8, 7)] {
+            scores[r * 15 + c] = 1.0;
+        }
+        assert_eq!(net.select(Leg::LF, &scores), Some(Cell { row: 7, col: 8 }));
+        assert_eq!(net.select(Leg::RF, &scores), Some(Cell { row: 7, col: 6 }));
+        scores[6 * 15 + 7] = 1.0;
+        assert_eq!(net.select(Leg::RF, &scores), Some(Cell { row: 6, col: 7 }));
+    }
+
+    #[test]
+    fn architectures_parse_and_refuse_nonsense() {
+        assert_eq!(parse_arch("8, 8d2,4k5").unwrap(), vec![
+            LayerSpec { channels: 8, kernel: 3, dilation: 1 },
+            LayerSpec { channels: 8, kernel: 3, dilation: 2 },
+            LayerSpec { channels: 4, kernel: 5, dilation: 1 },
+        ]);
+        assert_eq!(arch_string(&parse_arch("8,8d2,4k5").unwrap()), "8,8d2,4k5");
+        for bad in ["", "x", "8,", "0", "33", "8k4", "8d5", "8q2", "8d"] {
+            assert!(parse_arch(bad).is_err(), "{bad}");
+        }
+        assert_eq!(macs(&parse_arch("8").unwrap()), 225 * (2 * 8 * 9 + 8));
+    }
+
+    #[test]
+    fn bad_weights_are_errors_that_say_why() {
+        let err = |b: &[u8]| Cnn::from_bytes(b).unwrap_err();
+        assert!(err(b"nonsense").contains("not a safetensors"));
+        assert!(Cnn::load(Path::new("/nonexistent/cnn.safetensors")).unwrap_err().contains("cannot read"));
+        let layers = parse_arch("4").unwrap();
+        let w = |name: &str, shape: Vec<usize>| {
+            let n = shape.iter().product();
+            (name.to_string(), shape, vec![0.1f32; n])
+        };
+        let good = vec![
+            w("layer0.weight", vec![4, 2, 3, 3]),
+            w("layer0.bias_map", vec![2, 4, 15, 15]),
+            w("layer1.weight", vec![1, 4, 1, 1]),
+            w("layer1.bias", vec![1]),
+        ];
+        assert!(Cnn::from_tensors(&layers, &good, 0.0, vec![]).is_ok());
+        let mut wrong = good.clone();
+        wrong[2] = w("layer1.weight", vec![1, 3, 1, 1]);
+        assert!(Cnn::from_tensors(&layers, &wrong, 0.0, vec![]).unwrap_err().contains("shape"));
+        let missing = good[..3].to_vec();
+        assert!(Cnn::from_tensors(&layers, &missing, 0.0, vec![]).unwrap_err().contains("layer1.bias"));
+        let mut nan = good.clone();
+        nan[3].2[0] = f32::NAN;
+        assert!(Cnn::from_tensors(&layers, &nan, 0.0, vec![]).unwrap_err().contains("NaN"));
+        // A safetensors file without the format.
+        let data = vec![0u8; 4];
+        let view = safetensors::tensor::TensorView::new(Dtype::F32, vec![1], &data).unwrap();
+        let bytes = safetensors::serialize(vec![("x".to_string(), view)], &None).unwrap();
+        assert!(err(&bytes).contains("format"));
+    }
+
+    #[test]
+    fn the_margin_is_a_min_over_the_heuristics_disk() {
+        assert_eq!(margin_disk(2.0).len(), 13);
+        assert_eq!(margin_disk(0.0), vec![(0, 0)]);
+        let mut net = random_net("5,5", 4);
+        let mut s = CnnScratch::new();
+        for leg in Leg::ALL {
+            let t = bumpy(leg, 2);
+            let mut pass = [0.0; 225];
+            net.set_margin(0.0).unwrap();
+            net.scores(&t, &mut s, &mut pass);
+            net.set_margin(2.0).unwrap();
+            let mut safe = [0.0; 225];
+            net.scores(&t, &mut s, &mut safe);
+            for c in Cell::all() {
+                let (r, col) = (c.row as i32, c.col as i32);
+                let want = margin_disk(2.0)
+                    .iter()
+                    .filter_map(|&(dr, dc)| Cell::new((r + dr).try_into().ok()?, (col + dc).try_into().ok()?))
+                    .map(|n| pass[n.index()])
+                    .fold(f32::INFINITY, f32::min);
+                assert_eq!(safe[c.index()], want, "{leg:?} {c:?}");
+            }
+        }
+        assert!(net.set_margin(-1.0).is_err() && net.set_margin(f32::NAN).is_err());
+    }
+
+    #[test]
+    fn odd_templates_do_not_break_the_forward_pass() {
+        let net = random_net("8,8d2", 5);
+        let mut s = CnnScratch::new();
+        let mut out = [0.0; 225];
+        let all_nan = Template { leg: Leg::RH, heights: [[f32::NAN; 15]; 15] };
+        let huge = Template { leg: Leg::LF, heights: [[f32::INFINITY; 15]; 15] };
+        for t in [all_nan, huge] {
+            net.scores(&t, &mut s, &mut out);
+            assert!(out.iter().all(|v| v.is_finite()));
+        }
+    }
+}

@@ -3,6 +3,7 @@
 //! heuristics); the swing then aims at the chosen cell. Plugs into the locomotion
 //! controller as its [`FootholdAdjuster`]. Allocation-free.
 
+use super::cnn::{Cnn, CnnScratch};
 use super::heuristics::Heuristic;
 use super::map::ElevationMap;
 use super::template::{Cell, Leg, Template};
@@ -40,6 +41,18 @@ pub trait CellChooser {
 impl CellChooser for &Heuristic {
     fn choose(&mut self, template: &Template) -> Option<Cell> {
         self.evaluate(template).optimal
+    }
+}
+
+/// The CNN with the instance's own buffers.
+pub struct CnnChooser<'a> {
+    pub cnn: &'a Cnn,
+    pub scratch: &'a mut CnnScratch,
+}
+
+impl CellChooser for CnnChooser<'_> {
+    fn choose(&mut self, template: &Template) -> Option<Cell> {
+        self.cnn.best(template, self.scratch)
     }
 }
 

@@ -1,0 +1,186 @@
+//! The network in candle (training and the reference forward pass), its seeded
+//! initialisation, and its export to the FMU's weights format (`hyq_vfa::vfa::cnn`).
+
+use anyhow::{anyhow, bail, Context, Result};
+use candle_core::{DType, Device, Tensor, Var};
+use hyq_vfa::vfa::cnn::{self, Cnn, LayerSpec, NamedTensor, INPUT_CHANNELS};
+use hyq_vfa::vfa::{Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
+use rand::Rng;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+const N: usize = TEMPLATE_SIZE;
+
+/// The network's trainable tensors; layer 0 has a bias map [2, C0, 15, 15], the others a bias [C].
+pub struct Net {
+    pub arch: Vec<LayerSpec>,
+    /// The safety margin's radius, cells (the fixed min-pooling after the head).
+    pub margin: f32,
+    weights: Vec<Var>,
+    biases: Vec<Var>,
+}
+
+/// The layers of an architecture with the head.
+fn with_head(arch: &[LayerSpec]) -> Vec<LayerSpec> {
+    let mut l = arch.to_vec();
+    l.push(LayerSpec { channels: 1, kernel: 1, dilation: 1 });
+    l
+}
+
+impl Net {
+    /// He-uniform weights from a seeded stream, zero biases: the same seed, the same net.
+    pub fn init(arch: &[LayerSpec], margin: f32, seed: u64, dev: &Device) -> Result<Net> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (mut weights, mut biases) = (Vec::new(), Vec::new());
+        let mut cin = INPUT_CHANNELS;
+        let layers = with_head(arch);
+        for (i, l) in layers.iter().enumerate() {
+            let fan_in = cin * l.kernel * l.kernel;
+            let bound = if i + 1 == layers.len() { (3.0 / fan_in as f64).sqrt() } else { (6.0 / fan_in as f64).sqrt() };
+            let n = l.channels * fan_in;
+            let w: Vec<f32> = (0..n).map(|_| rng.gen_range(-bound..bound) as f32).collect();
+            weights.push(Var::from_tensor(&Tensor::from_vec(w, (l.channels, cin, l.kernel, l.kernel), dev)?)?);
+            let b = if i == 0 { Tensor::zeros((2, l.channels, N, N), DType::F32, dev)? } else { Tensor::zeros(l.channels, DType::F32, dev)? };
+            biases.push(Var::from_tensor(&b)?);
+            cin = l.channels;
+        }
+        Ok(Net { arch: arch.to_vec(), margin, weights, biases })
+    }
+
+    pub fn vars(&self) -> Vec<Var> {
+        self.weights.iter().chain(&self.biases).cloned().collect()
+    }
+
+    /// Safety logits [B, 225]: the least "passes" logit within the margin (cells beyond the template do not count).
+    pub fn erode(&self, pass: &Tensor) -> Result<Tensor> {
+        let disk = cnn::margin_disk(self.margin);
+        if disk.len() <= 1 {
+            return Ok(pass.clone());
+        }
+        let reach = disk.iter().map(|&(r, _)| r.unsigned_abs() as usize).max().unwrap_or(0);
+        let b = pass.dim(0)?;
+        let z = pass.reshape((b, N, N))?;
+        let big = |rows: usize, cols: usize| Tensor::full(f32::MAX, (b, rows, cols), pass.device());
+        let z = Tensor::cat(&[&big(reach, N)?, &z, &big(reach, N)?], 1)?;
+        let z = Tensor::cat(&[&big(N + 2 * reach, reach)?, &z, &big(N + 2 * reach, reach)?], 2)?;
+        let mut out: Option<Tensor> = None;
+        for (dr, dc) in disk {
+            let s = z.narrow(1, (reach as i32 + dr) as usize, N)?.narrow(2, (reach as i32 + dc) as usize, N)?;
+            out = Some(match out {
+                None => s,
+                Some(o) => o.minimum(&s)?,
+            });
+        }
+        Ok(out.ok_or_else(|| anyhow!("empty margin"))?.reshape((b, TEMPLATE_CELLS))?)
+    }
+
+    /// "Passes" logits [B, 225] in the left-leg frame from features [B, 2, 15, 15] and leg kinds [B] (u32).
+    pub fn forward(&self, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
+        let layers = with_head(&self.arch);
+        let mut h = x.clone();
+        for (i, l) in layers.iter().enumerate() {
+            h = h.conv2d(self.weights[i].as_tensor(), l.pad(), 1, l.dilation, 1)?;
+            h = if i == 0 {
+                h.add(&self.biases[0].as_tensor().index_select(kind, 0)?)?
+            } else {
+                h.broadcast_add(&self.biases[i].as_tensor().reshape((1, l.channels, 1, 1))?)?
+            };
+            if i + 1 < layers.len() {
+                h = h.relu()?;
+            }
+        }
+        Ok(h.reshape((h.dim(0)?, TEMPLATE_CELLS))?)
+    }
+
+    /// The tensors under the weights file's names.
+    pub fn named(&self) -> Result<Vec<NamedTensor>> {
+        let mut out = Vec::new();
+        for (i, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
+            out.push((format!("layer{i}.weight"), w.dims().to_vec(), w.flatten_all()?.to_vec1::<f32>()?));
+            let name = if i == 0 { "layer0.bias_map".to_string() } else { format!("layer{i}.bias") };
+            out.push((name, b.dims().to_vec(), b.flatten_all()?.to_vec1::<f32>()?));
+        }
+        Ok(out)
+    }
+
+    /// The FMU's inference of these weights.
+    pub fn to_cnn(&self, threshold: f32) -> Result<Cnn> {
+        let mut c = Cnn::from_tensors(&self.arch, &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
+        c.set_margin(self.margin).map_err(|e| anyhow!("{e}"))?;
+        Ok(c)
+    }
+
+    /// Write the weights file (metadata: format, arch, threshold and `extra`).
+    pub fn save(&self, path: &Path, threshold: f32, extra: &BTreeMap<String, String>) -> Result<()> {
+        let named = self.named()?;
+        let bytes: Vec<Vec<u8>> = named.iter().map(|(_, _, v)| v.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
+        let views = named
+            .iter()
+            .zip(&bytes)
+            .map(|((name, shape, _), b)| {
+                safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b)
+                    .map(|v| (name.clone(), v))
+                    .map_err(|e| anyhow!("tensor {name}: {e}"))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mut meta: HashMap<String, String> = extra.clone().into_iter().collect();
+        meta.insert("format".into(), cnn::FORMAT.into());
+        meta.insert("arch".into(), cnn::arch_string(&self.arch));
+        meta.insert("threshold".into(), threshold.to_string());
+        meta.insert("margin_cells".into(), self.margin.to_string());
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        let tmp = path.with_extension("safetensors.partial");
+        safetensors::serialize_to_file(views, &Some(meta), &tmp).map_err(|e| anyhow!("cannot write {}: {e}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
+    }
+
+    /// The candle twin of a loaded FMU network (same tensors), for the comparison of the two forward passes.
+    pub fn from_file(path: &Path, dev: &Device) -> Result<(Net, Cnn)> {
+        let fmu = Cnn::load(path).map_err(|e| anyhow!("{e}"))?;
+        let tensors = candle_core::safetensors::load(path, dev)?;
+        let layers = with_head(fmu.arch());
+        let (mut weights, mut biases) = (Vec::new(), Vec::new());
+        for i in 0..layers.len() {
+            let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()));
+            weights.push(Var::from_tensor(&get(format!("layer{i}.weight"))?)?);
+            biases.push(Var::from_tensor(&get(if i == 0 { "layer0.bias_map".into() } else { format!("layer{i}.bias") })?)?);
+        }
+        if weights.is_empty() {
+            bail!("{} holds no layers", path.display());
+        }
+        Ok((Net { arch: fmu.arch().to_vec(), margin: fmu.margin(), weights, biases }, fmu))
+    }
+}
+
+/// Features [B, 2, 15, 15] (left-leg frame) and leg kinds [B] of templates, as the FMU makes them.
+pub fn batch_inputs(templates: &[&Template], dev: &Device) -> Result<(Tensor, Tensor)> {
+    let mut x = Vec::with_capacity(templates.len() * INPUT_CHANNELS * TEMPLATE_CELLS);
+    let mut f = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
+    for t in templates {
+        cnn::input_features(t, &mut f);
+        x.extend_from_slice(&f);
+    }
+    let kinds: Vec<u32> = templates.iter().map(|t| cnn::LegKind::of(t.leg) as u32).collect();
+    Ok((Tensor::from_vec(x, (templates.len(), INPUT_CHANNELS, N, N), dev)?, Tensor::from_vec(kinds, templates.len(), dev)?))
+}
+
+/// Safety logits [B][225] in each template's own frame (right legs mirrored back), by candle.
+pub fn candle_scores(net: &Net, templates: &[&Template], dev: &Device) -> Result<Vec<[f32; TEMPLATE_CELLS]>> {
+    let mut out = Vec::with_capacity(templates.len());
+    for chunk in templates.chunks(1024) {
+        let (x, k) = batch_inputs(chunk, dev)?;
+        let logits = net.erode(&net.forward(&x, &k)?)?.to_vec2::<f32>()?;
+        for (t, row) in chunk.iter().zip(logits) {
+            let mut s = [0.0f32; TEMPLATE_CELLS];
+            for c in hyq_vfa::vfa::Cell::all() {
+                s[c.index()] = row[cnn::canonical_cell(t.leg, c).index()].clamp(-cnn::SCORE_LIMIT, cnn::SCORE_LIMIT);
+            }
+            out.push(s);
+        }
+    }
+    Ok(out)
+}

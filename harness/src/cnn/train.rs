@@ -1,0 +1,187 @@
+//! Training the CNN with candle on the CPU: per-cell safety, a weighted binary
+//! cross-entropy, AdamW with a cosine schedule; seeded (initialisation and batch order).
+//!
+//! The loss weights the cells that decide the choice: those at least as near the centre
+//! as the optimal cell (plus the next rings), where a false "safe" would steal the choice
+//! and a false "unsafe" would lose the optimum; the rest of the template counts less.
+
+use super::metrics::{self, Report};
+use super::model::{batch_inputs, candle_scores, Net};
+use crate::templates::dataset::TemplateSet;
+use crate::templates::progress_bar;
+use anyhow::{bail, Result};
+use candle_core::{Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use hyq_vfa::vfa::cnn::{canonical_cell, Cnn, LayerSpec};
+use hyq_vfa::vfa::{Cell, Criterion, Template, TEMPLATE_CELLS};
+use rand::seq::SliceRandom;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Everything a training run needs besides the data.
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    pub arch: Vec<LayerSpec>,
+    pub seed: u64,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub weight_decay: f64,
+    /// Logit above which a cell counts as safe.
+    pub threshold: f32,
+    /// Loss weight of cells beyond the deciding rings.
+    pub far_weight: f32,
+    /// Deciding rings: cells up to the optimum's distance plus the margin plus this many.
+    pub ring_margin: i32,
+    /// The safety margin, cells (the heuristics').
+    pub margin: f32,
+    /// Extra loss weight of unsafe cells in the deciding rings (false "safe" there lands the foot badly).
+    pub unsafe_weight: f32,
+}
+
+/// One epoch's numbers.
+#[derive(Serialize, Debug, Clone)]
+pub struct EpochStats {
+    pub epoch: usize,
+    pub loss: f64,
+    pub train_optimal_pct: f64,
+    pub train_safe_pct: f64,
+    pub test_optimal_pct: f64,
+    pub test_safe_pct: f64,
+    pub seconds: f64,
+}
+
+/// Targets ("passes its own criteria", "safe") and loss weights [N, 225] in the left-leg frame.
+fn targets(set: &TemplateSet, c: &TrainConfig) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>)> {
+    let Some(labels) = &set.labels else { bail!("the training set has no labels") };
+    let (mut y, mut w) = (Vec::with_capacity(set.len() * 225), Vec::with_capacity(set.len() * 225));
+    let mut pass = Vec::with_capacity(set.len() * 225);
+    for (n, t) in set.templates.iter().enumerate() {
+        let opt = Cell::from_index(labels.label[n].max(0) as usize).filter(|_| labels.label[n] >= 0);
+        let d2 = |cell: Cell| {
+            let (f, l) = cell.offset();
+            f * f + l * l
+        };
+        for canon in Cell::all() {
+            let cell = canonical_cell(t.leg, canon);
+            let safe = labels.safe[n * TEMPLATE_CELLS + cell.index()];
+            y.push(safe as f32);
+            pass.push((labels.rejected[n * TEMPLATE_CELLS + cell.index()] & !Criterion::SafetyMargin.bit() == 0) as u8 as f32);
+            // Cells that can steal the choice, and those within the margin of them.
+            let reach = c.margin as f64 + c.ring_margin as f64;
+            let deciding = opt.is_none_or(|o| (d2(cell) as f64).sqrt() <= (d2(o) as f64).sqrt() + reach);
+            w.push(match (deciding, safe != 0) {
+                (true, false) => c.unsafe_weight,
+                (true, true) => 1.0,
+                (false, _) => c.far_weight,
+            });
+        }
+    }
+    Ok((pass, y, w))
+}
+
+/// The choices of a network on a set (candle's forward pass, the FMU's selection rule).
+pub fn choices(net: &Net, cnn: &Cnn, templates: &[&Template], dev: &Device) -> Result<Vec<Option<Cell>>> {
+    Ok(candle_scores(net, templates, dev)?.iter().zip(templates).map(|(s, t)| cnn.select(t.leg, s)).collect())
+}
+
+fn evaluate(net: &Net, c: &TrainConfig, set: &TemplateSet, limit: usize, dev: &Device) -> Result<Report> {
+    let cnn = net.to_cnn(c.threshold)?;
+    let n = set.len().min(limit);
+    let templates: Vec<&Template> = set.templates[..n].iter().collect();
+    let picked = choices(net, &cnn, &templates, dev)?;
+    let mut sub = set.clone();
+    sub.templates.truncate(n);
+    if let Some(l) = sub.labels.as_mut() {
+        l.label.truncate(n);
+        l.safe.truncate(n * 225);
+        l.rejected.truncate(n * 225);
+    }
+    sub.terrain.as_mut().map(|t| t.truncate(n));
+    metrics::report(&sub, &picked)
+}
+
+/// Train on `train`, reporting the held-out `test` per epoch (never used to choose anything).
+pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result<(Net, Vec<EpochStats>)> {
+    if train.is_empty() {
+        bail!("the training set is empty");
+    }
+    let dev = Device::Cpu;
+    let net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
+    let templates: Vec<&Template> = train.templates.iter().collect();
+    let (x, kind) = batch_inputs(&templates, &dev)?;
+    let (pass, y, w) = targets(train, c)?;
+    let n = train.len();
+    let y = Tensor::from_vec(y, (n, TEMPLATE_CELLS), &dev)?;
+    let pass = Tensor::from_vec(pass, (n, TEMPLATE_CELLS), &dev)?;
+    let w = Tensor::from_vec(w, (n, TEMPLATE_CELLS), &dev)?;
+    let mut opt = AdamW::new(net.vars(), ParamsAdamW { lr: c.lr, weight_decay: c.weight_decay, ..Default::default() })?;
+    let mut rng = ChaCha8Rng::seed_from_u64(c.seed ^ 0xBA7C_4E5);
+    let batches = n.div_ceil(c.batch);
+    let total = (c.epochs * batches) as f64;
+    let bar = progress_bar((c.epochs * batches) as u64, "training");
+    let mut stats = Vec::new();
+    let start = Instant::now();
+    let mut step = 0usize;
+    for epoch in 1..=c.epochs {
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order.shuffle(&mut rng);
+        let mut loss_sum = 0.0;
+        for chunk in order.chunks(c.batch) {
+            // Cosine from lr down to 2 % of it.
+            let lr = c.lr * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / total).cos()));
+            opt.set_learning_rate(lr);
+            let idx = Tensor::from_slice(chunk, chunk.len(), &dev)?;
+            let logits = net.forward(&x.index_select(&idx, 0)?, &kind.index_select(&idx, 0)?)?;
+            let (yb, pb, wb) = (y.index_select(&idx, 0)?, pass.index_select(&idx, 0)?, w.index_select(&idx, 0)?);
+            let wsum = wb.sum_all()?.to_scalar::<f32>()? as f64;
+            // Both what the network predicts (passes) and what the FMU uses (safe, after the margin).
+            let loss = ((bce(&logits, &pb)?.mul(&wb)?.sum_all()? + bce(&net.erode(&logits)?, &yb)?.mul(&wb)?.sum_all()?)? / wsum)?;
+            opt.backward_step(&loss)?;
+            loss_sum += loss.to_scalar::<f32>()? as f64;
+            step += 1;
+            bar.inc(1);
+        }
+        let tr = evaluate(&net, c, train, 4000, &dev)?;
+        let te = evaluate(&net, c, test, usize::MAX, &dev)?;
+        let s = EpochStats {
+            epoch,
+            loss: loss_sum / batches as f64,
+            train_optimal_pct: tr.optimal_pct,
+            train_safe_pct: tr.safe_pct,
+            test_optimal_pct: te.optimal_pct,
+            test_safe_pct: te.safe_pct,
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        let line = format!(
+            "epoch {:>3}  loss {:.5}  train optimal {:.2} % safe {:.2} %  held-out optimal {:.2} % safe {:.2} %  ({:.0} s)",
+            s.epoch, s.loss, s.train_optimal_pct, s.train_safe_pct, s.test_optimal_pct, s.test_safe_pct, s.seconds
+        );
+        if bar.is_hidden() {
+            println!("{line}");
+        } else {
+            bar.println(line);
+        }
+        stats.push(s);
+    }
+    bar.finish_and_clear();
+    Ok((net, stats))
+}
+
+/// Stable binary cross-entropy with logits: max(z, 0) - z y + log(1 + exp(-|z|)).
+fn bce(z: &Tensor, y: &Tensor) -> candle_core::Result<Tensor> {
+    (z.relu()? - z.mul(y)?)?.add(&z.abs()?.neg()?.exp()?.log1p_()?)
+}
+
+/// log(1 + x) for the tensor (x >= 0 here).
+trait Log1p {
+    fn log1p_(&self) -> candle_core::Result<Tensor>;
+}
+
+impl Log1p for Tensor {
+    fn log1p_(&self) -> candle_core::Result<Tensor> {
+        self.affine(1.0, 1.0)?.log()
+    }
+}

@@ -1,0 +1,131 @@
+//! The CNN pipeline end to end on a tiny model (seconds): dataset from artificial and
+//! "collected" files, training, the weights file the FMU loads, evaluation (the FMU's
+//! forward pass against candle's), and reproducibility from the seed.
+
+use hyq::cnn::{self, data, DatasetArgs, EvaluateArgs, TrainArgs};
+use hyq::templates::dataset::TemplateSet;
+use hyq_vfa::vfa::cnn::{Cnn, CnnScratch};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
+    TrainArgs {
+        data: Some(dir.join("data")),
+        artificial: None,
+        collected: vec![],
+        seed,
+        arch: "4,4d2".into(),
+        epochs: 2,
+        batch: 64,
+        lr: 5e-3,
+        threshold: 0.0,
+        unsafe_weight: 3.0,
+        limit: Some(300),
+        out: Some(dir.join(out)),
+        plot: None,
+        json: false,
+    }
+}
+
+/// A "collected" file with a terrain name the generator does not know and one it does.
+fn collected(dir: &Path) -> std::path::PathBuf {
+    let mut set = data::artificial(40, 77).unwrap();
+    set.metadata = BTreeMap::from([("terrain_names".to_string(), "sim_pallet,bar".to_string())]);
+    set.terrain = Some((0..40).map(|i| (i % 3) as u8).collect()); // id 2 is named nowhere
+    let path = dir.join("collected.safetensors");
+    set.write(&path).unwrap();
+    path
+}
+
+#[test]
+fn dataset_train_evaluate_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let coll = collected(dir.path());
+    // The dataset: 600 artificial + 40 collected, one of them a duplicate of another file's.
+    let dup = data::artificial(600, 5).unwrap();
+    let mut one = dup.clone();
+    one.templates.truncate(1);
+    one.terrain.as_mut().unwrap().truncate(1);
+    let dup_path = dir.path().join("dup.safetensors");
+    one.write(&dup_path).unwrap();
+    cnn::dataset(DatasetArgs {
+        artificial: 600,
+        collected: vec![coll.clone(), dup_path],
+        seed: 5,
+        out: Some(dir.path().join("data")),
+        json: true,
+    })
+    .unwrap();
+    let manifest: data::Manifest =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("data/manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest.read, 641);
+    assert_eq!(manifest.duplicates, 1);
+    assert_eq!(manifest.train.total + manifest.test.total, 640);
+    assert_eq!(manifest.train.total, 320);
+    assert!(manifest.terrain_names.contains(&"sim_pallet".to_string()));
+    let sum = |c: &data::Counts| c.per_terrain.values().sum::<usize>();
+    assert_eq!(sum(&manifest.train) + sum(&manifest.test), 640);
+    assert!(manifest.train.per_terrain.contains_key("unknown") || manifest.test.per_terrain.contains_key("unknown"));
+    let train = TemplateSet::read(&dir.path().join("data/train.safetensors")).unwrap();
+    assert!(train.labels.is_some());
+
+    // A tiny model, trained twice with the same seed: the same weights, bit for bit.
+    let a = cnn::train_run(&train_args(dir.path(), "a.safetensors", 3)).unwrap();
+    cnn::train_run(&train_args(dir.path(), "b.safetensors", 3)).unwrap();
+    assert_eq!(a.epochs.len(), 2);
+    assert!(dir.path().join("a_training.png").exists() && dir.path().join("a_training_loss.png").exists());
+    let (fa, fb) = (std::fs::read(dir.path().join("a.safetensors")).unwrap(), std::fs::read(dir.path().join("b.safetensors")).unwrap());
+    let (sa, sb) = (safetensors::SafeTensors::deserialize(&fa).unwrap(), safetensors::SafeTensors::deserialize(&fb).unwrap());
+    assert_eq!(sa.len(), 6);
+    for (name, t) in sa.tensors() {
+        assert!(t.data() == sb.tensor(&name).unwrap().data(), "training is reproducible from its seed: {name} differs");
+    }
+
+    // The FMU loads the file; its forward pass agrees with candle's on the held-out half.
+    let fmu = Cnn::load(&dir.path().join("a.safetensors")).unwrap();
+    assert_eq!(fmu.metadata("seed"), Some("3"));
+    let mut scratch = CnnScratch::new();
+    let _ = fmu.best(&train.templates[0], &mut scratch);
+    let e = cnn::evaluate_run(&EvaluateArgs {
+        weights: Some(dir.path().join("a.safetensors")),
+        data: Some(dir.path().join("data")),
+        templates: vec![coll.clone()],
+        threshold: None,
+        json: true,
+    })
+    .unwrap();
+    assert_eq!(e.sets.len(), 1);
+    let s = &e.sets[0];
+    assert_eq!(s.report.count, 40);
+    assert!(s.fmu_vs_candle.max_abs_diff <= 1e-4, "{:?}", s.fmu_vs_candle);
+    assert!(s.fmu_vs_candle.same_choice_pct >= 99.9);
+    assert!((0.0..=100.0).contains(&s.report.optimal_pct) && s.report.safe_pct >= s.report.optimal_pct - 1e-9);
+    // Without --templates: the held-out half of the weights' dataset; rebuilt when missing.
+    std::fs::remove_dir_all(dir.path().join("data")).unwrap();
+    let e = cnn::evaluate_run(&EvaluateArgs {
+        weights: Some(dir.path().join("a.safetensors")),
+        data: Some(dir.path().join("data")),
+        templates: vec![],
+        threshold: None,
+        json: true,
+    })
+    .unwrap();
+    assert_eq!(e.sets[0].report.count, 320);
+    assert!(e.sets[0].fmu_vs_candle.max_abs_diff <= 1e-4);
+    let json = serde_json::to_value(&e).unwrap();
+    assert!(json["optimal_pct"].is_number() && json["safe_pct"].is_number());
+    assert!(json["sets"][0]["per_terrain"].is_object() && json["sets"][0]["unsafe_by_reason_pct"].is_object());
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut a = train_args(dir.path(), "x.safetensors", 1);
+    a.arch = "8k4".into();
+    assert!(cnn::train_run(&a).is_err());
+    let corrupt = dir.path().join("corrupt.safetensors");
+    std::fs::write(&corrupt, b"garbage").unwrap();
+    let err = cnn::evaluate_run(&EvaluateArgs { weights: Some(corrupt), data: None, templates: vec![], threshold: None, json: true }).unwrap_err();
+    assert!(format!("{err:#}").contains("not a safetensors"), "{err:#}");
+    assert!(data::build(&data::Recipe { artificial: 0, seed: 1, collected: vec![] }, dir.path()).is_err());
+}
