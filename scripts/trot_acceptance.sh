@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The trot's acceptance runs (issue 3), each a seeded batch; prints a markdown table
+# The trot's acceptance runs (issue 3), blind (correction off), each a seeded batch; prints a markdown table
 # and leaves per-run rows and plots under out/trot/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -10,7 +10,7 @@ out=out/trot
 mkdir -p "$out"
 row() { # name, then hyq run arguments
   local name=$1; shift
-  "$hyq" run "$@" --out "$out/$name" --json > "$out/$name.json"
+  "$hyq" run "$@" --set correction.mode=0 --out "$out/$name" --json > "$out/$name.json"
   python3 - "$name" "$out/$name.json" "$*" <<'PY'
 import json, sys
 name, path, args = sys.argv[1], sys.argv[2], sys.argv[3]

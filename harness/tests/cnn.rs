@@ -18,7 +18,7 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         epochs: 2,
         batch: 64,
         lr: 5e-3,
-        threshold: 0.0,
+        threshold: Some(0.0),
         unsafe_weight: 3.0,
         limit: Some(300),
         out: Some(dir.join(out)),

@@ -1,5 +1,6 @@
-//! HyQ trots blind under the FMU: tracks the velocity command on flat ground, crosses
-//! the 15 cm pallet, starts from and stops back to standing.
+//! HyQ trots under the FMU: blind (correction off) it tracks the velocity command on
+//! flat ground, crosses the 15 cm pallet, starts from and stops back to standing; with
+//! the CNN's foothold corrections it crosses the paper's gap course.
 
 mod common;
 
@@ -11,10 +12,16 @@ fn trot(scene: &str, command: [f64; 3], duration: f64) -> (Trace, Option<f64>) {
 }
 
 fn trot_then_stop(scene: &str, command: [f64; 3], duration: f64, stop_at: Option<f64>) -> (Trace, Option<f64>) {
+    trot_with(scene, command, duration, stop_at, 0.0)
+}
+
+/// `correction`: the FMU's correction.mode (0 blind).
+fn trot_with(scene: &str, command: [f64; 3], duration: f64, stop_at: Option<f64>, correction: f64) -> (Trace, Option<f64>) {
     let fmu = common::load();
     let mut plant = Plant::load(&scene_path(scene)).unwrap();
     let mut inst = fmu.instantiate("trot", false).unwrap();
-    let mut cfg = LoopConfig { duration, push: None, command, trot: true, stop_at, parameters: &[], csv: None, observer: None };
+    let parameters = [("correction.mode".to_string(), correction)];
+    let mut cfg = LoopConfig { duration, push: None, command, trot: true, stop_at, parameters: &parameters, csv: None, observer: None };
     let trace = closed_loop::run(&fmu, &mut inst, &mut plant, &mut cfg).unwrap();
     assert!(trace.failure.is_none(), "{:?}", trace.failure);
     (trace, plant.obstacle_end_x())
@@ -78,4 +85,14 @@ fn starts_from_standing_and_stops_back_to_standing() {
             assert!(f[2] < 0.03, "t {:.2}: a foot is in the air ({})", s.time, f[2]);
         }
     }
+}
+
+#[test]
+fn crosses_the_gap_course_with_cnn_corrections() {
+    let (t, end) = trot_with("gap", [0.5, 0.0, 0.0], 9.0, None, 1.0);
+    assert!(!hyq::run::fallen(&t));
+    assert!(t.samples.last().unwrap().position[0] > end.unwrap(), "did not pass the beam");
+    // Corrected footholds keep the trunk level over the course.
+    let tilt = t.samples.iter().map(|s| s.pitch.abs().max(s.roll.abs())).fold(0.0, f64::max);
+    assert!(tilt.to_degrees() < 10.0, "tilt {} deg", tilt.to_degrees());
 }

@@ -328,7 +328,7 @@ pub fn variables() -> Vec<Variable> {
         "Wall-clock time spent evaluating templates (CNN or heuristics) in the last doStep".into());
     assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Real).count() as u32, real::COUNT);
     t.push(VarType::Integer, integer::CORRECTION_MODE, "correction.mode".into(), Causality::Parameter, Variability::Tunable,
-        Some(0.0), None, "Foothold correction: 0 off (nominal footholds), 1 CNN, 2 heuristics (the reference, slower)".into());
+        Some(1.0), None, "Foothold correction: 0 off (nominal footholds), 1 CNN, 2 heuristics (the reference, slower)".into());
 
     for (l, leg) in LEGS.iter().enumerate() {
         t.push(VarType::Boolean, boolean::CONTACT + l as u32, format!("contact.{leg}"), Causality::Input,
