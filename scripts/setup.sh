@@ -6,7 +6,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
-log() { printf '\033[1m[setup]\033[0m %s\n' "$*" >&2; }
+log() { printf '\033[1m[setup %s]\033[0m %s\n' "$(date +%T)" "$*" >&2; }
 
 # Debian packages: fontconfig/freetype for the plots' text, DejaVu fonts.
 apt_packages=(libfontconfig1-dev libfreetype-dev fonts-dejavu-core pkg-config)
@@ -42,4 +42,5 @@ if [ "${SETUP_SKIP_BUILD:-0}" != 1 ]; then
   cargo build --release --workspace --quiet
   log "packaging the FMU"
   ./target/release/hyq package --quiet
+  log "ready"
 fi
