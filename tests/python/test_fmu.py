@@ -98,3 +98,22 @@ def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
     rows = batch.run_batch([3], bad, workers=1)
     assert rows[0]["failure"] and "no scene file" in rows[0]["failure"]
     assert batch.summarize(rows)["failures"] == 1
+
+
+def test_runs_in_an_independent_master_libcosim():
+    """The Open Simulation Platform's libcosim (FMI Library underneath) imports and steps the FMU."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_step_size(step_size=1_000_000)  # 1 ms, in ns
+    idx = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(FMU), instance_name="hyq"))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(slave_index=idx)}
+    assert ex.simulate_until(target_time=100_000_000)  # 0.1 s
+    knee = obs.last_real_values(slave_index=idx, variable_references=[refs["joint.LF_KFE.torque"]])[0]
+    # The default inputs stand: the front knee carries weight, within the torque limit.
+    assert 5 < abs(knee) <= 150
