@@ -347,51 +347,47 @@ pub fn do_step<M: Model>(c: Fmi2Component, t: f64, h: f64, _no_prior: Fmi2Boolea
     if s == Fmi2Status::Ok && warned { Fmi2Status::Warning } else { s }
 }
 
-/// # Safety
-/// FMI 2.0 contract.
-pub unsafe fn get_status<M: Model>(c: Fmi2Component, kind: Fmi2StatusKind, value: *mut Fmi2Status) -> Fmi2Status {
+/// The fmi2Get*Status pattern: `answer` gives the value for the one kind this FMU
+/// provides; any other kind, or a NULL value pointer, is fmi2Discard.
+unsafe fn status_query<M: Model, T>(
+    c: Fmi2Component,
+    function: &str,
+    kind: Fmi2StatusKind,
+    provided: Fmi2StatusKind,
+    value: *mut T,
+    answer: impl FnOnce(&Instance<M>) -> T,
+) -> Fmi2Status {
     let mut result = Fmi2Status::Discard;
-    let s = with::<M>(c, "fmi2GetStatus", |i| {
-        if kind == FMI2_DO_STEP_STATUS && !value.is_null() {
-            // doStep is synchronous: its status was returned by fmi2DoStep itself.
-            *value = Fmi2Status::Ok;
+    let s = with::<M>(c, function, |i| {
+        if kind == provided && !value.is_null() {
+            *value = answer(i);
             result = Fmi2Status::Ok;
         } else {
-            i.logger.log(Fmi2Status::Discard, Category::Discard, "fmi2GetStatus: only fmi2DoStepStatus is provided");
+            i.logger.log(Fmi2Status::Discard, Category::Discard, &format!("{function}: status kind {kind} is not provided"));
         }
         Ok(())
     });
     if s == Fmi2Status::Ok { result } else { s }
+}
+
+/// # Safety
+/// FMI 2.0 contract.
+pub unsafe fn get_status<M: Model>(c: Fmi2Component, kind: Fmi2StatusKind, value: *mut Fmi2Status) -> Fmi2Status {
+    // doStep is synchronous: its status was returned by fmi2DoStep itself.
+    status_query::<M, _>(c, "fmi2GetStatus", kind, FMI2_DO_STEP_STATUS, value, |_| Fmi2Status::Ok)
 }
 
 /// # Safety
 /// FMI 2.0 contract.
 pub unsafe fn get_real_status<M: Model>(c: Fmi2Component, kind: Fmi2StatusKind, value: *mut f64) -> Fmi2Status {
-    let mut result = Fmi2Status::Discard;
-    let s = with::<M>(c, "fmi2GetRealStatus", |i| {
-        if kind == FMI2_LAST_SUCCESSFUL_TIME && !value.is_null() {
-            *value = i.time();
-            result = Fmi2Status::Ok;
-        }
-        Ok(())
-    });
-    if s == Fmi2Status::Ok { result } else { s }
+    status_query::<M, _>(c, "fmi2GetRealStatus", kind, FMI2_LAST_SUCCESSFUL_TIME, value, |i| i.time())
 }
 
 /// # Safety
 /// FMI 2.0 contract.
 pub unsafe fn get_boolean_status<M: Model>(c: Fmi2Component, kind: Fmi2StatusKind, value: *mut Fmi2Boolean) -> Fmi2Status {
-    let mut result = Fmi2Status::Discard;
-    let s = with::<M>(c, "fmi2GetBooleanStatus", |i| {
-        if kind == FMI2_TERMINATED && !value.is_null() {
-            // The FMU never asks to stop the simulation on its own.
-            *value = FMI2_FALSE;
-            result = Fmi2Status::Ok;
-        }
-        let _ = i;
-        Ok(())
-    });
-    if s == Fmi2Status::Ok { result } else { s }
+    // The FMU never asks to stop the simulation on its own.
+    status_query::<M, _>(c, "fmi2GetBooleanStatus", kind, FMI2_TERMINATED, value, |_| FMI2_FALSE)
 }
 
 /// Emit every FMI 2.0 Co-Simulation symbol for a model type.
