@@ -71,7 +71,12 @@ fn dataset_train_evaluate_end_to_end() {
 
     // A tiny model, trained twice with the same seed: the same weights, bit for bit.
     let a = cnn::train_run(&train_args(dir.path(), "a.safetensors", 3)).unwrap();
-    cnn::train_run(&train_args(dir.path(), "b.safetensors", 3)).unwrap();
+    // The second run chooses its threshold on the training half (the default): same weights.
+    let mut b = train_args(dir.path(), "b.safetensors", 3);
+    b.threshold = None;
+    cnn::train_run(&b).unwrap();
+    let t = Cnn::load(&dir.path().join("b.safetensors")).unwrap().threshold();
+    assert!((-1.0..=4.0).contains(&t) && (t * 4.0).fract() == 0.0, "threshold {t} on the grid");
     assert_eq!(a.epochs.len(), 2);
     assert!(dir.path().join("a_training.png").exists() && dir.path().join("a_training_loss.png").exists());
     let (fa, fb) = (std::fs::read(dir.path().join("a.safetensors")).unwrap(), std::fs::read(dir.path().join("b.safetensors")).unwrap());

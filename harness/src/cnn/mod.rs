@@ -26,11 +26,12 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The shipped model's recipe (the defaults of `hyq dataset` and `hyq train`).
+/// Defaults of `hyq dataset` and `hyq train`: the shipped model's artificial part, seed, arch and epochs
+/// (its command, in models/cnn/README.md, adds the collected templates).
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
-pub const DEFAULT_ARCH: &str = "8,8,8d2";
-pub const DEFAULT_EPOCHS: usize = 30;
+pub const DEFAULT_ARCH: &str = "8,8d2,8d4";
+pub const DEFAULT_EPOCHS: usize = 50;
 /// Where the shipped weights live, relative to the repository root.
 pub const WEIGHTS: &str = "models/cnn/cnn.safetensors";
 /// Where the dataset is built, relative to the repository root.
@@ -94,9 +95,10 @@ pub struct TrainArgs {
     pub batch: usize,
     #[arg(long, default_value_t = 5e-3)]
     pub lr: f64,
-    /// Logit above which the FMU counts a cell as safe.
-    #[arg(long, default_value_t = 0.0)]
-    pub threshold: f32,
+    /// Logit above which the FMU counts a cell as safe [default: chosen on the training half,
+    /// the grid -1..4 step 0.25 maximising 2 x safe % + optimal %].
+    #[arg(long)]
+    pub threshold: Option<f32>,
     /// Loss weight of unsafe cells near enough the centre to steal the choice (safe ones weigh 1).
     #[arg(long, default_value_t = 3.0)]
     pub unsafe_weight: f32,
@@ -172,7 +174,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         batch: a.batch,
         lr: a.lr,
         weight_decay: 1e-4,
-        threshold: a.threshold,
+        threshold: 0.0,
         far_weight: 0.2,
         ring_margin: 1,
         margin: (hyq_vfa::vfa::HeuristicParams::default().safety_margin / hyq_vfa::vfa::CELL_SIZE) as f32,
@@ -191,6 +193,17 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     );
     let start = std::time::Instant::now();
     let (net, epochs) = train::train(&config, &train_set, &test_set)?;
+    let threshold = match a.threshold {
+        Some(t) => t,
+        None => {
+            let (t, grid) = train::choose_threshold(&net, &train_set, 8000)?;
+            for (g, o, s) in &grid {
+                println!("  threshold {g:>5.2}: training half optimal {o:.2} % safe {s:.2} %");
+            }
+            println!("chose threshold {t} on the training half (max 2 x safe % + optimal %)");
+            t
+        }
+    };
     let seconds = start.elapsed().as_secs_f64();
     let last = epochs.last().cloned();
     let command: Vec<String> = std::env::args().collect();
@@ -208,7 +221,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     if let Some(l) = &last {
         meta.insert("final_epoch".into(), serde_json::to_string(l)?);
     }
-    net.save(&out, a.threshold, &meta)?;
+    net.save(&out, threshold, &meta)?;
     let series = |name: &'static str, f: fn(&train::EpochStats) -> f64, color| crate::plot::Series {
         name,
         points: epochs.iter().map(|e| (e.epoch as f64, f(e))).collect(),

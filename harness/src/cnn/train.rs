@@ -145,7 +145,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
             bar.inc(1);
         }
         let tr = evaluate(&net, c, train, 4000, &dev)?;
-        let te = evaluate(&net, c, test, usize::MAX, &dev)?;
+        let te = evaluate(&net, c, test, 5000, &dev)?;
         let s = EpochStats {
             epoch,
             loss: loss_sum / batches as f64,
@@ -183,5 +183,44 @@ trait Log1p {
 impl Log1p for Tensor {
     fn log1p_(&self) -> candle_core::Result<Tensor> {
         self.affine(1.0, 1.0)?.log()
+    }
+}
+
+/// The safety threshold (logit) chosen on (the first `limit` templates of) the training half:
+/// the one of a grid that maximises 2 x safe % + optimal % (a false "safe" lands the foot
+/// badly, a false "unsafe" only loses the optimum). Returns it and the grid's (t, optimal %, safe %).
+pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f32, Vec<(f32, f64, f64)>)> {
+    let dev = Device::Cpu;
+    let n = set.len().min(limit);
+    let mut sub = set.clone();
+    truncate_set(&mut sub, n);
+    let templates: Vec<&Template> = sub.templates.iter().collect();
+    let scores = candle_scores(net, &templates, &dev)?;
+    let mut cnn = net.to_cnn(0.0)?;
+    let mut grid = Vec::new();
+    let mut best = (f64::NEG_INFINITY, 0.0f32);
+    for k in -4..=16 {
+        let t = k as f32 * 0.25;
+        cnn.set_threshold(t).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let picked: Vec<Option<Cell>> = scores.iter().zip(&templates).map(|(s, tp)| cnn.select(tp.leg, s)).collect();
+        let r = metrics::report(&sub, &picked)?;
+        let score = 2.0 * r.safe_pct + r.optimal_pct;
+        if score > best.0 + 1e-9 {
+            best = (score, t);
+        }
+        grid.push((t, r.optimal_pct, r.safe_pct));
+    }
+    Ok((best.1, grid))
+}
+
+fn truncate_set(sub: &mut TemplateSet, n: usize) {
+    sub.templates.truncate(n);
+    if let Some(l) = sub.labels.as_mut() {
+        l.label.truncate(n);
+        l.safe.truncate(n * 225);
+        l.rejected.truncate(n * 225);
+    }
+    if let Some(t) = sub.terrain.as_mut() {
+        t.truncate(n);
     }
 }
