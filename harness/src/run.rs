@@ -314,8 +314,10 @@ pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
 
 pub fn aggregate(args: &RunArgs, r: &[RunSummary]) -> BatchSummary {
     let ok: Vec<&RunSummary> = r.iter().filter(|x| x.failure.is_none()).collect();
-    let max = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).fold(0.0, f64::max);
-    let mean = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).sum::<f64>() / ok.len().max(1) as f64;
+    // With no run to aggregate a statistic is unknown (NaN), not zero.
+    let empty = if ok.is_empty() { f64::NAN } else { 0.0 };
+    let max = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).fold(empty, f64::max);
+    let mean = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).sum::<f64>() / ok.len() as f64;
     let vx = args.vx;
     BatchSummary {
         scene: args.scene.clone(),
