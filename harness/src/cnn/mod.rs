@@ -30,8 +30,8 @@ use std::path::{Path, PathBuf};
 /// (its command, in models/cnn/README.md, adds the collected templates).
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
-pub const DEFAULT_ARCH: &str = "8,8d2,8d4";
-pub const DEFAULT_EPOCHS: usize = 50;
+pub const DEFAULT_ARCH: &str = "16,16d2,16d4";
+pub const DEFAULT_EPOCHS: usize = 22;
 /// Where the shipped weights live, relative to the repository root.
 pub const WEIGHTS: &str = "models/cnn/cnn.safetensors";
 /// Where the dataset is built, relative to the repository root.
