@@ -170,14 +170,12 @@ pub struct LoopConfig<'a> {
 /// plant ends the run with `failure` set; it is not an Err.
 pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig) -> Result<Trace> {
     let io = Io::find(fmu)?;
-    let d = &fmu.description;
     let dt = plant.timestep();
     inst.setup_experiment(0.0, Some(cfg.duration))?;
     inst.enter_initialization_mode()?;
     for (name, value) in cfg.parameters {
         inst.set_parameter(name, *value)?;
     }
-    let _ = d;
     let mut csv = match cfg.csv {
         Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot write {}", p.display()))?)),
         None => None,
