@@ -14,13 +14,16 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         artificial: None,
         collected: vec![],
         seed,
-        arch: "4,4d2".into(),
+        // The shipped kind of network in miniature: convolutions, a max-plus branch, a criteria head.
+        arch: "4k1,m2,4k1,c".into(),
         epochs: 2,
         batch: 64,
         lr: 5e-3,
         threshold: Some(0.0),
         unsafe_weight: 3.0,
         limit: Some(300),
+        live: 6,
+        tune: 1,
         out: Some(dir.join(out)),
         plot: None,
         json: false,
@@ -77,11 +80,12 @@ fn dataset_train_evaluate_end_to_end() {
     cnn::train_run(&b).unwrap();
     let t = Cnn::load(&dir.path().join("b.safetensors")).unwrap().threshold();
     assert!((-1.0..=4.0).contains(&t) && (t * 4.0).fract() == 0.0, "threshold {t} on the grid");
-    assert_eq!(a.epochs.len(), 2);
+    assert_eq!(a.epochs.len(), 3, "two epochs and one of fine-tuning");
     assert!(dir.path().join("a_training.png").exists() && dir.path().join("a_training_loss.png").exists());
     let (fa, fb) = (std::fs::read(dir.path().join("a.safetensors")).unwrap(), std::fs::read(dir.path().join("b.safetensors")).unwrap());
     let (sa, sb) = (safetensors::SafeTensors::deserialize(&fa).unwrap(), safetensors::SafeTensors::deserialize(&fb).unwrap());
-    assert_eq!(sa.len(), 6);
+    // Three layers' weights and biases, the max-plus branch's four tensors.
+    assert_eq!(sa.len(), 10);
     for (name, t) in sa.tensors() {
         assert!(t.data() == sb.tensor(&name).unwrap().data(), "training is reproducible from its seed: {name} differs");
     }
@@ -127,6 +131,8 @@ fn bad_inputs_are_errors() {
     let dir = tempfile::tempdir().unwrap();
     let mut a = train_args(dir.path(), "x.safetensors", 1);
     a.arch = "8k4".into();
+    assert!(cnn::train_run(&a).is_err());
+    a.arch = "4,m40".into();
     assert!(cnn::train_run(&a).is_err());
     let corrupt = dir.path().join("corrupt.safetensors");
     std::fs::write(&corrupt, b"garbage").unwrap();

@@ -22,16 +22,33 @@
 //! the first layer has a learned per-position bias map for each ([`LegKind`]), which also
 //! tells the network where each cell lies relative to the lift-off point.
 //!
-//! **Input.** Two planes of 15 x 15: the height `clamp(h, -1, 1) * 10` (0 where unknown) and
-//! the known mask (1 known, 0 unknown); see [`input_features`].
+//! **Input.** Four planes of 15 x 15: the height `clamp(h, -1, 1) * 10` (0 where unknown),
+//! the known mask (1 known, 0 unknown), and the mean and standard deviation of the scaled
+//! height differences to the known neighbours (0 for unknown cells); see [`input_features`].
+//! Weights whose layer 0 reads two planes (the first format) still load.
 //!
 //! **Layers.** `arch` is a comma list of hidden layers, each `C[kK][dD]` (C output
 //! channels, K x K kernel, default 3, dilation D, default 1), each with "same" zero padding
-//! and a ReLU, followed by a 1 x 1 head to one channel: e.g. `8,8d2,8`.
+//! and a ReLU, followed by a 1 x 1 head to one channel: e.g. `8,8d2,8`. One token `mK`
+//! adds a max-plus (morphological) branch of K channels beside the convolutions, e.g. `8,m8`.
+//!
+//! **Max-plus branch.** Collisions are an "any" over distant cells: the swing or the shin
+//! hits the terrain if *some* cell on its path rises above the path. A sum of products
+//! (convolution) models that badly; a max-plus convolution models it directly. Channel k:
+//! `m_k(c) = max_o [ g(c + o) + w_k(o) - rise_k(o) max(h_c, 0) - sink_k(o) min(h_c, 0) ]`
+//! over the offsets o of a fixed window ([`MP_BACK`] rows behind to [`MP_AHEAD`] ahead,
+//! [`MP_SIDE`] columns either side), where g is the scaled height (unknown cells and cells
+//! beyond the template: [`MP_PAD`]) and h_c the cell's own; then `relu(m_k + beta_k(c))`
+//! with a learned per-position bias map, one set of everything per leg kind. Its planes
+//! join the last hidden layer's before the head. Offsets whose weight is at or below
+//! [`MP_PRUNED`] are absent (training prunes the ones that never decide).
 //!
 //! **Weights file** (safetensors, F32, row-major): `layer0.weight` [C0, 2, K, K],
 //! `layer0.bias_map` [2, C0, 15, 15] (front, hind), `layer{i}.weight` [Ci, Ci-1, K, K] and
 //! `layer{i}.bias` [Ci] for the other layers (the last is the head, [1, C, 1, 1]);
+//! with a max-plus branch also `maxplus.weight`, `maxplus.rise`, `maxplus.sink` [2, K, W]
+//! (W offsets, row-major over the window) and `maxplus.bias_map` [2, K, 15, 15], and the
+//! head takes C + K channels;
 //! metadata `format` = [`FORMAT`], `arch`, `threshold`, `margin_cells`, and whatever training records.
 //!
 //! **Cost.** Loading reads and checks the file (allocates; done once at instantiation).
@@ -47,8 +64,15 @@ use std::path::Path;
 
 /// The value of the weights file's `format` metadata entry.
 pub const FORMAT: &str = "hyq-vfa-cnn/1";
-/// Input planes: height and known mask.
-pub const INPUT_CHANNELS: usize = 2;
+/// Input planes: height, known mask, and the mean and standard deviation of the height
+/// differences to the known neighbours (the local statistics of the roughness criterion,
+/// cheap to compute and hard for a few ReLUs to form: the network learns their thresholds).
+pub const INPUT_CHANNELS: usize = 4;
+/// The planes of the first weights format (height and known mask only): such a layer 0
+/// reads the statistics with zero weights.
+pub const BASE_INPUT_CHANNELS: usize = 2;
+/// The negative slope of the max-plus gate (leaky, so a closed gate still learns).
+pub const MP_LEAK: f32 = 0.1;
 /// Heights are clipped to +- this, m, then scaled by [`HEIGHT_SCALE`].
 pub const HEIGHT_CLIP: f32 = 1.0;
 pub const HEIGHT_SCALE: f32 = 10.0;
@@ -58,6 +82,26 @@ pub const MAX_LAYERS: usize = 10;
 /// Largest "same" padding, (K - 1) / 2 * D.
 pub const MAX_PAD: usize = 4;
 
+/// Most max-plus channels.
+pub const MAX_MAXPLUS: usize = 16;
+/// The max-plus window: rows behind and ahead of the cell, columns either side.
+pub const MP_BACK: usize = 14;
+pub const MP_AHEAD: usize = 8;
+pub const MP_SIDE: usize = 7;
+/// Offsets in the window.
+pub const MP_WINDOW: usize = (MP_BACK + 1 + MP_AHEAD) * (2 * MP_SIDE + 1);
+/// The max-plus input of unknown cells and cells beyond the template (scaled height): far
+/// below anything the path can meet, so such cells never decide.
+pub const MP_PAD: f32 = -100.0;
+/// A max-plus weight at or below this is a pruned offset.
+pub const MP_PRUNED: f32 = -1.0e4;
+
+/// The offset (rows, columns) of window index `o`.
+pub fn mp_offset(o: usize) -> (i32, i32) {
+    let w = 2 * MP_SIDE + 1;
+    ((o / w) as i32 - MP_BACK as i32, (o % w) as i32 - MP_SIDE as i32)
+}
+
 const N: usize = TEMPLATE_SIZE;
 /// Lanes per row: a template row (15) plus one unused lane.
 const LANES: usize = 16;
@@ -65,6 +109,10 @@ const LANES: usize = 16;
 const ROW: usize = 2 * MAX_PAD + LANES;
 const ROWS: usize = N + 2 * MAX_PAD;
 const PLANE: usize = ROWS * ROW;
+/// The padded max-plus input plane (16 lanes readable at any column offset).
+const MP_ROW: usize = 2 * MP_SIDE + LANES;
+const MP_ROWS: usize = MP_BACK + N + MP_AHEAD;
+const MP_PLANE: usize = MP_ROWS * MP_ROW;
 
 /// Front or hind leg: the bias map of the first layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -98,11 +146,65 @@ impl LayerSpec {
     }
 }
 
-/// Parse an architecture (`8,8d2,8k5`): the hidden layers; the head is implicit.
-pub fn parse_arch(s: &str) -> Result<Vec<LayerSpec>, String> {
+/// An architecture: the hidden convolutions, the max-plus branch's channels (0: none),
+/// and the layer whose input its planes join (`layers.len()`: the head's).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Arch {
+    pub layers: Vec<LayerSpec>,
+    pub maxplus: usize,
+    pub join: usize,
+    /// The head predicts each criterion's failure ([`CRITERIA`] logits) instead of one "passes" logit.
+    pub criteria: bool,
+    /// The max-plus weights are the cell's own (locally connected, token `lK`) instead of shared (`mK`).
+    pub local: bool,
+}
+
+/// The criteria a criteria head predicts, in the order of `heuristics::Criterion`'s bits:
+/// unknown, roughness, frontal collision, shin collision, reachability.
+pub const CRITERIA: usize = 5;
+
+impl Arch {
+    /// Output channels of the head.
+    pub fn head_channels(&self) -> usize {
+        if self.criteria {
+            CRITERIA
+        } else {
+            1
+        }
+    }
+
+    /// Input channels of layer `i` (the head is `layers.len()`), max-plus planes last.
+    pub fn inputs(&self, i: usize) -> usize {
+        let base = if i == 0 { INPUT_CHANNELS } else { self.layers.get(i - 1).map_or(0, |l| l.channels) };
+        base + if i == self.join { self.maxplus } else { 0 }
+    }
+
+    /// Channels the head reads.
+    pub fn head_inputs(&self) -> usize {
+        self.inputs(self.layers.len())
+    }
+}
+
+/// Parse an architecture (`8,8d2,8k5`, `8,m8`): the hidden layers; the head is implicit.
+pub fn parse_arch(s: &str) -> Result<Arch, String> {
     let mut layers = Vec::new();
+    let (mut maxplus, mut join, mut criteria, mut local) = (0, 0, false, false);
     for token in s.split(',').map(str::trim) {
-        let bad = || format!("architecture '{s}': layer '{token}' is not C[kK][dD] (e.g. 8, 8d2, 8k5)");
+        if token == "c" {
+            criteria = true;
+            continue;
+        }
+        if let Some(k) = token.strip_prefix('m').or_else(|| token.strip_prefix('l')) {
+            local = token.starts_with('l');
+            let k: usize = k.parse().map_err(|_| format!("architecture '{s}': '{token}' is not mK or lK (max-plus channels)"))?;
+            if !(1..=MAX_MAXPLUS).contains(&k) || maxplus != 0 {
+                return Err(format!("architecture '{s}': one max-plus branch of 1..{MAX_MAXPLUS} channels at most"));
+            }
+            maxplus = k;
+            join = layers.len();
+            continue;
+        }
+        let bad = || format!("architecture '{s}': layer '{token}' is not C[kK][dD] (e.g. 8, 8d2, 8k5) or mK");
         let digits_end = token.find(|c: char| !c.is_ascii_digit()).unwrap_or(token.len());
         let channels: usize = token[..digits_end].parse().map_err(|_| bad())?;
         let (mut kernel, mut dilation) = (3usize, 1usize);
@@ -127,15 +229,20 @@ pub fn parse_arch(s: &str) -> Result<Vec<LayerSpec>, String> {
         }
         layers.push(spec);
     }
-    if layers.len() + 1 > MAX_LAYERS {
-        return Err(format!("architecture '{s}': at most {} hidden layers", MAX_LAYERS - 1));
+    if layers.is_empty() || layers.len() + 1 > MAX_LAYERS {
+        return Err(format!("architecture '{s}': 1..{} hidden convolutions", MAX_LAYERS - 1));
     }
-    Ok(layers)
+    let arch = Arch { layers, maxplus, join, criteria, local };
+    if (0..=arch.layers.len()).any(|i| arch.inputs(i) > MAX_CHANNELS) {
+        return Err(format!("architecture '{s}': a layer would read more than {MAX_CHANNELS} channels"));
+    }
+    Ok(arch)
 }
 
 /// The canonical form of an architecture.
-pub fn arch_string(layers: &[LayerSpec]) -> String {
-    let parts: Vec<String> = layers
+pub fn arch_string(arch: &Arch) -> String {
+    let mut parts: Vec<String> = arch
+        .layers
         .iter()
         .map(|l| {
             let mut s = l.channels.to_string();
@@ -148,22 +255,33 @@ pub fn arch_string(layers: &[LayerSpec]) -> String {
             s
         })
         .collect();
+    if arch.maxplus > 0 {
+        parts.insert(arch.join.min(parts.len()), format!("{}{}", if arch.local { "l" } else { "m" }, arch.maxplus));
+    }
+    if arch.criteria {
+        parts.push("c".into());
+    }
     parts.join(",")
 }
 
-/// Multiply-accumulates of one forward pass of `layers` (+ head), at 15 x 15.
-pub fn macs(layers: &[LayerSpec]) -> usize {
-    let mut cin = INPUT_CHANNELS;
+/// Multiply-accumulates of one forward pass (+ head), at 15 x 15; a max-plus term counts
+/// as two (its two slopes), with `offsets` live offsets per channel (the window before pruning).
+pub fn macs_with(arch: &Arch, offsets: usize) -> usize {
     let mut total = 0;
-    for l in layers {
-        total += TEMPLATE_CELLS * cin * l.channels * l.kernel * l.kernel;
-        cin = l.channels;
+    for (i, l) in arch.layers.iter().enumerate() {
+        total += TEMPLATE_CELLS * arch.inputs(i) * l.channels * l.kernel * l.kernel;
     }
-    total + TEMPLATE_CELLS * cin
+    total + TEMPLATE_CELLS * (arch.head_inputs() * arch.head_channels() + 2 * arch.maxplus * offsets)
+}
+
+/// [`macs_with`] the whole window.
+pub fn macs(arch: &Arch) -> usize {
+    macs_with(arch, MP_WINDOW)
 }
 
 /// The network's input for one template, in the left leg's frame (right legs mirrored):
-/// `out[0..225]` heights, `out[225..450]` the known mask, cell index `row * 15 + col`.
+/// `out[0..225]` heights, `out[225..450]` the known mask, `out[450..675]` and
+/// `out[675..900]` the neighbour statistics; cell index `row * 15 + col`.
 pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CELLS]) {
     let mirror = !t.leg.is_left();
     for row in 0..N {
@@ -173,6 +291,31 @@ pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CE
             let known = h.is_finite();
             out[i] = if known { h.clamp(-HEIGHT_CLIP, HEIGHT_CLIP) * HEIGHT_SCALE } else { 0.0 };
             out[TEMPLATE_CELLS + i] = known as u8 as f32;
+        }
+    }
+    let (heights, rest) = out.split_at_mut(TEMPLATE_CELLS);
+    let (known, stats) = rest.split_at_mut(TEMPLATE_CELLS);
+    let (mean, std) = stats.split_at_mut(TEMPLATE_CELLS);
+    for row in 0..N {
+        for col in 0..N {
+            let i = row * N + col;
+            let (mut n, mut sum, mut sum2) = (0.0f32, 0.0f32, 0.0f32);
+            if known[i] > 0.0 {
+                for r in row.saturating_sub(1)..(row + 2).min(N) {
+                    for c in col.saturating_sub(1)..(col + 2).min(N) {
+                        let j = r * N + c;
+                        if j != i && known[j] > 0.0 {
+                            let d = heights[j] - heights[i];
+                            n += 1.0;
+                            sum += d;
+                            sum2 += d * d;
+                        }
+                    }
+                }
+            }
+            let m = if n > 0.0 { sum / n } else { 0.0 };
+            mean[i] = m;
+            std[i] = if n > 0.0 { (sum2 / n - m * m).max(0.0).sqrt() } else { 0.0 };
         }
     }
 }
@@ -211,11 +354,121 @@ struct Layer {
     bias: Vec<f32>,
 }
 
+/// One live offset of a max-plus channel.
+#[derive(Clone, Copy, Debug)]
+struct Term {
+    /// Index in the padded max-plus plane of the input cell for output row 0, column 0.
+    at: usize,
+    weight: f32,
+    rise: f32,
+    sink: f32,
+}
+
+/// One live offset of a locally connected max-plus channel for one template row: every
+/// lane (cell) its own weights; lanes where it is pruned can never win.
+#[derive(Clone, Copy, Debug)]
+struct RowTerm {
+    /// Index in the padded max-plus plane of the input cell for this row's column 0.
+    at: usize,
+    weight: [f32; LANES],
+    rise: [f32; LANES],
+    sink: [f32; LANES],
+}
+
+/// The max-plus branch's weights.
+#[derive(Clone, Debug)]
+struct MaxPlus {
+    channels: usize,
+    /// Shared weights, [kind * channels + k]: the live offsets.
+    live: Vec<Vec<Term>>,
+    /// Locally connected weights, [(kind * channels + k) * 15 + row]: the offsets live in some cell of the row.
+    rows: Vec<Vec<RowTerm>>,
+    /// [kind][k][225]
+    bias_map: Vec<f32>,
+}
+
+impl MaxPlus {
+    fn from_tensors(k: usize, local: bool, get: &dyn Fn(&str, &[usize]) -> Result<Vec<f32>, String>) -> Result<MaxPlus, String> {
+        if local {
+            return Self::local_from_tensors(k, get);
+        }
+        let shape = [2, k, MP_WINDOW];
+        let (weight, rise, sink) = (get("maxplus.weight", &shape)?, get("maxplus.rise", &shape)?, get("maxplus.sink", &shape)?);
+        let bias_map = get("maxplus.bias_map", &[2, k, N, N])?;
+        let live = (0..2 * k)
+            .map(|ch| {
+                (0..MP_WINDOW)
+                    .filter(|&o| weight[ch * MP_WINDOW + o] > MP_PRUNED)
+                    .map(|o| {
+                        let (dr, dc) = mp_offset(o);
+                        let i = ch * MP_WINDOW + o;
+                        let at = (MP_BACK as i32 + dr) as usize * MP_ROW + (MP_SIDE as i32 + dc) as usize;
+                        Term { at, weight: weight[i], rise: rise[i], sink: sink[i] }
+                    })
+                    .collect()
+            })
+            .collect();
+        let live: Vec<Vec<Term>> = live;
+        if let Some(ch) = live.iter().position(Vec::is_empty) {
+            return Err(format!("max-plus channel {} of the {} legs has no live offset", ch % k, ["front", "hind"][ch / k]));
+        }
+        Ok(MaxPlus { channels: k, live, rows: Vec::new(), bias_map })
+    }
+
+    fn local_from_tensors(k: usize, get: &dyn Fn(&str, &[usize]) -> Result<Vec<f32>, String>) -> Result<MaxPlus, String> {
+        let shape = [2, k, TEMPLATE_CELLS, MP_WINDOW];
+        let (weight, rise, sink) = (get("maxplus.weight", &shape)?, get("maxplus.rise", &shape)?, get("maxplus.sink", &shape)?);
+        let bias_map = get("maxplus.bias_map", &[2, k, N, N])?;
+        let mut rows = Vec::with_capacity(2 * k * N);
+        for ch in 0..2 * k {
+            for y in 0..N {
+                let mut terms = Vec::new();
+                for o in 0..MP_WINDOW {
+                    let at_cell = |x: usize| (ch * TEMPLATE_CELLS + y * N + x) * MP_WINDOW + o;
+                    if (0..N).all(|x| weight[at_cell(x)] <= MP_PRUNED) {
+                        continue;
+                    }
+                    let (dr, dc) = mp_offset(o);
+                    let mut t = RowTerm {
+                        at: (MP_BACK as i32 + y as i32 + dr) as usize * MP_ROW + (MP_SIDE as i32 + dc) as usize,
+                        weight: [2.0 * MP_PRUNED; LANES],
+                        rise: [0.0; LANES],
+                        sink: [0.0; LANES],
+                    };
+                    for x in (0..N).filter(|&x| weight[at_cell(x)] > MP_PRUNED) {
+                        (t.weight[x], t.rise[x], t.sink[x]) = (weight[at_cell(x)], rise[at_cell(x)], sink[at_cell(x)]);
+                    }
+                    terms.push(t);
+                }
+                rows.push(terms);
+            }
+        }
+        for ch in 0..2 * k {
+            for c in 0..TEMPLATE_CELLS {
+                if (0..MP_WINDOW).all(|o| weight[(ch * TEMPLATE_CELLS + c) * MP_WINDOW + o] <= MP_PRUNED) {
+                    return Err(format!("max-plus channel {} of the {} legs has no live offset at cell {c}", ch % k, ["front", "hind"][ch / k]));
+                }
+            }
+        }
+        Ok(MaxPlus { channels: k, live: Vec::new(), rows, bias_map })
+    }
+
+    /// Live offsets per channel, on average over both kinds (locally connected: per row).
+    fn mean_live(&self) -> usize {
+        if self.rows.is_empty() {
+            self.live.iter().map(Vec::len).sum::<usize>().div_ceil(self.live.len().max(1))
+        } else {
+            self.rows.iter().map(Vec::len).sum::<usize>().div_ceil((self.rows.len() / N).max(1))
+        }
+    }
+}
+
 /// A loaded network, ready for allocation-free inference.
 #[derive(Clone, Debug)]
 pub struct Cnn {
-    arch: Vec<LayerSpec>,
+    arch: Arch,
     layers: Vec<Layer>,
+    maxplus: Option<MaxPlus>,
     /// [kind][c0][225]
     bias_map: Vec<f32>,
     threshold: f32,
@@ -254,6 +507,8 @@ pub fn margin_disk(cells: f32) -> Vec<(i32, i32)> {
 pub struct CnnScratch {
     a: Box<[f32; MAX_CHANNELS * PLANE]>,
     b: Box<[f32; MAX_CHANNELS * PLANE]>,
+    /// The max-plus input, padded with [`MP_PAD`].
+    mp: Box<[f32; MP_PLANE]>,
 }
 
 impl Default for CnnScratch {
@@ -269,12 +524,13 @@ impl std::fmt::Debug for CnnScratch {
 }
 
 impl CnnScratch {
-    /// Allocates once (about 140 kB); the padding stays zero for its whole life.
+    /// Allocates once (about 140 kB); the padding stays zero (or [`MP_PAD`]) for its whole life.
     pub fn new() -> Self {
         let zeros = || -> Box<[f32; MAX_CHANNELS * PLANE]> {
             vec![0.0f32; MAX_CHANNELS * PLANE].into_boxed_slice().try_into().unwrap_or_else(|_| unreachable!())
         };
-        Self { a: zeros(), b: zeros() }
+        let mp = vec![MP_PAD; MP_PLANE].into_boxed_slice().try_into().unwrap_or_else(|_| unreachable!());
+        Self { a: zeros(), b: zeros(), mp }
     }
 }
 
@@ -324,7 +580,7 @@ impl Cnn {
 
     /// Build from named tensors (the trainer's export); checks every shape and value.
     pub fn from_tensors(
-        arch: &[LayerSpec],
+        arch: &Arch,
         tensors: &[NamedTensor],
         threshold: f32,
         metadata: Vec<(String, String)>,
@@ -339,19 +595,38 @@ impl Cnn {
             }
             Ok(v.clone())
         };
-        if arch.is_empty() || arch.len() + 1 > MAX_LAYERS {
-            return Err(format!("{} hidden layers, expected 1..{}", arch.len(), MAX_LAYERS - 1));
+        if arch.layers.is_empty() || arch.layers.len() + 1 > MAX_LAYERS {
+            return Err(format!("{} hidden layers, expected 1..{}", arch.layers.len(), MAX_LAYERS - 1));
         }
-        let head = LayerSpec { channels: 1, kernel: 1, dilation: 1 };
+        if arch.maxplus > MAX_MAXPLUS || arch.join > arch.layers.len() || (0..=arch.layers.len()).any(|i| arch.inputs(i) > MAX_CHANNELS) {
+            return Err(format!("{} max-plus channels joining layer {} is outside the limits of this inference", arch.maxplus, arch.join));
+        }
+        let head = LayerSpec { channels: arch.head_channels(), kernel: 1, dilation: 1 };
         let mut layers = Vec::new();
-        let mut cin = INPUT_CHANNELS;
         let mut bias_map = Vec::new();
-        for (i, spec) in arch.iter().chain(std::iter::once(&head)).enumerate() {
+        for (i, spec) in arch.layers.iter().chain(std::iter::once(&head)).enumerate() {
+            let cin = arch.inputs(i);
             if spec.channels > MAX_CHANNELS || spec.pad() > MAX_PAD || spec.kernel % 2 == 0 {
                 return Err(format!("layer {i} ({spec:?}) is outside the limits of this inference"));
             }
             let k = spec.kernel;
-            let weight = get(&format!("layer{i}.weight"), &[spec.channels, cin, k, k])?;
+            let name = format!("layer{i}.weight");
+            let legacy = i == 0 && tensors.iter().any(|(n, s, _)| *n == name && s.get(1) == Some(&(cin - INPUT_CHANNELS + BASE_INPUT_CHANNELS)));
+            let weight = if legacy {
+                // The first format: the statistics planes get zero weights.
+                let base = cin - INPUT_CHANNELS + BASE_INPUT_CHANNELS;
+                let w = get(&name, &[spec.channels, base, k, k])?;
+                let mut full = vec![0.0; spec.channels * cin * k * k];
+                for co in 0..spec.channels {
+                    for ci in 0..base {
+                        let (src, dst) = ((co * base + ci) * k * k, (co * cin + ci) * k * k);
+                        full[dst..dst + k * k].copy_from_slice(&w[src..src + k * k]);
+                    }
+                }
+                full
+            } else {
+                get(&name, &[spec.channels, cin, k, k])?
+            };
             let bias = if i == 0 {
                 bias_map = get("layer0.bias_map", &[2, spec.channels, N, N])?;
                 vec![0.0; spec.channels]
@@ -360,7 +635,6 @@ impl Cnn {
             };
             let blocked = blocked(&weight, spec.channels, cin, k);
             layers.push(Layer { cin, cout: spec.channels, kernel: k, dilation: spec.dilation, weight, blocked, bias });
-            cin = spec.channels;
         }
         if !threshold.is_finite() {
             return Err(format!("threshold {threshold} is not finite"));
@@ -370,9 +644,11 @@ impl Cnn {
             cells.sort_by_key(|&c| preference(leg, c));
             cells
         };
+        let maxplus = if arch.maxplus > 0 { Some(MaxPlus::from_tensors(arch.maxplus, arch.local, &get)?) } else { None };
         Ok(Cnn {
-            arch: arch.to_vec(),
+            arch: arch.clone(),
             layers,
+            maxplus,
             bias_map,
             threshold,
             order: [ordered(Leg::LF), ordered(Leg::RF)],
@@ -397,7 +673,7 @@ impl Cnn {
         self.margin
     }
 
-    pub fn arch(&self) -> &[LayerSpec] {
+    pub fn arch(&self) -> &Arch {
         &self.arch
     }
 
@@ -414,9 +690,9 @@ impl Cnn {
         Ok(())
     }
 
-    /// Multiply-accumulates per template.
+    /// Multiply-accumulates per template (max-plus: the live offsets).
     pub fn macs(&self) -> usize {
-        macs(&self.arch)
+        macs_with(&self.arch, self.maxplus.as_ref().map_or(0, MaxPlus::mean_live))
     }
 
     /// A metadata entry of the weights file.
@@ -489,12 +765,38 @@ impl Cnn {
         let last = self.layers.len() - 1;
         let (mut src, mut dst) = (a, b);
         for (i, layer) in self.layers.iter().enumerate() {
+            if i == self.arch.join {
+                if let Some(mp) = &self.maxplus {
+                    let g = &mut scratch.mp[..];
+                    for (y, (hs, known)) in features[..TEMPLATE_CELLS].chunks_exact(N).zip(features[TEMPLATE_CELLS..].chunks_exact(N)).enumerate() {
+                        let o = (MP_BACK + y) * MP_ROW + MP_SIDE;
+                        for ((d, &h), &k) in g[o..o + N].iter_mut().zip(hs).zip(known) {
+                            *d = if k > 0.0 { h } else { MP_PAD };
+                        }
+                    }
+                    maxplus::<FMA>(mp, kind, g, &features, src, self.arch.inputs(i) - mp.channels);
+                }
+            }
             let map = if i == 0 { self.bias_map.get(kind * layer.cout * TEMPLATE_CELLS..(kind + 1) * layer.cout * TEMPLATE_CELLS) } else { None };
             conv::<FMA>(layer, map, src, dst, i != last);
             std::mem::swap(&mut src, &mut dst);
         }
-        // The head's plane is in `src` now, in the left-leg frame: "passes" logits; the
-        // margin's min-pooling (symmetric, so in either frame) makes them safety logits.
+        // The head's planes are in `src` now, in the left-leg frame. A criteria head's
+        // "passes" is that no criterion fails: minus the largest failure logit.
+        if self.arch.criteria {
+            for y in 0..N {
+                let o = (MAX_PAD + y) * ROW + MAX_PAD;
+                for x in o..o + N {
+                    let mut worst = src[x];
+                    for j in 1..CRITERIA {
+                        let v = src[j * PLANE + x];
+                        worst = if v > worst { v } else { worst };
+                    }
+                    src[x] = -worst;
+                }
+            }
+        }
+        // "Passes" logits; the margin's min-pooling (symmetric, so in either frame) makes them safety logits.
         let mirror = !t.leg.is_left();
         for y in 0..N {
             for x in 0..N {
@@ -509,6 +811,65 @@ impl Cnn {
                     v = src[(MAX_PAD + y) * ROW + MAX_PAD + x];
                 }
                 out[y * N + if mirror { N - 1 - x } else { x }] = v.clamp(-SCORE_LIMIT, SCORE_LIMIT);
+            }
+        }
+    }
+}
+
+/// The max-plus branch (module documentation) into planes `first..first + K` of `out`:
+/// 15 rows of 16 lanes kept in registers while the live offsets stream past.
+#[inline(always)]
+fn maxplus<const FMA: bool>(mp: &MaxPlus, kind: usize, g: &[f32], features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32], first: usize) {
+    let (mut pos, mut neg) = ([[0.0f32; LANES]; N], [[0.0f32; LANES]; N]);
+    for (y, hs) in features[..TEMPLATE_CELLS].chunks_exact(N).enumerate() {
+        for (x, &h) in hs.iter().enumerate() {
+            pos[y][x] = h.max(0.0);
+            neg[y][x] = h.min(0.0);
+        }
+    }
+    for k in 0..mp.channels {
+        let mut acc = [[f32::NEG_INFINITY; LANES]; N];
+        if !mp.rows.is_empty() {
+            for (y, a) in acc.iter_mut().enumerate() {
+                let Some(terms) = mp.rows.get((kind * mp.channels + k) * N + y) else { return };
+                for t in terms {
+                    let Some(src) = g.get(t.at..t.at + LANES) else { return };
+                    let Ok(src) = <&[f32; LANES]>::try_from(src) else { return };
+                    for lane in 0..LANES {
+                        let v = if FMA {
+                            (-t.rise[lane]).mul_add(pos[y][lane], (-t.sink[lane]).mul_add(neg[y][lane], src[lane])) + t.weight[lane]
+                        } else {
+                            src[lane] - t.rise[lane] * pos[y][lane] - t.sink[lane] * neg[y][lane] + t.weight[lane]
+                        };
+                        a[lane] = if v > a[lane] { v } else { a[lane] };
+                    }
+                }
+            }
+        }
+        let terms = mp.live.get(kind * mp.channels + k).map_or(&[][..], Vec::as_slice);
+        for t in terms {
+            for (y, a) in acc.iter_mut().enumerate() {
+                let at = t.at + y * MP_ROW;
+                let Some(src) = g.get(at..at + LANES) else { return };
+                let Ok(src) = <&[f32; LANES]>::try_from(src) else { return };
+                for lane in 0..LANES {
+                    let v = if FMA {
+                        (-t.rise).mul_add(pos[y][lane], (-t.sink).mul_add(neg[y][lane], src[lane])) + t.weight
+                    } else {
+                        src[lane] - t.rise * pos[y][lane] - t.sink * neg[y][lane] + t.weight
+                    };
+                    // A plain compare (no NaN can come here): one max instruction.
+                    a[lane] = if v > a[lane] { v } else { a[lane] };
+                }
+            }
+        }
+        let Some(bias) = mp.bias_map.get((kind * mp.channels + k) * TEMPLATE_CELLS..(kind * mp.channels + k + 1) * TEMPLATE_CELLS) else { return };
+        for (y, (a, b)) in acc.iter().zip(bias.chunks_exact(N)).enumerate() {
+            let o = (first + k) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD;
+            let Some(dst) = out.get_mut(o..o + N) else { return };
+            for ((d, &av), &bv) in dst.iter_mut().zip(a).zip(b) {
+                let v = av + bv;
+                *d = if v > 0.0 { v } else { MP_LEAK * v };
             }
         }
     }
@@ -588,16 +949,17 @@ mod tests {
 
     /// A network with seeded pseudo-random weights (a tiny LCG; no dependencies).
     pub(crate) fn random_net(arch: &str, seed: u64) -> Cnn {
-        let layers = parse_arch(arch).unwrap();
+        let parsed = parse_arch(arch).unwrap();
+        let layers = parsed.layers.clone();
         let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         let mut next = move || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
         };
         let mut tensors = Vec::new();
-        let mut cin = INPUT_CHANNELS;
-        let head = LayerSpec { channels: 1, kernel: 1, dilation: 1 };
+        let head = LayerSpec { channels: parsed.head_channels(), kernel: 1, dilation: 1 };
         for (i, l) in layers.iter().chain(std::iter::once(&head)).enumerate() {
+            let cin = parsed.inputs(i);
             let n = l.channels * cin * l.kernel * l.kernel;
             tensors.push((format!("layer{i}.weight"), vec![l.channels, cin, l.kernel, l.kernel], (0..n).map(|_| next()).collect()));
             if i == 0 {
@@ -605,9 +967,60 @@ mod tests {
             } else {
                 tensors.push((format!("layer{i}.bias"), vec![l.channels], (0..l.channels).map(|_| next()).collect()));
             }
-            cin = l.channels;
         }
-        Cnn::from_tensors(&layers, &tensors, 0.0, vec![]).unwrap()
+        let k = parsed.maxplus;
+        if k > 0 {
+            let shape = if parsed.local { vec![2, k, 225, MP_WINDOW] } else { vec![2, k, MP_WINDOW] };
+            let n: usize = shape.iter().product();
+            // Heights around 0..1 (scaled): weights that let some offsets win, prune a third
+            // (locally connected: offsets 2 and 5 of each cell stay, so every cell has some).
+            let w: Vec<f32> = (0..n).map(|i| if i % 3 == 0 && i % MP_WINDOW != 2 { MP_PRUNED } else { 2.0 * next() - 0.5 }).collect();
+            tensors.push(("maxplus.weight".into(), shape.clone(), w));
+            tensors.push(("maxplus.rise".into(), shape.clone(), (0..n).map(|_| next() + 0.5).collect()));
+            tensors.push(("maxplus.sink".into(), shape, (0..n).map(|_| next() + 0.5).collect()));
+            tensors.push(("maxplus.bias_map".into(), vec![2, k, N, N], (0..2 * k * 225).map(|_| next()).collect()));
+        }
+        Cnn::from_tensors(&parsed, &tensors, 0.0, vec![]).unwrap()
+    }
+
+    /// The max-plus branch straight from its definition, f64: [k][225] after the gate.
+    fn reference_maxplus(net: &Cnn, t: &Template, raw: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let Some(mp) = &net.maxplus else { return vec![] };
+        let kind = LegKind::of(t.leg) as usize;
+        let g = |r: i32, c: i32| {
+            if (0..15).contains(&r) && (0..15).contains(&c) && raw[1][(r * 15 + c) as usize] > 0.0 {
+                raw[0][(r * 15 + c) as usize]
+            } else {
+                MP_PAD as f64
+            }
+        };
+        (0..mp.channels)
+            .map(|k| {
+                let ch = kind * mp.channels + k;
+                (0..225)
+                    .map(|i| {
+                        let (r, c) = ((i / 15) as i32, (i % 15) as i32);
+                        let h = raw[0][i];
+                        let shared = mp.live.get(ch).into_iter().flatten().map(|t| {
+                            let (dr, dc) = ((t.at / MP_ROW) as i32 - MP_BACK as i32, (t.at % MP_ROW) as i32 - MP_SIDE as i32);
+                            g(r + dr, c + dc) + t.weight as f64 - t.rise as f64 * h.max(0.0) - t.sink as f64 * h.min(0.0)
+                        });
+                        let x = c as usize;
+                        let local = mp.rows.get(ch * 15 + r as usize).into_iter().flatten().map(|t| {
+                            let (pr, pc) = ((t.at / MP_ROW) as i32 - MP_BACK as i32, (t.at % MP_ROW + x) as i32 - MP_SIDE as i32);
+                            g(pr, pc) + t.weight[x] as f64 - t.rise[x] as f64 * h.max(0.0) - t.sink[x] as f64 * h.min(0.0)
+                        });
+                        let m = shared.chain(local).fold(f64::NEG_INFINITY, f64::max);
+                        let v = m + mp.bias_map[ch * 225 + i] as f64;
+                        if v > 0.0 {
+                            v
+                        } else {
+                            MP_LEAK as f64 * v
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
     }
 
     /// A direct, obviously correct convolution stack in f64, for reference.
@@ -615,8 +1028,12 @@ mod tests {
         let mut f = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut f);
         let mut x: Vec<Vec<f64>> = f.chunks(TEMPLATE_CELLS).map(|p| p.iter().map(|&v| v as f64).collect()).collect();
+        let raw = x.clone();
         let kind = LegKind::of(t.leg) as usize;
         for (i, l) in net.layers.iter().enumerate() {
+            if i == net.arch.join {
+                x.extend(reference_maxplus(net, t, &raw));
+            }
             let (k, d) = (l.kernel as i32, l.dilation as i32);
             let pad = (k - 1) / 2 * d;
             let mut y = vec![vec![0.0f64; TEMPLATE_CELLS]; l.cout];
@@ -641,9 +1058,10 @@ mod tests {
             }
             x = y;
         }
+        let pass: Vec<f64> = if net.arch.criteria { (0..225).map(|i| -x.iter().map(|p| p[i]).fold(f64::NEG_INFINITY, f64::max)).collect() } else { x[0].clone() };
         let mut out = [0.0f32; TEMPLATE_CELLS];
         for c in Cell::all() {
-            out[c.index()] = (x[0][canonical_cell(t.leg, c).index()] as f32).clamp(-SCORE_LIMIT, SCORE_LIMIT);
+            out[c.index()] = (pass[canonical_cell(t.leg, c).index()] as f32).clamp(-SCORE_LIMIT, SCORE_LIMIT);
         }
         out
     }
@@ -661,7 +1079,7 @@ mod tests {
 
     #[test]
     fn forward_pass_matches_a_direct_convolution_on_every_path() {
-        for arch in ["4", "6,5d2", "8,8k5,3k1,4d4"] {
+        for arch in ["4", "6,5d2", "8,8k5,3k1,4d4", "4,m3", "5,4d2,m6", "m3,4", "4,m5,6k1", "4,c", "4,m3,5k1,c", "4k1,l2,4k1,c"] {
             let net = random_net(arch, 3);
             let mut scratch = CnnScratch::new();
             for leg in Leg::ALL {
@@ -718,16 +1136,25 @@ mod tests {
 
     #[test]
     fn architectures_parse_and_refuse_nonsense() {
-        assert_eq!(parse_arch("8, 8d2,4k5").unwrap(), vec![
+        assert_eq!(parse_arch("8, 8d2,4k5").unwrap().layers, vec![
             LayerSpec { channels: 8, kernel: 3, dilation: 1 },
             LayerSpec { channels: 8, kernel: 3, dilation: 2 },
             LayerSpec { channels: 4, kernel: 5, dilation: 1 },
         ]);
         assert_eq!(arch_string(&parse_arch("8,8d2,4k5").unwrap()), "8,8d2,4k5");
-        for bad in ["", "x", "8,", "0", "33", "8k4", "8d5", "8q2", "8d"] {
+        assert_eq!(arch_string(&parse_arch("8,m6").unwrap()), "8,m6");
+        assert_eq!(parse_arch("m6,8").unwrap().maxplus, 6);
+        assert_eq!(arch_string(&parse_arch("8,m6,8k1").unwrap()), "8,m6,8k1");
+        assert_eq!(parse_arch("8,m6,8k1").unwrap().join, 1);
+        assert!(parse_arch("8,m6,c").unwrap().criteria);
+        assert!(parse_arch("8,l3,c").unwrap().local && !parse_arch("8,m3").unwrap().local);
+        assert_eq!(arch_string(&parse_arch("8k1,l3,8k1,c").unwrap()), "8k1,l3,8k1,c");
+        assert_eq!(arch_string(&parse_arch("8,c,m6").unwrap()), "8,m6,c");
+        for bad in ["", "x", "8,", "0", "33", "8k4", "8d5", "8q2", "8d", "m4", "8,m0", "8,m4,m4", "8,mx", "30,m8"] {
             assert!(parse_arch(bad).is_err(), "{bad}");
         }
-        assert_eq!(macs(&parse_arch("8").unwrap()), 225 * (2 * 8 * 9 + 8));
+        assert_eq!(macs(&parse_arch("8").unwrap()), 225 * (4 * 8 * 9 + 8));
+        assert_eq!(macs_with(&parse_arch("8,m2").unwrap(), 10), 225 * (4 * 8 * 9 + 10 + 2 * 2 * 10));
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! candle's forward pass.
 
 pub mod data;
+pub mod maxplus;
 pub mod metrics;
 pub mod model;
 pub mod train;
@@ -105,6 +106,12 @@ pub struct TrainArgs {
     /// Train on the first N training templates only (quick runs).
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Max-plus offsets kept per channel after training: the most frequent winners (0: all that ever win).
+    #[arg(long, default_value_t = 0)]
+    pub live: usize,
+    /// Epochs of fine-tuning after that pruning (a tenth of the learning rate).
+    #[arg(long, default_value_t = 0)]
+    pub tune: usize,
     /// Weights file to write [default: models/cnn/cnn.safetensors].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -179,6 +186,8 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ring_margin: 1,
         margin: (hyq_vfa::vfa::HeuristicParams::default().safety_margin / hyq_vfa::vfa::CELL_SIZE) as f32,
         unsafe_weight: a.unsafe_weight,
+        live: a.live,
+        tune: a.tune,
     };
     println!(
         "training {} ({} MACs) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
@@ -213,6 +222,8 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ("batch".to_string(), a.batch.to_string()),
         ("lr".to_string(), a.lr.to_string()),
         ("unsafe_weight".to_string(), a.unsafe_weight.to_string()),
+        ("live".to_string(), a.live.to_string()),
+        ("tune".to_string(), a.tune.to_string()),
         ("train_count".to_string(), train_set.len().to_string()),
         ("dataset_recipe".to_string(), serde_json::to_string(&recipe)?),
         ("command".to_string(), command.join(" ")),
@@ -334,7 +345,7 @@ fn argmax(s: &[f32; TEMPLATE_CELLS]) -> usize {
 /// Evaluate a loaded network on a labelled set: the FMU's choices, checked against candle's.
 pub fn evaluate_set(name: &str, net: &Net, cnn: &Cnn, set: &TemplateSet) -> Result<SetEvaluation> {
     let templates: Vec<&Template> = set.templates.iter().collect();
-    let reference = candle_scores(net, &templates, &Device::Cpu)?;
+    let reference = candle_scores(net, &templates, &Device::Cpu, true)?;
     let mut scratch = CnnScratch::new();
     let (mut max_diff, mut same_choice, mut same_argmax) = (0.0f64, 0usize, 0usize);
     let mut picked: Vec<Option<Cell>> = Vec::with_capacity(set.len());

@@ -3,7 +3,8 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use hyq_vfa::vfa::cnn::{self, Cnn, LayerSpec, NamedTensor, INPUT_CHANNELS};
+use super::maxplus::MaxPlusVars;
+use hyq_vfa::vfa::cnn::{self, Arch, Cnn, LayerSpec, NamedTensor, INPUT_CHANNELS};
 use hyq_vfa::vfa::{Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -15,28 +16,35 @@ const N: usize = TEMPLATE_SIZE;
 
 /// The network's trainable tensors; layer 0 has a bias map [2, C0, 15, 15], the others a bias [C].
 pub struct Net {
-    pub arch: Vec<LayerSpec>,
+    pub arch: Arch,
     /// The safety margin's radius, cells (the fixed min-pooling after the head).
     pub margin: f32,
     weights: Vec<Var>,
     biases: Vec<Var>,
+    pub maxplus: Option<MaxPlusVars>,
 }
 
-/// The layers of an architecture with the head.
-fn with_head(arch: &[LayerSpec]) -> Vec<LayerSpec> {
-    let mut l = arch.to_vec();
-    l.push(LayerSpec { channels: 1, kernel: 1, dilation: 1 });
+/// The layers of an architecture with the head, each with its input channels.
+fn with_head(arch: &Arch) -> Vec<(usize, LayerSpec)> {
+    let mut l: Vec<(usize, LayerSpec)> = arch.layers.iter().enumerate().map(|(i, &s)| (arch.inputs(i), s)).collect();
+    l.push((arch.head_inputs(), LayerSpec { channels: arch.head_channels(), kernel: 1, dilation: 1 }));
     l
+}
+
+/// The host copy of a batch's inputs the max-plus branch's training pass needs.
+pub struct HostBatch<'a> {
+    pub features: &'a [f32],
+    pub kinds: &'a [u32],
 }
 
 impl Net {
     /// He-uniform weights from a seeded stream, zero biases: the same seed, the same net.
-    pub fn init(arch: &[LayerSpec], margin: f32, seed: u64, dev: &Device) -> Result<Net> {
+    pub fn init(arch: &Arch, margin: f32, seed: u64, dev: &Device) -> Result<Net> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
-        let mut cin = INPUT_CHANNELS;
         let layers = with_head(arch);
-        for (i, l) in layers.iter().enumerate() {
+        for (i, (cin, l)) in layers.iter().enumerate() {
+            let cin = *cin;
             let fan_in = cin * l.kernel * l.kernel;
             let bound = if i + 1 == layers.len() { (3.0 / fan_in as f64).sqrt() } else { (6.0 / fan_in as f64).sqrt() };
             let n = l.channels * fan_in;
@@ -44,13 +52,19 @@ impl Net {
             weights.push(Var::from_tensor(&Tensor::from_vec(w, (l.channels, cin, l.kernel, l.kernel), dev)?)?);
             let b = if i == 0 { Tensor::zeros((2, l.channels, N, N), DType::F32, dev)? } else { Tensor::zeros(l.channels, DType::F32, dev)? };
             biases.push(Var::from_tensor(&b)?);
-            cin = l.channels;
         }
-        Ok(Net { arch: arch.to_vec(), margin, weights, biases })
+        let maxplus = if arch.maxplus > 0 { Some(MaxPlusVars::init(arch.maxplus, arch.local, &mut rng, dev)?) } else { None };
+        Ok(Net { arch: arch.clone(), margin, weights, biases, maxplus })
     }
 
+    /// The convolutions' tensors (weight decay applies).
     pub fn vars(&self) -> Vec<Var> {
         self.weights.iter().chain(&self.biases).cloned().collect()
+    }
+
+    /// The max-plus branch's tensors (no weight decay: it would pull losing offsets up to win).
+    pub fn maxplus_vars(&self) -> Vec<Var> {
+        self.maxplus.as_ref().map_or_else(Vec::new, MaxPlusVars::vars)
     }
 
     /// Safety logits [B, 225]: the least "passes" logit within the margin (cells beyond the template do not count).
@@ -76,11 +90,39 @@ impl Net {
         Ok(out.ok_or_else(|| anyhow!("empty margin"))?.reshape((b, TEMPLATE_CELLS))?)
     }
 
-    /// "Passes" logits [B, 225] in the left-leg frame from features [B, 2, 15, 15] and leg kinds [B] (u32).
-    pub fn forward(&self, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
+    /// "Passes" logits [B, 225] in the left-leg frame from features [B, 2, 15, 15] and leg
+    /// kinds [B] (u32). With `host` (the same inputs on the host), the max-plus branch takes
+    /// its training pass, else its all-candle reference pass.
+    pub fn forward(&self, x: &Tensor, kind: &Tensor, host: Option<HostBatch>) -> Result<Tensor> {
+        let head = self.forward_head(x, kind, host)?;
+        self.passes(&head)
+    }
+
+    /// "Passes" logits [B, 225] from the head's output [B, J, 225]: a criteria head's is minus its largest failure logit.
+    pub fn passes(&self, head: &Tensor) -> Result<Tensor> {
+        let j = head.dim(1)?;
+        let mut worst = head.narrow(1, 0, 1)?;
+        for i in 1..j {
+            worst = worst.maximum(&head.narrow(1, i, 1)?)?;
+        }
+        let b = head.dim(0)?;
+        Ok(if self.arch.criteria { worst.neg()? } else { worst }.reshape((b, TEMPLATE_CELLS))?)
+    }
+
+    /// The head's output [B, J, 225] (J = 1, or [`cnn::CRITERIA`] failure logits).
+    pub fn forward_head(&self, x: &Tensor, kind: &Tensor, host: Option<HostBatch>) -> Result<Tensor> {
         let layers = with_head(&self.arch);
         let mut h = x.clone();
-        for (i, l) in layers.iter().enumerate() {
+        for (i, (_, l)) in layers.iter().enumerate() {
+            if i == self.arch.join {
+                if let Some(mp) = &self.maxplus {
+                    let g = match &host {
+                        Some(hb) => mp.gathered(hb.features, hb.kinds, kind)?,
+                        None => mp.dense(x, kind)?,
+                    };
+                    h = Tensor::cat(&[&h, &g], 1)?;
+                }
+            }
             h = h.conv2d(self.weights[i].as_tensor(), l.pad(), 1, l.dilation, 1)?;
             h = if i == 0 {
                 h.add(&self.biases[0].as_tensor().index_select(kind, 0)?)?
@@ -91,7 +133,7 @@ impl Net {
                 h = h.relu()?;
             }
         }
-        Ok(h.reshape((h.dim(0)?, TEMPLATE_CELLS))?)
+        Ok(h.reshape((h.dim(0)?, self.arch.head_channels(), TEMPLATE_CELLS))?)
     }
 
     /// The tensors under the weights file's names.
@@ -101,6 +143,11 @@ impl Net {
             out.push((format!("layer{i}.weight"), w.dims().to_vec(), w.flatten_all()?.to_vec1::<f32>()?));
             let name = if i == 0 { "layer0.bias_map".to_string() } else { format!("layer{i}.bias") };
             out.push((name, b.dims().to_vec(), b.flatten_all()?.to_vec1::<f32>()?));
+        }
+        if let Some(mp) = &self.maxplus {
+            for (name, v) in [("maxplus.weight", &mp.weight), ("maxplus.rise", &mp.rise), ("maxplus.sink", &mp.sink), ("maxplus.bias_map", &mp.bias_map)] {
+                out.push((name.to_string(), v.dims().to_vec(), v.flatten_all()?.to_vec1::<f32>()?));
+            }
         }
         Ok(out)
     }
@@ -146,13 +193,35 @@ impl Net {
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
         for i in 0..layers.len() {
             let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()));
-            weights.push(Var::from_tensor(&get(format!("layer{i}.weight"))?)?);
+            let mut w = get(format!("layer{i}.weight"))?;
+            if i == 0 && w.dim(1)? == cnn::BASE_INPUT_CHANNELS {
+                // The first format: the statistics planes read with zero weights, as the FMU does.
+                let (c, _, k, _) = w.dims4()?;
+                w = Tensor::cat(&[&w, &Tensor::zeros((c, INPUT_CHANNELS - cnn::BASE_INPUT_CHANNELS, k, k), DType::F32, dev)?], 1)?;
+            }
+            weights.push(Var::from_tensor(&w)?);
             biases.push(Var::from_tensor(&get(if i == 0 { "layer0.bias_map".into() } else { format!("layer{i}.bias") })?)?);
         }
         if weights.is_empty() {
             bail!("{} holds no layers", path.display());
         }
-        Ok((Net { arch: fmu.arch().to_vec(), margin: fmu.margin(), weights, biases }, fmu))
+        let maxplus = match fmu.arch().maxplus {
+            0 => None,
+            k => {
+                let get = |name: &str| -> Result<Var> {
+                    Ok(Var::from_tensor(tensors.get(name).ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()))?)?)
+                };
+                Some(MaxPlusVars {
+                    channels: k,
+                    local: fmu.arch().local,
+                    weight: get("maxplus.weight")?,
+                    rise: get("maxplus.rise")?,
+                    sink: get("maxplus.sink")?,
+                    bias_map: get("maxplus.bias_map")?,
+                })
+            }
+        };
+        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, maxplus }, fmu))
     }
 }
 
@@ -168,12 +237,15 @@ pub fn batch_inputs(templates: &[&Template], dev: &Device) -> Result<(Tensor, Te
     Ok((Tensor::from_vec(x, (templates.len(), INPUT_CHANNELS, N, N), dev)?, Tensor::from_vec(kinds, templates.len(), dev)?))
 }
 
-/// Safety logits [B][225] in each template's own frame (right legs mirrored back), by candle.
-pub fn candle_scores(net: &Net, templates: &[&Template], dev: &Device) -> Result<Vec<[f32; TEMPLATE_CELLS]>> {
+/// Safety logits [B][225] in each template's own frame (right legs mirrored back), by
+/// candle; `reference`: the max-plus branch's all-candle pass (slower), else its training pass.
+pub fn candle_scores(net: &Net, templates: &[&Template], dev: &Device, reference: bool) -> Result<Vec<[f32; TEMPLATE_CELLS]>> {
     let mut out = Vec::with_capacity(templates.len());
     for chunk in templates.chunks(1024) {
         let (x, k) = batch_inputs(chunk, dev)?;
-        let logits = net.erode(&net.forward(&x, &k)?)?.to_vec2::<f32>()?;
+        let host = if reference || net.maxplus.is_none() { None } else { Some((x.flatten_all()?.to_vec1::<f32>()?, k.to_vec1::<u32>()?)) };
+        let hb = host.as_ref().map(|(f, kd)| HostBatch { features: f, kinds: kd });
+        let logits = net.erode(&net.forward(&x, &k, hb)?)?.to_vec2::<f32>()?;
         for (t, row) in chunk.iter().zip(logits) {
             let mut s = [0.0f32; TEMPLATE_CELLS];
             for c in hyq_vfa::vfa::Cell::all() {

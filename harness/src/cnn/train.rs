@@ -6,13 +6,13 @@
 //! and a false "unsafe" would lose the optimum; the rest of the template counts less.
 
 use super::metrics::{self, Report};
-use super::model::{batch_inputs, candle_scores, Net};
+use super::model::{batch_inputs, candle_scores, HostBatch, Net};
 use crate::templates::dataset::TemplateSet;
 use crate::templates::progress_bar;
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use hyq_vfa::vfa::cnn::{canonical_cell, Cnn, LayerSpec};
+use hyq_vfa::vfa::cnn::{canonical_cell, Arch, Cnn, CRITERIA, INPUT_CHANNELS};
 use hyq_vfa::vfa::{Cell, Criterion, Template, TEMPLATE_CELLS};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
@@ -23,7 +23,7 @@ use std::time::Instant;
 /// Everything a training run needs besides the data.
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
-    pub arch: Vec<LayerSpec>,
+    pub arch: Arch,
     pub seed: u64,
     pub epochs: usize,
     pub batch: usize,
@@ -39,6 +39,10 @@ pub struct TrainConfig {
     pub margin: f32,
     /// Extra loss weight of unsafe cells in the deciding rings (false "safe" there lands the foot badly).
     pub unsafe_weight: f32,
+    /// Max-plus offsets kept per channel (those that win most often; 0: every one that ever wins).
+    pub live: usize,
+    /// Epochs of fine-tuning after the pruning, at a tenth of the learning rate.
+    pub tune: usize,
 }
 
 /// One epoch's numbers.
@@ -51,6 +55,21 @@ pub struct EpochStats {
     pub test_optimal_pct: f64,
     pub test_safe_pct: f64,
     pub seconds: f64,
+}
+
+/// Each criterion's failure [N, CRITERIA, 225] in the left-leg frame (a criteria head's targets).
+fn failures(set: &TemplateSet) -> Result<Vec<f32>> {
+    let Some(labels) = &set.labels else { bail!("the training set has no labels") };
+    let mut out = Vec::with_capacity(set.len() * CRITERIA * TEMPLATE_CELLS);
+    for (n, t) in set.templates.iter().enumerate() {
+        for j in 0..CRITERIA {
+            for canon in Cell::all() {
+                let cell = canonical_cell(t.leg, canon);
+                out.push(((labels.rejected[n * TEMPLATE_CELLS + cell.index()] >> j) & 1) as f32);
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Targets ("passes its own criteria", "safe") and loss weights [N, 225] in the left-leg frame.
@@ -84,7 +103,7 @@ fn targets(set: &TemplateSet, c: &TrainConfig) -> Result<(Vec<f32>, Vec<f32>, Ve
 
 /// The choices of a network on a set (candle's forward pass, the FMU's selection rule).
 pub fn choices(net: &Net, cnn: &Cnn, templates: &[&Template], dev: &Device) -> Result<Vec<Option<Cell>>> {
-    Ok(candle_scores(net, templates, dev)?.iter().zip(templates).map(|(s, t)| cnn.select(t.leg, s)).collect())
+    Ok(candle_scores(net, templates, dev, false)?.iter().zip(templates).map(|(s, t)| cnn.select(t.leg, s)).collect())
 }
 
 fn evaluate(net: &Net, c: &TrainConfig, set: &TemplateSet, limit: usize, dev: &Device) -> Result<Report> {
@@ -117,29 +136,75 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
     let y = Tensor::from_vec(y, (n, TEMPLATE_CELLS), &dev)?;
     let pass = Tensor::from_vec(pass, (n, TEMPLATE_CELLS), &dev)?;
     let w = Tensor::from_vec(w, (n, TEMPLATE_CELLS), &dev)?;
+    let fails = if c.arch.criteria { Some(Tensor::from_vec(failures(train)?, (n, CRITERIA, TEMPLATE_CELLS), &dev)?) } else { None };
     let mut opt = AdamW::new(net.vars(), ParamsAdamW { lr: c.lr, weight_decay: c.weight_decay, ..Default::default() })?;
+    let mut opt_mp = AdamW::new(net.maxplus_vars(), ParamsAdamW { lr: c.lr, weight_decay: 0.0, ..Default::default() })?;
+    let (xh, kh) = (x.flatten_all()?.to_vec1::<f32>()?, kind.to_vec1::<u32>()?);
+    const PER: usize = INPUT_CHANNELS * TEMPLATE_CELLS;
+    let (mut fb, mut kb) = (Vec::with_capacity(c.batch * PER), Vec::with_capacity(c.batch));
     let mut rng = ChaCha8Rng::seed_from_u64(c.seed ^ 0xBA7C_4E5);
     let batches = n.div_ceil(c.batch);
     let total = (c.epochs * batches) as f64;
-    let bar = progress_bar((c.epochs * batches) as u64, "training");
+    let tune = if net.maxplus.is_some() { c.tune } else { 0 };
+    let bar = progress_bar(((c.epochs + tune) * batches) as u64, "training");
     let mut stats = Vec::new();
     let start = Instant::now();
     let mut step = 0usize;
-    for epoch in 1..=c.epochs {
+    let mut pruned = false;
+    let prune = |net: &Net, pruned: &mut bool| -> Result<()> {
+        if let (Some(mp), false) = (&net.maxplus, *pruned) {
+            let live = mp.prune(&xh, &kh, c.live)?;
+            let te = evaluate(net, c, test, 5000, &dev)?;
+            let line = format!(
+                "pruned the max-plus offsets to {live:.1} of {} per channel (the most frequent winners on the training half); held-out optimal {:.2} % safe {:.2} %",
+                hyq_vfa::vfa::cnn::MP_WINDOW,
+                te.optimal_pct,
+                te.safe_pct
+            );
+            if bar.is_hidden() {
+                println!("{line}");
+            } else {
+                bar.println(line);
+            }
+            *pruned = true;
+        }
+        Ok(())
+    };
+    for epoch in 1..=c.epochs + tune {
+        if epoch > c.epochs {
+            prune(&net, &mut pruned)?;
+        }
         let mut order: Vec<u32> = (0..n as u32).collect();
         order.shuffle(&mut rng);
         let mut loss_sum = 0.0;
         for chunk in order.chunks(c.batch) {
-            // Cosine from lr down to 2 % of it.
-            let lr = c.lr * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / total).cos()));
+            // Cosine from lr down to 2 % of it; fine-tuning after the pruning at a tenth.
+            let lr = if epoch > c.epochs { 0.1 * c.lr } else { c.lr * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / total).cos())) };
             opt.set_learning_rate(lr);
+            opt_mp.set_learning_rate(lr);
             let idx = Tensor::from_slice(chunk, chunk.len(), &dev)?;
-            let logits = net.forward(&x.index_select(&idx, 0)?, &kind.index_select(&idx, 0)?)?;
+            fb.clear();
+            kb.clear();
+            for &i in chunk {
+                fb.extend_from_slice(&xh[i as usize * PER..(i as usize + 1) * PER]);
+                kb.push(kh[i as usize]);
+            }
+            let host = net.maxplus.is_some().then(|| HostBatch { features: &fb, kinds: &kb });
+            let head = net.forward_head(&x.index_select(&idx, 0)?, &kind.index_select(&idx, 0)?, host)?;
+            let logits = net.passes(&head)?;
             let (yb, pb, wb) = (y.index_select(&idx, 0)?, pass.index_select(&idx, 0)?, w.index_select(&idx, 0)?);
             let wsum = wb.sum_all()?.to_scalar::<f32>()? as f64;
             // Both what the network predicts (passes) and what the FMU uses (safe, after the margin).
-            let loss = ((bce(&logits, &pb)?.mul(&wb)?.sum_all()? + bce(&net.erode(&logits)?, &yb)?.mul(&wb)?.sum_all()?)? / wsum)?;
-            opt.backward_step(&loss)?;
+            let mut sum = (bce(&logits, &pb)?.mul(&wb)?.sum_all()? + bce(&net.erode(&logits)?, &yb)?.mul(&wb)?.sum_all()?)?;
+            // A criteria head also learns each criterion on its own: cleaner targets per feature.
+            if let Some(f) = &fails {
+                let fb = f.index_select(&idx, 0)?;
+                sum = (sum + bce(&head, &fb)?.broadcast_mul(&wb.unsqueeze(1)?)?.sum_all()?)?;
+            }
+            let loss = (sum / wsum)?;
+            let grads = loss.backward()?;
+            opt.step(&grads)?;
+            opt_mp.step(&grads)?;
             loss_sum += loss.to_scalar::<f32>()? as f64;
             step += 1;
             bar.inc(1);
@@ -166,6 +231,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         }
         stats.push(s);
     }
+    prune(&net, &mut pruned)?;
     bar.finish_and_clear();
     Ok((net, stats))
 }
@@ -195,7 +261,7 @@ pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f
     let mut sub = set.clone();
     truncate_set(&mut sub, n);
     let templates: Vec<&Template> = sub.templates.iter().collect();
-    let scores = candle_scores(net, &templates, &dev)?;
+    let scores = candle_scores(net, &templates, &dev, false)?;
     let mut cnn = net.to_cnn(0.0)?;
     let mut grid = Vec::new();
     let mut best = (f64::NEG_INFINITY, 0.0f32);

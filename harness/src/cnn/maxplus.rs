@@ -1,0 +1,251 @@
+//! The max-plus branch of the network in candle (`hyq_vfa::vfa::cnn`, "Max-plus branch").
+//!
+//! Two forward passes of the same function:
+//! - **training** ([`MaxPlusVars::gathered`]): the winning offset of every channel and cell
+//!   is found in plain Rust (a max needs no framework), then its term is rebuilt in candle
+//!   from the trainable tensors: the gradient of a max is its winning term's, so this is
+//!   the exact gradient, at the cost of one gather instead of a [B, K, W, 225] tensor;
+//! - **reference** ([`MaxPlusVars::dense`]): every live offset as candle tensor
+//!   operations, independent of the FMU's code, for the comparison of the two inferences.
+
+use anyhow::Result;
+use candle_core::{DType, Device, Tensor, Var};
+use hyq_vfa::vfa::cnn::{mp_offset, INPUT_CHANNELS, MP_AHEAD, MP_BACK, MP_LEAK, MP_PAD, MP_PRUNED, MP_SIDE, MP_WINDOW};
+use hyq_vfa::vfa::{TEMPLATE_CELLS, TEMPLATE_SIZE};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+const N: usize = TEMPLATE_SIZE;
+/// The padded input plane: MP_BACK rows behind, the template, rows ahead up to the window; MP_SIDE columns either side.
+const ROW: usize = N + 2 * MP_SIDE;
+const ROWS: usize = MP_BACK + N + MP_AHEAD;
+
+/// The branch's trainable tensors.
+pub struct MaxPlusVars {
+    pub channels: usize,
+    /// Locally connected: every cell its own weights.
+    pub local: bool,
+    /// [2, K, W] each (locally connected: [2, K, 225, W]).
+    pub weight: Var,
+    pub rise: Var,
+    pub sink: Var,
+    /// [2, K, 15, 15]
+    pub bias_map: Var,
+}
+
+/// What the host computes per batch: the winning offsets and their inputs.
+pub struct Winners {
+    /// [B * K * 225]: index into the flattened [2, K, W] parameters.
+    pub index: Vec<u32>,
+    /// [B * K * 225]: the winning cell's input value.
+    pub value: Vec<f32>,
+    /// [B * K * 225]: the max itself (with the current parameters).
+    pub max: Vec<f32>,
+}
+
+/// The padded max-plus input of one template's features (left-leg frame).
+fn padded(features: &[f32]) -> [f32; ROWS * ROW] {
+    let mut g = [MP_PAD; ROWS * ROW];
+    for i in 0..TEMPLATE_CELLS {
+        if features[TEMPLATE_CELLS + i] > 0.0 {
+            g[(MP_BACK + i / N) * ROW + MP_SIDE + i % N] = features[i];
+        }
+    }
+    g
+}
+
+impl MaxPlusVars {
+    /// Weights drawn low and spread (so channels start different and most offsets lose), slopes 1 (heights relative to the cell's own).
+    pub fn init(channels: usize, local: bool, rng: &mut ChaCha8Rng, dev: &Device) -> Result<Self> {
+        let shape = Self::shape(channels, local);
+        let n = shape.iter().product();
+        let w: Vec<f32> = (0..n).map(|_| -rng.gen_range(0.0..2.0f32)).collect();
+        Ok(Self {
+            channels,
+            local,
+            weight: Var::from_tensor(&Tensor::from_vec(w, shape.as_slice(), dev)?)?,
+            rise: Var::from_tensor(&Tensor::ones(shape.as_slice(), DType::F32, dev)?)?,
+            sink: Var::from_tensor(&Tensor::ones(shape.as_slice(), DType::F32, dev)?)?,
+            bias_map: Var::from_tensor(&Tensor::zeros((2, channels, N, N), DType::F32, dev)?)?,
+        })
+    }
+
+    /// The weights' shape (the weights file's).
+    pub fn shape(channels: usize, local: bool) -> Vec<usize> {
+        if local {
+            vec![2, channels, TEMPLATE_CELLS, MP_WINDOW]
+        } else {
+            vec![2, channels, MP_WINDOW]
+        }
+    }
+
+    /// Cells with weights of their own: 225 or 1.
+    fn cells(&self) -> usize {
+        if self.local {
+            TEMPLATE_CELLS
+        } else {
+            1
+        }
+    }
+
+    pub fn vars(&self) -> Vec<Var> {
+        vec![self.weight.clone(), self.rise.clone(), self.sink.clone(), self.bias_map.clone()]
+    }
+
+    fn host(&self) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>)> {
+        Ok((self.weight.flatten_all()?.to_vec1()?, self.rise.flatten_all()?.to_vec1()?, self.sink.flatten_all()?.to_vec1()?))
+    }
+
+    /// The winners for a batch: `features` [B * 2 * 225] (left-leg frame), `kinds` [B].
+    pub fn winners(&self, features: &[f32], kinds: &[u32]) -> Result<Winners> {
+        let (w, rise, sink) = self.host()?;
+        let k = self.channels;
+        let cells = self.cells();
+        // The live offsets and where they read in the padded plane, per channel of both kinds (and cell).
+        let live: Vec<Vec<(u32, usize)>> = (0..2 * k * cells)
+            .map(|group| {
+                (0..MP_WINDOW)
+                    .filter(|&o| w[group * MP_WINDOW + o] > MP_PRUNED)
+                    .map(|o| {
+                        let (dr, dc) = mp_offset(o);
+                        ((group * MP_WINDOW + o) as u32, (MP_BACK as i32 + dr) as usize * ROW + (MP_SIDE as i32 + dc) as usize)
+                    })
+                    .collect()
+            })
+            .collect();
+        let per = k * TEMPLATE_CELLS;
+        let mut out = Winners { index: vec![0; kinds.len() * per], value: vec![0.0; kinds.len() * per], max: vec![0.0; kinds.len() * per] };
+        out.index
+            .par_chunks_mut(per)
+            .zip(out.value.par_chunks_mut(per))
+            .zip(out.max.par_chunks_mut(per))
+            .zip(features.par_chunks(INPUT_CHANNELS * TEMPLATE_CELLS).zip(kinds.par_iter()))
+            .for_each(|(((idx, val), mx), (f, &kind))| {
+                let g = padded(f);
+                for kk in 0..k {
+                    for c in 0..TEMPLATE_CELLS {
+                        let terms = &live[(kind as usize * k + kk) * cells + if cells > 1 { c } else { 0 }];
+                        let h = f[c];
+                        let (p, q) = (h.max(0.0), h.min(0.0));
+                        let base = (c / N) * ROW + c % N;
+                        let (mut best, mut bi, mut bv) = (f32::NEG_INFINITY, 0u32, MP_PAD);
+                        for &(pi, at) in terms {
+                            let v = g[base + at];
+                            let i = pi as usize;
+                            let t = v + w[i] - rise[i] * p - sink[i] * q;
+                            if t > best {
+                                (best, bi, bv) = (t, pi, v);
+                            }
+                        }
+                        let o = kk * TEMPLATE_CELLS + c;
+                        (idx[o], val[o], mx[o]) = (bi, bv, best);
+                    }
+                }
+            });
+        Ok(out)
+    }
+
+    /// Training forward: gates [B, K, 15, 15] from the host's winners (see the module documentation).
+    pub fn gathered(&self, features: &[f32], kinds: &[u32], kind: &Tensor) -> Result<Tensor> {
+        let b = kinds.len();
+        let k = self.channels;
+        let win = self.winners(features, kinds)?;
+        let dev = self.weight.device();
+        let idx = Tensor::from_vec(win.index, b * k * TEMPLATE_CELLS, dev)?;
+        let pick = |v: &Var| -> Result<Tensor> { Ok(v.flatten_all()?.index_select(&idx, 0)?.reshape((b, k, TEMPLATE_CELLS))?) };
+        let (pos, neg) = self.slopes_inputs(features, b, dev)?;
+        let m = (Tensor::from_vec(win.value, (b, k, TEMPLATE_CELLS), dev)? + pick(&self.weight)?)?
+            .sub(&pick(&self.rise)?.broadcast_mul(&pos)?)?
+            .sub(&pick(&self.sink)?.broadcast_mul(&neg)?)?;
+        self.gate(&m.reshape((b, k, N, N))?, kind)
+    }
+
+    /// max(h, 0) and min(h, 0) of each cell, [B, 1, 225].
+    fn slopes_inputs(&self, features: &[f32], b: usize, dev: &Device) -> Result<(Tensor, Tensor)> {
+        let h: Vec<f32> = features.chunks(INPUT_CHANNELS * TEMPLATE_CELLS).flat_map(|f| f[..TEMPLATE_CELLS].to_vec()).collect();
+        let h = Tensor::from_vec(h, (b, 1, TEMPLATE_CELLS), dev)?;
+        let pos = h.relu()?;
+        Ok((pos.clone(), (h - pos)?))
+    }
+
+    fn gate(&self, m: &Tensor, kind: &Tensor) -> Result<Tensor> {
+        let v = m.add(&self.bias_map.as_tensor().index_select(kind, 0)?)?;
+        Ok(v.maximum(&v.affine(MP_LEAK as f64, 0.0)?)?)
+    }
+
+    /// Reference forward: gates [B, K, 15, 15] from features [B, 2, 15, 15], all in candle.
+    pub fn dense(&self, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
+        let b = x.dim(0)?;
+        let k = self.channels;
+        let dev = x.device();
+        let h = x.narrow(1, 0, 1)?;
+        let known = x.narrow(1, 1, 1)?;
+        let g = (h.mul(&known)? + known.affine(-(MP_PAD as f64), MP_PAD as f64)?)?;
+        let below = ROWS - MP_BACK - N;
+        let g = Tensor::cat(&[&Tensor::full(MP_PAD, (b, 1, MP_BACK, N), dev)?, &g, &Tensor::full(MP_PAD, (b, 1, below, N), dev)?], 2)?;
+        let side = Tensor::full(MP_PAD, (b, 1, ROWS, MP_SIDE), dev)?;
+        let g = Tensor::cat(&[&side, &g, &side], 3)?;
+        let pos = h.relu()?;
+        let neg = (&h - &pos)?;
+        let per_kind = |v: &Var| v.as_tensor().index_select(kind, 0); // [B, K, (225,) W]
+        let last = if self.local { 3 } else { 2 };
+        let shape = if self.local { (b, k, N, N) } else { (b, k, 1, 1) };
+        let (w, rise, sink) = (per_kind(&self.weight)?, per_kind(&self.rise)?, per_kind(&self.sink)?);
+        let host_w: Vec<f32> = self.weight.flatten_all()?.to_vec1()?;
+        let mut acc: Option<Tensor> = None;
+        let groups = 2 * k * self.cells();
+        for o in 0..MP_WINDOW {
+            // An offset pruned in every channel of both kinds (and every cell) is absent.
+            if (0..groups).all(|gr| host_w[gr * MP_WINDOW + o] <= MP_PRUNED) {
+                continue;
+            }
+            let (dr, dc) = mp_offset(o);
+            let s = g.narrow(2, (MP_BACK as i32 + dr) as usize, N)?.narrow(3, (MP_SIDE as i32 + dc) as usize, N)?;
+            let at = |t: &Tensor| t.narrow(last, o, 1).and_then(|t| t.reshape(shape));
+            let t = s.broadcast_add(&at(&w)?)?.broadcast_sub(&at(&rise)?.broadcast_mul(&pos)?)?.broadcast_sub(&at(&sink)?.broadcast_mul(&neg)?)?;
+            acc = Some(match acc {
+                None => t,
+                Some(a) => a.maximum(&t)?,
+            });
+        }
+        let m = match acc {
+            Some(a) => a,
+            None => Tensor::full(f32::MIN, (b, k, N, N), dev)?,
+        };
+        self.gate(&m, kind)
+    }
+
+    /// Prune the offsets that never win on `features`/`kinds`, and beyond the `budget` most
+    /// frequent winners of each channel (0: no budget); each keeps at least its most frequent
+    /// one. Returns the live offsets per channel after pruning (mean).
+    pub fn prune(&self, features: &[f32], kinds: &[u32], budget: usize) -> Result<f64> {
+        let k = self.channels;
+        let mut wins = vec![0usize; 2 * k * self.cells() * MP_WINDOW];
+        let step = 2048;
+        for (f, kd) in features.chunks(step * INPUT_CHANNELS * TEMPLATE_CELLS).zip(kinds.chunks(step)) {
+            let win = self.winners(f, kd)?;
+            for &i in &win.index {
+                wins[i as usize] += 1;
+            }
+        }
+        let mut used = vec![false; wins.len()];
+        for group in 0..2 * k * self.cells() {
+            let mut r: Vec<usize> = (group * MP_WINDOW..(group + 1) * MP_WINDOW).collect();
+            // Most wins first; ties by offset, so the pruning is deterministic.
+            r.sort_by_key(|&i| (std::cmp::Reverse(wins[i]), i));
+            let keep = if budget == 0 { MP_WINDOW } else { budget };
+            for (rank, &i) in r.iter().enumerate() {
+                used[i] = rank == 0 || (rank < keep && wins[i] > 0);
+            }
+        }
+        let mut w: Vec<f32> = self.weight.flatten_all()?.to_vec1()?;
+        for (wi, &u) in w.iter_mut().zip(&used) {
+            if !u {
+                *wi = MP_PRUNED * 2.0;
+            }
+        }
+        self.weight.set(&Tensor::from_vec(w, Self::shape(k, self.local).as_slice(), self.weight.device())?)?;
+        Ok(used.iter().filter(|&&u| u).count() as f64 / (2 * k * self.cells()) as f64)
+    }
+}
