@@ -14,8 +14,9 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         artificial: None,
         collected: vec![],
         seed,
-        // The shipped kind of network in miniature: convolutions, a max-plus branch, a criteria head.
-        arch: "4k1,m2,4k1,c".into(),
+        // The shipped kind of network in miniature: convolutions, a max-plus branch (shared for
+        // an epoch, then locally connected), a criteria head.
+        arch: "4k1,l2,4k1,c".into(),
         epochs: 2,
         batch: 64,
         lr: 5e-3,
@@ -24,6 +25,7 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         limit: Some(300),
         live: 6,
         tune: 1,
+        shared_epochs: 1,
         out: Some(dir.join(out)),
         plot: None,
         json: false,

@@ -1,5 +1,6 @@
-//! The CNN foothold corrector's inference: a small fully convolutional network from a
-//! template to a safety score per cell, and the heuristics' own rule to pick a cell.
+//! The CNN foothold corrector's inference: a small fully convolutional network (with a
+//! max-plus branch for the collisions) from a template to a safety score per cell, and
+//! the heuristics' own rule to pick a cell.
 //!
 //! **What the network says.** For every cell of the template a logit: > `threshold`
 //! means "this cell is a safe foothold" (the heuristics' `safe` mask is the training
@@ -30,7 +31,11 @@
 //! **Layers.** `arch` is a comma list of hidden layers, each `C[kK][dD]` (C output
 //! channels, K x K kernel, default 3, dilation D, default 1), each with "same" zero padding
 //! and a ReLU, followed by a 1 x 1 head to one channel: e.g. `8,8d2,8`. One token `mK`
-//! adds a max-plus (morphological) branch of K channels beside the convolutions, e.g. `8,m8`.
+//! (shared weights) or `lK` (every cell its own, "locally connected") adds a max-plus
+//! branch of K channels whose planes join the input of the next layer in the list, e.g.
+//! `16k1,m8,16k1`. The token `c` makes the head a **criteria head**: five logits per cell,
+//! one per criterion ([`CRITERIA`]), trained on the heuristics' per-criterion verdicts;
+//! "passes" is then minus the largest (a cell passes when no criterion fails), an exact AND.
 //!
 //! **Max-plus branch.** Collisions are an "any" over distant cells: the swing or the shin
 //! hits the terrain if *some* cell on its path rises above the path. A sum of products
@@ -38,23 +43,27 @@
 //! `m_k(c) = max_o [ g(c + o) + w_k(o) - rise_k(o) max(h_c, 0) - sink_k(o) min(h_c, 0) ]`
 //! over the offsets o of a fixed window ([`MP_BACK`] rows behind to [`MP_AHEAD`] ahead,
 //! [`MP_SIDE`] columns either side), where g is the scaled height (unknown cells and cells
-//! beyond the template: [`MP_PAD`]) and h_c the cell's own; then `relu(m_k + beta_k(c))`
-//! with a learned per-position bias map, one set of everything per leg kind. Its planes
-//! join the last hidden layer's before the head. Offsets whose weight is at or below
-//! [`MP_PRUNED`] are absent (training prunes the ones that never decide).
+//! beyond the template: [`MP_PAD`]) and h_c the cell's own; then a leaky ReLU
+//! ([`MP_LEAK`]) of `m_k + beta_k(c)` with a learned per-position bias map, one set of
+//! everything per leg kind. The swing comes from the lift-off point, so the path over the
+//! template depends on where the cell is: locally connected weights (`lK`) let every cell
+//! have its own stencil. Offsets whose weight is at or below [`MP_PRUNED`] are absent
+//! (training keeps the most frequent winners).
 //!
-//! **Weights file** (safetensors, F32, row-major): `layer0.weight` [C0, 2, K, K],
-//! `layer0.bias_map` [2, C0, 15, 15] (front, hind), `layer{i}.weight` [Ci, Ci-1, K, K] and
-//! `layer{i}.bias` [Ci] for the other layers (the last is the head, [1, C, 1, 1]);
-//! with a max-plus branch also `maxplus.weight`, `maxplus.rise`, `maxplus.sink` [2, K, W]
-//! (W offsets, row-major over the window) and `maxplus.bias_map` [2, K, 15, 15], and the
-//! head takes C + K channels;
+//! **Weights file** (safetensors, F32, row-major): `layer0.weight` [C0, 4, K, K] (or
+//! [C0, 2, K, K], the first format), `layer0.bias_map` [2, C0, 15, 15] (front, hind),
+//! `layer{i}.weight` [Ci, Cin_i, K, K] and `layer{i}.bias` [Ci] for the other layers (the
+//! last is the head, [1 or 5, Cin, 1, 1]); with a max-plus branch also `maxplus.weight`,
+//! `maxplus.rise`, `maxplus.sink` [2, K, W] (`lK`: [2, K, 225, W]; W offsets, row-major
+//! over the window) and `maxplus.bias_map` [2, K, 15, 15], the layer it joins reading K
+//! more channels;
 //! metadata `format` = [`FORMAT`], `arch`, `threshold`, `margin_cells`, and whatever training records.
 //!
 //! **Cost.** Loading reads and checks the file (allocates; done once at instantiation).
 //! [`Cnn::scores`] and [`Cnn::best`] allocate nothing and cannot panic: the buffers live
-//! in a [`CnnScratch`] of fixed size. The inner loop runs 16 lanes per template row; it
-//! is compiled three times (AVX-512F, AVX2 + FMA, portable) and the widest one the CPU
+//! in a [`CnnScratch`] of fixed size. The inner loops run 16 lanes per template row (the
+//! max-plus branch keeps all 15 rows' maxima in registers while the live offsets stream
+//! past); they are compiled three times (AVX-512F, AVX2 + FMA, portable) and the widest one the CPU
 //! has is picked at run time (`is_x86_feature_detected!`), so the binary runs on any
 //! x86-64.
 
@@ -282,7 +291,12 @@ pub fn macs(arch: &Arch) -> usize {
 /// The network's input for one template, in the left leg's frame (right legs mirrored):
 /// `out[0..225]` heights, `out[225..450]` the known mask, `out[450..675]` and
 /// `out[675..900]` the neighbour statistics; cell index `row * 15 + col`.
+#[inline(always)]
 pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CELLS]) {
+    // Heights and known mask with a ring of unknown cells around, rows of 16 lanes: the
+    // statistics are then branch-free row operations (and vectorise).
+    const W: usize = LANES + 2;
+    let (mut hp, mut kp) = ([[0.0f32; W]; N + 2], [[0.0f32; W]; N + 2]);
     let mirror = !t.leg.is_left();
     for row in 0..N {
         for col in 0..N {
@@ -291,31 +305,33 @@ pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CE
             let known = h.is_finite();
             out[i] = if known { h.clamp(-HEIGHT_CLIP, HEIGHT_CLIP) * HEIGHT_SCALE } else { 0.0 };
             out[TEMPLATE_CELLS + i] = known as u8 as f32;
+            (hp[row + 1][col + 1], kp[row + 1][col + 1]) = (out[i], out[TEMPLATE_CELLS + i]);
         }
     }
-    let (heights, rest) = out.split_at_mut(TEMPLATE_CELLS);
-    let (known, stats) = rest.split_at_mut(TEMPLATE_CELLS);
+    let (_, stats) = out.split_at_mut(2 * TEMPLATE_CELLS);
     let (mean, std) = stats.split_at_mut(TEMPLATE_CELLS);
     for row in 0..N {
-        for col in 0..N {
-            let i = row * N + col;
-            let (mut n, mut sum, mut sum2) = (0.0f32, 0.0f32, 0.0f32);
-            if known[i] > 0.0 {
-                for r in row.saturating_sub(1)..(row + 2).min(N) {
-                    for c in col.saturating_sub(1)..(col + 2).min(N) {
-                        let j = r * N + c;
-                        if j != i && known[j] > 0.0 {
-                            let d = heights[j] - heights[i];
-                            n += 1.0;
-                            sum += d;
-                            sum2 += d * d;
-                        }
-                    }
+        let (mut n, mut sum, mut sum2) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        for dr in 0..3 {
+            for dc in 0..3 {
+                if (dr, dc) == (1, 1) {
+                    continue;
+                }
+                for x in 0..LANES {
+                    // An unknown neighbour (or none) adds exact zeros.
+                    let (k, d) = (kp[row + dr][x + dc], hp[row + dr][x + dc] - hp[row + 1][x + 1]);
+                    n[x] += k;
+                    sum[x] += d * k;
+                    sum2[x] += d * d * k;
                 }
             }
-            let m = if n > 0.0 { sum / n } else { 0.0 };
-            mean[i] = m;
-            std[i] = if n > 0.0 { (sum2 / n - m * m).max(0.0).sqrt() } else { 0.0 };
+        }
+        for x in 0..N {
+            // Nothing counts for an unknown cell.
+            let n = n[x] * kp[row + 1][x + 1];
+            let m = if n > 0.0 { sum[x] / n } else { 0.0 };
+            mean[row * N + x] = m;
+            std[row * N + x] = if n > 0.0 { (sum2[x] / n - m * m).max(0.0).sqrt() } else { 0.0 };
         }
     }
 }
@@ -350,6 +366,9 @@ struct Layer {
     weight: Vec<f32>,
     /// The same, regrouped by [`blocked`].
     blocked: Vec<f32>,
+    /// Regrouped for [`conv_avx512`]: blocks of `wide` output channels (8 or 16).
+    blocked_wide: Vec<f32>,
+    wide: usize,
     /// [cout] (zeros for layer 0, whose bias is the map)
     bias: Vec<f32>,
 }
@@ -402,7 +421,9 @@ impl MaxPlus {
                     .map(|o| {
                         let (dr, dc) = mp_offset(o);
                         let i = ch * MP_WINDOW + o;
+                        // Every row's 16 lanes lie inside the plane: the SIMD kernels rely on it.
                         let at = (MP_BACK as i32 + dr) as usize * MP_ROW + (MP_SIDE as i32 + dc) as usize;
+                        debug_assert!(at + (N - 1) * MP_ROW + LANES <= MP_PLANE);
                         Term { at, weight: weight[i], rise: rise[i], sink: sink[i] }
                     })
                     .collect()
@@ -633,8 +654,10 @@ impl Cnn {
             } else {
                 get(&format!("layer{i}.bias"), &[spec.channels])?
             };
-            let blocked = blocked(&weight, spec.channels, cin, k);
-            layers.push(Layer { cin, cout: spec.channels, kernel: k, dilation: spec.dilation, weight, blocked, bias });
+            let blocked_narrow = blocked(&weight, spec.channels, cin, k, BLOCK);
+            let wide = if spec.channels <= 8 { 8 } else { 16 };
+            let blocked_wide = blocked(&weight, spec.channels, cin, k, wide);
+            layers.push(Layer { cin, cout: spec.channels, kernel: k, dilation: spec.dilation, weight, blocked: blocked_narrow, blocked_wide, wide, bias });
         }
         if !threshold.is_finite() {
             return Err(format!("threshold {threshold} is not finite"));
@@ -714,12 +737,12 @@ impl Cnn {
                 return unsafe { self.forward_avx2(t, scratch, out) };
             }
         }
-        self.forward::<false>(t, scratch, out)
+        self.forward::<false, false>(t, scratch, out)
     }
 
     /// The portable forward pass (no SIMD beyond what the baseline target has), for tests.
     pub fn scores_portable(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
-        self.forward::<false>(t, scratch, out)
+        self.forward::<false, false>(t, scratch, out)
     }
 
     /// The foothold the network picks: the cell predicted safe nearest the nominal one;
@@ -739,18 +762,19 @@ impl Cnn {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn forward_avx512(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
-        self.forward::<true>(t, scratch, out)
+        self.forward::<true, true>(t, scratch, out)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn forward_avx2(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
-        self.forward::<true>(t, scratch, out)
+        self.forward::<true, false>(t, scratch, out)
     }
 
-    /// The forward pass; `FMA`: fused multiply-add (only where the CPU has it).
+    /// The forward pass; `FMA`: fused multiply-add and AVX2 (only where the CPU has them);
+    /// `WIDE`: AVX-512F.
     #[inline(always)]
-    fn forward<const FMA: bool>(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+    fn forward<const FMA: bool, const WIDE: bool>(&self, t: &Template, scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
         let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut features);
         let (a, b) = (&mut scratch.a[..], &mut scratch.b[..]);
@@ -767,59 +791,122 @@ impl Cnn {
         for (i, layer) in self.layers.iter().enumerate() {
             if i == self.arch.join {
                 if let Some(mp) = &self.maxplus {
-                    let g = &mut scratch.mp[..];
+                    let g = &mut scratch.mp;
                     for (y, (hs, known)) in features[..TEMPLATE_CELLS].chunks_exact(N).zip(features[TEMPLATE_CELLS..].chunks_exact(N)).enumerate() {
                         let o = (MP_BACK + y) * MP_ROW + MP_SIDE;
                         for ((d, &h), &k) in g[o..o + N].iter_mut().zip(hs).zip(known) {
                             *d = if k > 0.0 { h } else { MP_PAD };
                         }
                     }
-                    maxplus::<FMA>(mp, kind, g, &features, src, self.arch.inputs(i) - mp.channels);
+                    maxplus::<FMA, WIDE>(mp, kind, &scratch.mp, &features, src, self.arch.inputs(i) - mp.channels);
                 }
             }
             let map = if i == 0 { self.bias_map.get(kind * layer.cout * TEMPLATE_CELLS..(kind + 1) * layer.cout * TEMPLATE_CELLS) } else { None };
+            #[cfg(target_arch = "x86_64")]
+            if WIDE {
+                // SAFETY: WIDE is set only by the AVX-512F entry point.
+                unsafe {
+                    match layer.wide {
+                        8 => conv_avx512::<8>(layer, map, src, dst, i != last),
+                        _ => conv_avx512::<16>(layer, map, src, dst, i != last),
+                    }
+                }
+            } else {
+                conv::<FMA>(layer, map, src, dst, i != last);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
             conv::<FMA>(layer, map, src, dst, i != last);
             std::mem::swap(&mut src, &mut dst);
         }
         // The head's planes are in `src` now, in the left-leg frame. A criteria head's
-        // "passes" is that no criterion fails: minus the largest failure logit.
-        if self.arch.criteria {
-            for y in 0..N {
-                let o = (MAX_PAD + y) * ROW + MAX_PAD;
-                for x in o..o + N {
-                    let mut worst = src[x];
-                    for j in 1..CRITERIA {
-                        let v = src[j * PLANE + x];
-                        worst = if v > worst { v } else { worst };
-                    }
-                    src[x] = -worst;
+        // "passes" is that no criterion fails: minus the largest failure logit. Then the
+        // margin's min-pooling (symmetric, so in either frame) makes "passes" logits safety
+        // logits: rows of 16 lanes over a copy whose border never wins a min.
+        let mut pp = [[f32::INFINITY; PP_ROW]; PP_ROWS];
+        let criteria = if self.arch.criteria { CRITERIA } else { 1 };
+        let sign = if self.arch.criteria { -1.0 } else { 1.0 };
+        for (y, row) in pp[MAX_MARGIN..MAX_MARGIN + N].iter_mut().enumerate() {
+            let o = (MAX_PAD + y) * ROW + MAX_PAD;
+            for (x, d) in row[MAX_MARGIN..MAX_MARGIN + N].iter_mut().enumerate() {
+                let mut worst = src[o + x];
+                for j in 1..criteria {
+                    let v = src[j * PLANE + o + x];
+                    worst = if v > worst { v } else { worst };
                 }
+                *d = sign * worst;
             }
         }
-        // "Passes" logits; the margin's min-pooling (symmetric, so in either frame) makes them safety logits.
+        // No margin set: the cell alone.
+        let disk = if self.disk.is_empty() { &[(0, 0)][..] } else { &self.disk[..] };
+        let mut safe = [[f32::INFINITY; LANES]; N];
+        #[cfg(target_arch = "x86_64")]
+        if WIDE {
+            // SAFETY: WIDE is set only by the AVX-512F entry point.
+            unsafe { erode_avx512(&pp, disk, &mut safe) };
+        } else {
+            erode(&pp, disk, &mut safe);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        erode(&pp, disk, &mut safe);
         let mirror = !t.leg.is_left();
-        for y in 0..N {
-            for x in 0..N {
-                let mut v = f32::INFINITY;
-                for &(dr, dc) in &self.disk {
-                    let (r, c) = (y as i32 + dr, x as i32 + dc);
-                    if (0..N as i32).contains(&r) && (0..N as i32).contains(&c) {
-                        v = v.min(src[(MAX_PAD + r as usize) * ROW + MAX_PAD + c as usize]);
-                    }
-                }
-                if self.disk.is_empty() {
-                    v = src[(MAX_PAD + y) * ROW + MAX_PAD + x];
-                }
-                out[y * N + if mirror { N - 1 - x } else { x }] = v.clamp(-SCORE_LIMIT, SCORE_LIMIT);
+        for (y, v) in safe.iter().enumerate() {
+            for (x, &a) in v.iter().take(N).enumerate() {
+                out[y * N + if mirror { N - 1 - x } else { x }] = a.clamp(-SCORE_LIMIT, SCORE_LIMIT);
             }
         }
     }
 }
 
-/// The max-plus branch (module documentation) into planes `first..first + K` of `out`:
-/// 15 rows of 16 lanes kept in registers while the live offsets stream past.
+/// The "passes" plane with a border of [`MAX_MARGIN`] cells that never win a min.
+const PP_ROW: usize = 2 * MAX_MARGIN + LANES;
+const PP_ROWS: usize = N + 2 * MAX_MARGIN;
+type Passes = [[f32; PP_ROW]; PP_ROWS];
+
+/// The margin's min-pooling, portable: every offset of the disk (|dr|, |dc| <= MAX_MARGIN).
+fn erode(pp: &Passes, disk: &[(i32, i32)], safe: &mut Rows) {
+    for (y, v) in safe.iter_mut().enumerate() {
+        for &(dr, dc) in disk {
+            let (r, c) = ((MAX_MARGIN as i32 + y as i32 + dr) as usize, (MAX_MARGIN as i32 + dc) as usize);
+            let Some(row) = pp.get(r).and_then(|row| row.get(c..c + LANES)) else { continue };
+            for (a, &b) in v.iter_mut().zip(row) {
+                *a = if b < *a { b } else { *a };
+            }
+        }
+    }
+}
+
+/// [`erode`] with one zmm register per row.
+///
+/// # Safety
+/// The CPU has AVX-512F. (Offsets beyond MAX_MARGIN are skipped, so every load is inside `pp`.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn erode_avx512(pp: &Passes, disk: &[(i32, i32)], safe: &mut Rows) {
+    use std::arch::x86_64::*;
+    let reach = MAX_MARGIN as i32;
+    if disk.iter().any(|(dr, dc)| dr.abs() > reach || dc.abs() > reach) {
+        return erode(pp, disk, safe);
+    }
+    for (y, v) in safe.iter_mut().enumerate() {
+        let mut m = _mm512_set1_ps(f32::INFINITY);
+        for &(dr, dc) in disk {
+            let row = pp.as_ptr().add((reach + y as i32 + dr) as usize) as *const f32;
+            m = _mm512_min_ps(m, _mm512_loadu_ps(row.add((reach + dc) as usize)));
+        }
+        _mm512_storeu_ps(v.as_mut_ptr(), m);
+    }
+}
+
+/// The max-plus branch (module documentation) into planes `first..first + K` of `out`.
 #[inline(always)]
-fn maxplus<const FMA: bool>(mp: &MaxPlus, kind: usize, g: &[f32], features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32], first: usize) {
+fn maxplus<const FMA: bool, const WIDE: bool>(
+    mp: &MaxPlus,
+    kind: usize,
+    g: &[f32; MP_PLANE],
+    features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS],
+    out: &mut [f32],
+    first: usize,
+) {
     let (mut pos, mut neg) = ([[0.0f32; LANES]; N], [[0.0f32; LANES]; N]);
     for (y, hs) in features[..TEMPLATE_CELLS].chunks_exact(N).enumerate() {
         for (x, &h) in hs.iter().enumerate() {
@@ -828,13 +915,12 @@ fn maxplus<const FMA: bool>(mp: &MaxPlus, kind: usize, g: &[f32], features: &[f3
         }
     }
     for k in 0..mp.channels {
+        let ch = kind * mp.channels + k;
         let mut acc = [[f32::NEG_INFINITY; LANES]; N];
-        if !mp.rows.is_empty() {
-            for (y, a) in acc.iter_mut().enumerate() {
-                let Some(terms) = mp.rows.get((kind * mp.channels + k) * N + y) else { return };
+        if let Some(rows) = mp.rows.get(ch * N..(ch + 1) * N) {
+            for (y, (a, terms)) in acc.iter_mut().zip(rows).enumerate() {
                 for t in terms {
-                    let Some(src) = g.get(t.at..t.at + LANES) else { return };
-                    let Ok(src) = <&[f32; LANES]>::try_from(src) else { return };
+                    let src: &[f32; LANES] = g[t.at..].first_chunk().unwrap_or(&[MP_PAD; LANES]);
                     for lane in 0..LANES {
                         let v = if FMA {
                             (-t.rise[lane]).mul_add(pos[y][lane], (-t.sink[lane]).mul_add(neg[y][lane], src[lane])) + t.weight[lane]
@@ -846,24 +932,21 @@ fn maxplus<const FMA: bool>(mp: &MaxPlus, kind: usize, g: &[f32], features: &[f3
                 }
             }
         }
-        let terms = mp.live.get(kind * mp.channels + k).map_or(&[][..], Vec::as_slice);
-        for t in terms {
-            for (y, a) in acc.iter_mut().enumerate() {
-                let at = t.at + y * MP_ROW;
-                let Some(src) = g.get(at..at + LANES) else { return };
-                let Ok(src) = <&[f32; LANES]>::try_from(src) else { return };
-                for lane in 0..LANES {
-                    let v = if FMA {
-                        (-t.rise).mul_add(pos[y][lane], (-t.sink).mul_add(neg[y][lane], src[lane])) + t.weight
-                    } else {
-                        src[lane] - t.rise * pos[y][lane] - t.sink * neg[y][lane] + t.weight
-                    };
-                    // A plain compare (no NaN can come here): one max instruction.
-                    a[lane] = if v > a[lane] { v } else { a[lane] };
-                }
-            }
+        let terms = mp.live.get(ch).map_or(&[][..], Vec::as_slice);
+        #[cfg(target_arch = "x86_64")]
+        if WIDE {
+            // SAFETY: WIDE is set only by the AVX-512F entry point; every term reads within
+            // the plane (checked at load, `Term::at`).
+            unsafe { shared_terms_avx512(terms, g, &pos, &neg, &mut acc) };
+        } else if FMA {
+            // SAFETY: FMA is set only by the AVX2 + FMA (and AVX-512F) entry points; as above.
+            unsafe { shared_terms_avx2(terms, g, &pos, &neg, &mut acc) };
+        } else {
+            shared_terms(terms, g, &pos, &neg, &mut acc);
         }
-        let Some(bias) = mp.bias_map.get((kind * mp.channels + k) * TEMPLATE_CELLS..(kind * mp.channels + k + 1) * TEMPLATE_CELLS) else { return };
+        #[cfg(not(target_arch = "x86_64"))]
+        shared_terms(terms, g, &pos, &neg, &mut acc);
+        let Some(bias) = mp.bias_map.get(ch * TEMPLATE_CELLS..(ch + 1) * TEMPLATE_CELLS) else { return };
         for (y, (a, b)) in acc.iter().zip(bias.chunks_exact(N)).enumerate() {
             let o = (first + k) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD;
             let Some(dst) = out.get_mut(o..o + N) else { return };
@@ -875,20 +958,137 @@ fn maxplus<const FMA: bool>(mp: &MaxPlus, kind: usize, g: &[f32], features: &[f3
     }
 }
 
+type Rows = [[f32; LANES]; N];
+
+/// Shared max-plus terms into `acc`, portable.
+fn shared_terms(terms: &[Term], g: &[f32; MP_PLANE], pos: &Rows, neg: &Rows, acc: &mut Rows) {
+    for t in terms {
+        for (y, a) in acc.iter_mut().enumerate() {
+            let src: &[f32; LANES] = g[(t.at + y * MP_ROW).min(MP_PLANE)..].first_chunk().unwrap_or(&[MP_PAD; LANES]);
+            for lane in 0..LANES {
+                let v = src[lane] - t.rise * pos[y][lane] - t.sink * neg[y][lane] + t.weight;
+                a[lane] = if v > a[lane] { v } else { a[lane] };
+            }
+        }
+    }
+}
+
+/// Shared max-plus terms into `acc`: the 15 rows' maxima stay in 15 zmm registers while
+/// the terms stream past.
+///
+/// # Safety
+/// The CPU has AVX-512F; `t.at + 14 * MP_ROW + 16 <= MP_PLANE` for every term.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn shared_terms_avx512(terms: &[Term], g: &[f32; MP_PLANE], pos: &Rows, neg: &Rows, acc: &mut Rows) {
+    use std::arch::x86_64::*;
+    let mut a: [__m512; N] = std::array::from_fn(|y| _mm512_loadu_ps(acc[y].as_ptr()));
+    for t in terms {
+        let (w, r, s) = (_mm512_set1_ps(t.weight), _mm512_set1_ps(-t.rise), _mm512_set1_ps(-t.sink));
+        let base = g.as_ptr().add(t.at);
+        for (y, ay) in a.iter_mut().enumerate() {
+            let src = _mm512_loadu_ps(base.add(y * MP_ROW));
+            let v = _mm512_fmadd_ps(r, _mm512_loadu_ps(pos[y].as_ptr()), _mm512_fmadd_ps(s, _mm512_loadu_ps(neg[y].as_ptr()), src));
+            *ay = _mm512_max_ps(*ay, _mm512_add_ps(v, w));
+        }
+    }
+    for (y, ay) in a.iter().enumerate() {
+        _mm512_storeu_ps(acc[y].as_mut_ptr(), *ay);
+    }
+}
+
+/// [`shared_terms_avx512`] in two passes of 8 lanes.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA; as [`shared_terms_avx512`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn shared_terms_avx2(terms: &[Term], g: &[f32; MP_PLANE], pos: &Rows, neg: &Rows, acc: &mut Rows) {
+    use std::arch::x86_64::*;
+    for half in [0, 8] {
+        let mut a: [__m256; N] = std::array::from_fn(|y| _mm256_loadu_ps(acc[y].as_ptr().add(half)));
+        for t in terms {
+            let (w, r, s) = (_mm256_set1_ps(t.weight), _mm256_set1_ps(-t.rise), _mm256_set1_ps(-t.sink));
+            let base = g.as_ptr().add(t.at + half);
+            for (y, ay) in a.iter_mut().enumerate() {
+                let src = _mm256_loadu_ps(base.add(y * MP_ROW));
+                let v = _mm256_fmadd_ps(r, _mm256_loadu_ps(pos[y].as_ptr().add(half)), _mm256_fmadd_ps(s, _mm256_loadu_ps(neg[y].as_ptr().add(half)), src));
+                *ay = _mm256_max_ps(*ay, _mm256_add_ps(v, w));
+            }
+        }
+        for (y, ay) in a.iter().enumerate() {
+            _mm256_storeu_ps(acc[y].as_mut_ptr().add(half), *ay);
+        }
+    }
+}
+
 /// Output channels computed together: each input load feeds this many accumulators.
 const BLOCK: usize = 4;
 
-/// The weights of a layer regrouped for [`conv`]: [cout / BLOCK][cin][k][k][BLOCK], the
-/// output channels padded with zeros to a multiple of BLOCK.
-fn blocked(weight: &[f32], cout: usize, cin: usize, k: usize) -> Vec<f32> {
-    let blocks = cout.div_ceil(BLOCK);
-    let mut out = vec![0.0; blocks * cin * k * k * BLOCK];
+/// The weights of a layer regrouped for [`conv`]: [cout / block][cin][k][k][block], the
+/// output channels padded with zeros to a multiple of the block.
+fn blocked(weight: &[f32], cout: usize, cin: usize, k: usize, block: usize) -> Vec<f32> {
+    let blocks = cout.div_ceil(block);
+    let mut out = vec![0.0; blocks * cin * k * k * block];
     for co in 0..cout {
         for tap in 0..cin * k * k {
-            out[((co / BLOCK) * cin * k * k + tap) * BLOCK + co % BLOCK] = weight[co * cin * k * k + tap];
+            out[((co / block) * cin * k * k + tap) * block + co % block] = weight[co * cin * k * k + tap];
         }
     }
     out
+}
+
+/// [`conv`] for AVX-512F: B output channels (8 or 16) of one row in B zmm registers, each
+/// input row loaded once for all of them.
+///
+/// # Safety
+/// The CPU has AVX-512F. (Sizes are checked here: a layer that does not fit returns.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn conv_avx512<const B: usize>(l: &Layer, map: Option<&[f32]>, input: &[f32], output: &mut [f32], relu: bool) {
+    use std::arch::x86_64::*;
+    let (k, d) = (l.kernel, l.dilation);
+    let pad = (k - 1) / 2 * d;
+    let taps = l.cin * k * k;
+    let blocks = l.cout.div_ceil(B);
+    // Every load below stays inside these bounds: rows and columns within the padding.
+    if pad > MAX_PAD || l.wide != B || input.len() < l.cin * PLANE || output.len() < l.cout * PLANE || l.blocked_wide.len() < blocks * taps * B || l.bias.len() < l.cout {
+        return;
+    }
+    if map.is_some_and(|m| m.len() < l.cout * TEMPLATE_CELLS) {
+        return;
+    }
+    const ROW_MASK: __mmask16 = (1 << N) - 1;
+    for blk in 0..blocks {
+        let channels = (l.cout - blk * B).min(B);
+        for y in 0..N {
+            let mut acc = [_mm512_setzero_ps(); B];
+            for (b, a) in acc.iter_mut().enumerate().take(channels) {
+                let co = blk * B + b;
+                *a = match map {
+                    Some(m) => _mm512_maskz_loadu_ps(ROW_MASK, m.as_ptr().add(co * TEMPLATE_CELLS + y * N)),
+                    None => _mm512_set1_ps(*l.bias.get_unchecked(co)),
+                };
+            }
+            let mut wp = l.blocked_wide.as_ptr().add(blk * taps * B);
+            for ci in 0..l.cin {
+                for ky in 0..k {
+                    let row = input.as_ptr().add(ci * PLANE + (MAX_PAD + y + ky * d - pad) * ROW + MAX_PAD - pad);
+                    for kx in 0..k {
+                        let src = _mm512_loadu_ps(row.add(kx * d));
+                        for (b, a) in acc.iter_mut().enumerate() {
+                            *a = _mm512_fmadd_ps(_mm512_set1_ps(*wp.add(b)), src, *a);
+                        }
+                        wp = wp.add(B);
+                    }
+                }
+            }
+            for (b, a) in acc.iter().enumerate().take(channels) {
+                let v = if relu { _mm512_max_ps(*a, _mm512_setzero_ps()) } else { *a };
+                _mm512_mask_storeu_ps(output.as_mut_ptr().add((blk * B + b) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD), ROW_MASK, v);
+            }
+        }
+    }
 }
 
 /// One "same" convolution of padded planes, 16 lanes per output row and BLOCK output
@@ -1096,6 +1296,33 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn neighbour_statistics_follow_their_definition() {
+        for leg in [Leg::LF, Leg::RH] {
+            let t = bumpy(leg, 4);
+            let mut f = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
+            input_features(&t, &mut f);
+            for i in 0..TEMPLATE_CELLS {
+                let (row, col) = ((i / N) as i32, (i % N) as i32);
+                let mut d = Vec::new();
+                for (r, c) in (-1..=1).flat_map(|dr| (-1..=1).map(move |dc| (row + dr, col + dc))) {
+                    let j = (r * 15 + c) as usize;
+                    if (r, c) != (row, col) && (0..15).contains(&r) && (0..15).contains(&c) && f[225 + i] > 0.0 && f[225 + j] > 0.0 {
+                        d.push((f[j] - f[i]) as f64);
+                    }
+                }
+                let n = d.len().max(1) as f64;
+                let mean = d.iter().sum::<f64>() / n;
+                let std = (d.iter().map(|x| x * x).sum::<f64>() / n - mean * mean).max(0.0).sqrt();
+                assert!((f[450 + i] as f64 - mean).abs() < 1e-5, "{leg:?} cell {i}: mean {} vs {mean}", f[450 + i]);
+                assert!((f[675 + i] as f64 - std).abs() < 1e-3, "{leg:?} cell {i}: std {} vs {std}", f[675 + i]);
+            }
+            // The unknown cell has no statistics; its known neighbours do not count it.
+            let u = canonical_cell(leg, Cell { row: 2, col: 3 }).index();
+            assert_eq!((f[225 + u], f[450 + u], f[675 + u]), (0.0, 0.0, 0.0));
         }
     }
 

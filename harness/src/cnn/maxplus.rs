@@ -216,9 +216,25 @@ impl MaxPlusVars {
         self.gate(&m, kind)
     }
 
+    /// The same function with every cell's own copy of the weights (locally connected):
+    /// shared weights learn the common stencil fast, untied ones then learn each cell's.
+    pub fn untie(&self) -> Result<MaxPlusVars> {
+        let shape = Self::shape(self.channels, true);
+        let spread = |v: &Var| -> Result<Var> { Ok(Var::from_tensor(&v.as_tensor().unsqueeze(2)?.broadcast_as(shape.as_slice())?.contiguous()?)?) };
+        Ok(MaxPlusVars {
+            channels: self.channels,
+            local: true,
+            weight: spread(&self.weight)?,
+            rise: spread(&self.rise)?,
+            sink: spread(&self.sink)?,
+            bias_map: Var::from_tensor(&self.bias_map.as_tensor().copy()?)?,
+        })
+    }
+
     /// Prune the offsets that never win on `features`/`kinds`, and beyond the `budget` most
-    /// frequent winners of each channel (0: no budget); each keeps at least its most frequent
-    /// one. Returns the live offsets per channel after pruning (mean).
+    /// frequent winners of each channel (locally connected: of each row of cells; 0: no
+    /// budget); each keeps at least its most frequent one. Returns the live offsets per
+    /// channel and cell after pruning (mean).
     pub fn prune(&self, features: &[f32], kinds: &[u32], budget: usize) -> Result<f64> {
         let k = self.channels;
         let mut wins = vec![0usize; 2 * k * self.cells() * MP_WINDOW];
@@ -229,23 +245,34 @@ impl MaxPlusVars {
                 wins[i as usize] += 1;
             }
         }
+        // Locally connected: the FMU runs a row of cells together, so the budget is per
+        // row (the offsets that win most often over its cells); shared: per channel.
+        let (rows, span) = if self.local { (N, N) } else { (1, 1) };
         let mut used = vec![false; wins.len()];
-        for group in 0..2 * k * self.cells() {
-            let mut r: Vec<usize> = (group * MP_WINDOW..(group + 1) * MP_WINDOW).collect();
+        for group in 0..2 * k * rows {
+            let cell0 = group * span;
+            let score = |o: usize| (0..span).map(|x| wins[(cell0 + x) * MP_WINDOW + o]).sum::<usize>();
+            let mut r: Vec<(usize, usize)> = (0..MP_WINDOW).map(|o| (score(o), o)).collect();
             // Most wins first; ties by offset, so the pruning is deterministic.
-            r.sort_by_key(|&i| (std::cmp::Reverse(wins[i]), i));
+            r.sort_by_key(|&(n, o)| (std::cmp::Reverse(n), o));
             let keep = if budget == 0 { MP_WINDOW } else { budget };
-            for (rank, &i) in r.iter().enumerate() {
-                used[i] = rank == 0 || (rank < keep && wins[i] > 0);
+            for (rank, &(n, o)) in r.iter().enumerate() {
+                for x in 0..span {
+                    used[(cell0 + x) * MP_WINDOW + o] = rank == 0 || (rank < keep && n > 0);
+                }
             }
         }
-        let mut w: Vec<f32> = self.weight.flatten_all()?.to_vec1()?;
-        for (wi, &u) in w.iter_mut().zip(&used) {
-            if !u {
-                *wi = MP_PRUNED * 2.0;
+        let shape = Self::shape(k, self.local);
+        // Pruned entries get constant values (they never win): the weights file compresses.
+        for (v, fill) in [(&self.weight, MP_PRUNED * 2.0), (&self.rise, 0.0), (&self.sink, 0.0)] {
+            let mut x: Vec<f32> = v.flatten_all()?.to_vec1()?;
+            for (xi, &u) in x.iter_mut().zip(&used) {
+                if !u {
+                    *xi = fill;
+                }
             }
+            v.set(&Tensor::from_vec(x, shape.as_slice(), v.device())?)?;
         }
-        self.weight.set(&Tensor::from_vec(w, Self::shape(k, self.local).as_slice(), self.weight.device())?)?;
         Ok(used.iter().filter(|&&u| u).count() as f64 / (2 * k * self.cells()) as f64)
     }
 }

@@ -112,6 +112,9 @@ pub struct TrainArgs {
     /// Epochs of fine-tuning after that pruning (a tenth of the learning rate).
     #[arg(long, default_value_t = 0)]
     pub tune: usize,
+    /// A locally connected max-plus branch (lK) first trains this many epochs with shared weights.
+    #[arg(long, default_value_t = 0)]
+    pub shared_epochs: usize,
     /// Weights file to write [default: models/cnn/cnn.safetensors].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -188,6 +191,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         unsafe_weight: a.unsafe_weight,
         live: a.live,
         tune: a.tune,
+        shared_epochs: a.shared_epochs,
     };
     println!(
         "training {} ({} MACs) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
@@ -224,6 +228,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ("unsafe_weight".to_string(), a.unsafe_weight.to_string()),
         ("live".to_string(), a.live.to_string()),
         ("tune".to_string(), a.tune.to_string()),
+        ("shared_epochs".to_string(), a.shared_epochs.to_string()),
         ("train_count".to_string(), train_set.len().to_string()),
         ("dataset_recipe".to_string(), serde_json::to_string(&recipe)?),
         ("command".to_string(), command.join(" ")),

@@ -43,6 +43,9 @@ pub struct TrainConfig {
     pub live: usize,
     /// Epochs of fine-tuning after the pruning, at a tenth of the learning rate.
     pub tune: usize,
+    /// A locally connected max-plus branch trains this many epochs with shared weights
+    /// first, then each cell starts from the shared stencil.
+    pub shared_epochs: usize,
 }
 
 /// One epoch's numbers.
@@ -128,7 +131,12 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         bail!("the training set is empty");
     }
     let dev = Device::Cpu;
-    let net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
+    let mut net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
+    let untie_at = (c.arch.local && c.shared_epochs > 0).then_some(c.shared_epochs + 1);
+    if untie_at.is_some() {
+        let mut rng = ChaCha8Rng::seed_from_u64(c.seed ^ 0x5AA7_ED);
+        net.maxplus = Some(super::maxplus::MaxPlusVars::init(c.arch.maxplus, false, &mut rng, &dev)?);
+    }
     let templates: Vec<&Template> = train.templates.iter().collect();
     let (x, kind) = batch_inputs(&templates, &dev)?;
     let (pass, y, w) = targets(train, c)?;
@@ -173,6 +181,12 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
     for epoch in 1..=c.epochs + tune {
         if epoch > c.epochs {
             prune(&net, &mut pruned)?;
+        }
+        if Some(epoch) == untie_at {
+            if let Some(mp) = &net.maxplus {
+                net.maxplus = Some(mp.untie()?);
+                opt_mp = AdamW::new(net.maxplus_vars(), ParamsAdamW { lr: c.lr, weight_decay: 0.0, ..Default::default() })?;
+            }
         }
         let mut order: Vec<u32> = (0..n as u32).collect();
         order.shuffle(&mut rng);
