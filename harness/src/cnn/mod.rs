@@ -194,7 +194,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         shared_epochs: a.shared_epochs,
     };
     println!(
-        "training {} ({} MACs) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
+        "training {} ({} MACs before any max-plus pruning) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
         a.arch,
         hyq_vfa::vfa::cnn::macs(&arch),
         train_set.len(),
