@@ -57,6 +57,14 @@ impl Net {
         Ok(Net { arch: arch.clone(), margin, weights, biases, maxplus })
     }
 
+    /// The architecture as the weights stand: a locally connected branch still in its
+    /// shared phase (`--shared-epochs`) is a shared one.
+    pub fn current_arch(&self) -> Arch {
+        let mut a = self.arch.clone();
+        a.local = self.maxplus.as_ref().is_some_and(|m| m.local);
+        a
+    }
+
     /// The convolutions' tensors (weight decay applies).
     pub fn vars(&self) -> Vec<Var> {
         self.weights.iter().chain(&self.biases).cloned().collect()
@@ -154,7 +162,7 @@ impl Net {
 
     /// The FMU's inference of these weights.
     pub fn to_cnn(&self, threshold: f32) -> Result<Cnn> {
-        let mut c = Cnn::from_tensors(&self.arch, &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
+        let mut c = Cnn::from_tensors(&self.current_arch(), &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
         c.set_margin(self.margin).map_err(|e| anyhow!("{e}"))?;
         Ok(c)
     }
@@ -174,7 +182,7 @@ impl Net {
             .collect::<Result<Vec<_>>>()?;
         let mut meta: HashMap<String, String> = extra.clone().into_iter().collect();
         meta.insert("format".into(), cnn::FORMAT.into());
-        meta.insert("arch".into(), cnn::arch_string(&self.arch));
+        meta.insert("arch".into(), cnn::arch_string(&self.current_arch()));
         meta.insert("threshold".into(), threshold.to_string());
         meta.insert("margin_cells".into(), self.margin.to_string());
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
