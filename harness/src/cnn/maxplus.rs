@@ -276,3 +276,47 @@ impl MaxPlusVars {
         Ok(used.iter().filter(|&&u| u).count() as f64 / (2 * k * self.cells()) as f64)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cnn::model::batch_inputs;
+    use rand_chacha::rand_core::SeedableRng;
+
+    fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+    }
+
+    /// Generated templates of every leg: features [B, 4, 15, 15] (and on the host) and kinds.
+    fn batch() -> (Tensor, Vec<f32>, Vec<u32>, Tensor) {
+        let set = crate::cnn::data::artificial(48, 11).unwrap();
+        let templates: Vec<_> = set.templates.iter().collect();
+        let (x, k) = batch_inputs(&templates, &Device::Cpu).unwrap();
+        let (f, kd) = (x.flatten_all().unwrap().to_vec1::<f32>().unwrap(), k.to_vec1::<u32>().unwrap());
+        (x, f, kd, k)
+    }
+
+    #[test]
+    fn the_training_pass_is_the_reference_pass() {
+        let (x, f, kd, k) = batch();
+        for local in [false, true] {
+            let mp = MaxPlusVars::init(3, local, &mut ChaCha8Rng::seed_from_u64(2), &Device::Cpu).unwrap();
+            for budget in [0, 5] {
+                mp.prune(&f, &kd, budget).unwrap();
+                let d = max_diff(&mp.gathered(&f, &kd, &k).unwrap(), &mp.dense(&x, &k).unwrap());
+                assert!(d < 1e-4, "local {local}, budget {budget}: {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn untied_weights_start_as_the_same_function() {
+        let (x, f, kd, k) = batch();
+        let shared = MaxPlusVars::init(2, false, &mut ChaCha8Rng::seed_from_u64(3), &Device::Cpu).unwrap();
+        shared.prune(&f, &kd, 7).unwrap();
+        let local = shared.untie().unwrap();
+        assert!(local.local && local.weight.dims() == [2, 2, TEMPLATE_CELLS, MP_WINDOW]);
+        assert!(max_diff(&shared.dense(&x, &k).unwrap(), &local.dense(&x, &k).unwrap()) < 1e-6);
+        assert!(max_diff(&shared.gathered(&f, &kd, &k).unwrap(), &local.gathered(&f, &kd, &k).unwrap()) < 1e-6);
+    }
+}
