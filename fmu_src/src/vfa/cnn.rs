@@ -118,10 +118,29 @@ const LANES: usize = 16;
 const ROW: usize = 2 * MAX_PAD + LANES;
 const ROWS: usize = N + 2 * MAX_PAD;
 const PLANE: usize = ROWS * ROW;
-/// The padded max-plus input plane (16 lanes readable at any column offset).
-const MP_ROW: usize = 2 * MP_SIDE + LANES;
+/// The padded max-plus input plane (16 lanes readable at any column offset): row length,
+/// rows, size.
+pub const MP_ROW: usize = 2 * MP_SIDE + LANES;
 const MP_ROWS: usize = MP_BACK + N + MP_AHEAD;
-const MP_PLANE: usize = MP_ROWS * MP_ROW;
+pub const MP_PLANE: usize = MP_ROWS * MP_ROW;
+
+/// Where window offset `o` of cell (0, 0) reads in the padded max-plus plane; cell (r, c)
+/// reads `r * MP_ROW + c` further on.
+pub fn mp_at(o: usize) -> usize {
+    let (dr, dc) = mp_offset(o);
+    (MP_BACK as i32 + dr) as usize * MP_ROW + (MP_SIDE as i32 + dc) as usize
+}
+
+/// Fill the interior of a padded max-plus plane from a template's features: the known
+/// heights, [`MP_PAD`] for unknown cells (the border keeps whatever it holds: MP_PAD).
+pub fn mp_input(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], g: &mut [f32; MP_PLANE]) {
+    for (y, (hs, known)) in features[..TEMPLATE_CELLS].chunks_exact(N).zip(features[TEMPLATE_CELLS..].chunks_exact(N)).enumerate() {
+        let o = (MP_BACK + y) * MP_ROW + MP_SIDE;
+        for ((d, &h), &k) in g[o..o + N].iter_mut().zip(hs).zip(known) {
+            *d = if k > 0.0 { h } else { MP_PAD };
+        }
+    }
+}
 
 /// Front or hind leg: the bias map of the first layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -419,17 +438,15 @@ impl MaxPlus {
                 (0..MP_WINDOW)
                     .filter(|&o| weight[ch * MP_WINDOW + o] > MP_PRUNED)
                     .map(|o| {
-                        let (dr, dc) = mp_offset(o);
                         let i = ch * MP_WINDOW + o;
                         // Every row's 16 lanes lie inside the plane: the SIMD kernels rely on it.
-                        let at = (MP_BACK as i32 + dr) as usize * MP_ROW + (MP_SIDE as i32 + dc) as usize;
+                        let at = mp_at(o);
                         debug_assert!(at + (N - 1) * MP_ROW + LANES <= MP_PLANE);
                         Term { at, weight: weight[i], rise: rise[i], sink: sink[i] }
                     })
                     .collect()
             })
-            .collect();
-        let live: Vec<Vec<Term>> = live;
+            .collect::<Vec<Vec<Term>>>();
         if let Some(ch) = live.iter().position(Vec::is_empty) {
             return Err(format!("max-plus channel {} of the {} legs has no live offset", ch % k, ["front", "hind"][ch / k]));
         }
@@ -449,9 +466,8 @@ impl MaxPlus {
                     if (0..N).all(|x| weight[at_cell(x)] <= MP_PRUNED) {
                         continue;
                     }
-                    let (dr, dc) = mp_offset(o);
                     let mut t = RowTerm {
-                        at: (MP_BACK as i32 + y as i32 + dr) as usize * MP_ROW + (MP_SIDE as i32 + dc) as usize,
+                        at: mp_at(o) + y * MP_ROW,
                         weight: [2.0 * MP_PRUNED; LANES],
                         rise: [0.0; LANES],
                         sink: [0.0; LANES],
@@ -791,13 +807,7 @@ impl Cnn {
         for (i, layer) in self.layers.iter().enumerate() {
             if i == self.arch.join {
                 if let Some(mp) = &self.maxplus {
-                    let g = &mut scratch.mp;
-                    for (y, (hs, known)) in features[..TEMPLATE_CELLS].chunks_exact(N).zip(features[TEMPLATE_CELLS..].chunks_exact(N)).enumerate() {
-                        let o = (MP_BACK + y) * MP_ROW + MP_SIDE;
-                        for ((d, &h), &k) in g[o..o + N].iter_mut().zip(hs).zip(known) {
-                            *d = if k > 0.0 { h } else { MP_PAD };
-                        }
-                    }
+                    mp_input(&features, &mut scratch.mp);
                     maxplus::<FMA, WIDE>(mp, kind, &scratch.mp, &features, src, self.arch.inputs(i) - mp.channels);
                 }
             }

@@ -10,15 +10,14 @@
 
 use anyhow::Result;
 use candle_core::{DType, Device, Tensor, Var};
-use hyq_vfa::vfa::cnn::{mp_offset, INPUT_CHANNELS, MP_AHEAD, MP_BACK, MP_LEAK, MP_PAD, MP_PRUNED, MP_SIDE, MP_WINDOW};
+use hyq_vfa::vfa::cnn::{mp_at, mp_input, mp_offset, INPUT_CHANNELS, MP_AHEAD, MP_BACK, MP_LEAK, MP_PAD, MP_PLANE, MP_PRUNED, MP_ROW, MP_SIDE, MP_WINDOW};
 use hyq_vfa::vfa::{TEMPLATE_CELLS, TEMPLATE_SIZE};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 const N: usize = TEMPLATE_SIZE;
-/// The padded input plane: MP_BACK rows behind, the template, rows ahead up to the window; MP_SIDE columns either side.
-const ROW: usize = N + 2 * MP_SIDE;
+/// Rows of the reference pass's padded plane: MP_BACK behind, the template, MP_AHEAD ahead.
 const ROWS: usize = MP_BACK + N + MP_AHEAD;
 
 /// The branch's trainable tensors.
@@ -44,13 +43,11 @@ pub struct Winners {
     pub max: Vec<f32>,
 }
 
-/// The padded max-plus input of one template's features (left-leg frame).
-fn padded(features: &[f32]) -> [f32; ROWS * ROW] {
-    let mut g = [MP_PAD; ROWS * ROW];
-    for i in 0..TEMPLATE_CELLS {
-        if features[TEMPLATE_CELLS + i] > 0.0 {
-            g[(MP_BACK + i / N) * ROW + MP_SIDE + i % N] = features[i];
-        }
+/// The padded max-plus input of one template's features (left-leg frame), as the FMU makes it.
+fn padded(features: &[f32]) -> [f32; MP_PLANE] {
+    let mut g = [MP_PAD; MP_PLANE];
+    if let Ok(f) = <&[f32; INPUT_CHANNELS * TEMPLATE_CELLS]>::try_from(features) {
+        mp_input(f, &mut g);
     }
     g
 }
@@ -107,10 +104,7 @@ impl MaxPlusVars {
             .map(|group| {
                 (0..MP_WINDOW)
                     .filter(|&o| w[group * MP_WINDOW + o] > MP_PRUNED)
-                    .map(|o| {
-                        let (dr, dc) = mp_offset(o);
-                        ((group * MP_WINDOW + o) as u32, (MP_BACK as i32 + dr) as usize * ROW + (MP_SIDE as i32 + dc) as usize)
-                    })
+                    .map(|o| ((group * MP_WINDOW + o) as u32, mp_at(o)))
                     .collect()
             })
             .collect();
@@ -128,7 +122,7 @@ impl MaxPlusVars {
                         let terms = &live[(kind as usize * k + kk) * cells + if cells > 1 { c } else { 0 }];
                         let h = f[c];
                         let (p, q) = (h.max(0.0), h.min(0.0));
-                        let base = (c / N) * ROW + c % N;
+                        let base = (c / N) * MP_ROW + c % N;
                         let (mut best, mut bi, mut bv) = (f32::NEG_INFINITY, 0u32, MP_PAD);
                         for &(pi, at) in terms {
                             let v = g[base + at];

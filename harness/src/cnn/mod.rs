@@ -27,8 +27,9 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// Defaults of `hyq dataset` and `hyq train`: the shipped model's artificial part, seed, arch and epochs
-/// (its command, in models/cnn/README.md, adds the collected templates).
+/// Defaults of `hyq dataset` and `hyq train`: the artificial part and seed of the shipped
+/// model's dataset, and the previous shipped model's arch and epochs (the current model's
+/// command, in models/cnn/README.md, sets its arch, epochs, pruning and collected templates).
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
 pub const DEFAULT_ARCH: &str = "16,16d2,16d4";

@@ -8,7 +8,7 @@
 use super::metrics::{self, Report};
 use super::model::{batch_inputs, candle_scores, HostBatch, Net};
 use crate::templates::dataset::TemplateSet;
-use crate::templates::progress_bar;
+use crate::templates::{progress_bar, say};
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
@@ -169,11 +169,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
                 te.optimal_pct,
                 te.safe_pct
             );
-            if bar.is_hidden() {
-                println!("{line}");
-            } else {
-                bar.println(line);
-            }
+            say(&bar, line);
             *pruned = true;
         }
         Ok(())
@@ -238,11 +234,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
             "epoch {:>3}  loss {:.5}  train optimal {:.2} % safe {:.2} %  held-out optimal {:.2} % safe {:.2} %  ({:.0} s)",
             s.epoch, s.loss, s.train_optimal_pct, s.train_safe_pct, s.test_optimal_pct, s.test_safe_pct, s.seconds
         );
-        if bar.is_hidden() {
-            println!("{line}");
-        } else {
-            bar.println(line);
-        }
+        say(&bar, line);
         stats.push(s);
     }
     prune(&net, &mut pruned)?;

@@ -108,6 +108,15 @@ pub(crate) fn progress_bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// A line of output above a progress bar (plain stdout when the bar is hidden, as in tests and pipes).
+pub(crate) fn say(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        println!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 pub(crate) fn create_parent(path: &Path) -> Result<()> {
     match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => {
