@@ -318,8 +318,12 @@ pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CE
     let (mut hp, mut kp) = ([[0.0f32; W]; N + 2], [[0.0f32; W]; N + 2]);
     let mirror = !t.leg.is_left();
     for row in 0..N {
-        for col in 0..N {
-            let h = t.heights[row][if mirror { N - 1 - col } else { col }];
+        // Mirror the whole row first: a per-cell mirrored index does not vectorise.
+        let mut heights = t.heights[row];
+        if mirror {
+            heights.reverse();
+        }
+        for (col, &h) in heights.iter().enumerate() {
             let i = row * N + col;
             let known = h.is_finite();
             out[i] = if known { h.clamp(-HEIGHT_CLIP, HEIGHT_CLIP) * HEIGHT_SCALE } else { 0.0 };
@@ -466,6 +470,8 @@ impl MaxPlus {
                     if (0..N).all(|x| weight[at_cell(x)] <= MP_PRUNED) {
                         continue;
                     }
+                    // The SIMD kernel reads 16 lanes from `at`: inside the plane for every row.
+                    debug_assert!(mp_at(o) + y * MP_ROW + LANES <= MP_PLANE);
                     let mut t = RowTerm {
                         at: mp_at(o) + y * MP_ROW,
                         weight: [2.0 * MP_PRUNED; LANES],
@@ -495,7 +501,8 @@ impl MaxPlus {
         if self.rows.is_empty() {
             self.live.iter().map(Vec::len).sum::<usize>().div_ceil(self.live.len().max(1))
         } else {
-            self.rows.iter().map(Vec::len).sum::<usize>().div_ceil((self.rows.len() / N).max(1))
+            // Every cell of a row runs all the row's terms.
+            self.rows.iter().map(Vec::len).sum::<usize>().div_ceil(self.rows.len().max(1))
         }
     }
 }
@@ -928,19 +935,16 @@ fn maxplus<const FMA: bool, const WIDE: bool>(
         let ch = kind * mp.channels + k;
         let mut acc = [[f32::NEG_INFINITY; LANES]; N];
         if let Some(rows) = mp.rows.get(ch * N..(ch + 1) * N) {
-            for (y, (a, terms)) in acc.iter_mut().zip(rows).enumerate() {
-                for t in terms {
-                    let src: &[f32; LANES] = g[t.at..].first_chunk().unwrap_or(&[MP_PAD; LANES]);
-                    for lane in 0..LANES {
-                        let v = if FMA {
-                            (-t.rise[lane]).mul_add(pos[y][lane], (-t.sink[lane]).mul_add(neg[y][lane], src[lane])) + t.weight[lane]
-                        } else {
-                            src[lane] - t.rise[lane] * pos[y][lane] - t.sink[lane] * neg[y][lane] + t.weight[lane]
-                        };
-                        a[lane] = if v > a[lane] { v } else { a[lane] };
-                    }
-                }
+            #[cfg(target_arch = "x86_64")]
+            if WIDE {
+                // SAFETY: WIDE is set only by the AVX-512F entry point; every row term reads
+                // within the plane (checked at load, `RowTerm::at`).
+                unsafe { local_terms_avx512(rows, g, &pos, &neg, &mut acc) };
+            } else {
+                local_terms::<FMA>(rows, g, &pos, &neg, &mut acc);
             }
+            #[cfg(not(target_arch = "x86_64"))]
+            local_terms::<FMA>(rows, g, &pos, &neg, &mut acc);
         }
         let terms = mp.live.get(ch).map_or(&[][..], Vec::as_slice);
         #[cfg(target_arch = "x86_64")]
@@ -957,14 +961,47 @@ fn maxplus<const FMA: bool, const WIDE: bool>(
         #[cfg(not(target_arch = "x86_64"))]
         shared_terms(terms, g, &pos, &neg, &mut acc);
         let Some(bias) = mp.bias_map.get(ch * TEMPLATE_CELLS..(ch + 1) * TEMPLATE_CELLS) else { return };
-        for (y, (a, b)) in acc.iter().zip(bias.chunks_exact(N)).enumerate() {
-            let o = (first + k) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD;
-            let Some(dst) = out.get_mut(o..o + N) else { return };
-            for ((d, &av), &bv) in dst.iter_mut().zip(a).zip(b) {
-                let v = av + bv;
-                *d = if v > 0.0 { v } else { MP_LEAK * v };
-            }
+        let plane = (first + k) * PLANE;
+        let Some(dst) = out.get_mut(plane..plane + PLANE) else { return };
+        #[cfg(target_arch = "x86_64")]
+        if WIDE {
+            // SAFETY: WIDE is set only by the AVX-512F entry point (sizes checked inside).
+            unsafe { gate_avx512(&acc, bias, dst) };
+            continue;
         }
+        gate(&acc, bias, dst);
+    }
+}
+
+/// A max-plus channel's per-position bias and leaky gate into its padded output plane.
+fn gate(acc: &Rows, bias: &[f32], dst: &mut [f32]) {
+    for (y, (a, b)) in acc.iter().zip(bias.chunks_exact(N)).enumerate() {
+        let o = (MAX_PAD + y) * ROW + MAX_PAD;
+        let Some(d) = dst.get_mut(o..o + N) else { return };
+        for ((d, &av), &bv) in d.iter_mut().zip(a).zip(b) {
+            let v = av + bv;
+            *d = if v > 0.0 { v } else { MP_LEAK * v };
+        }
+    }
+}
+
+/// [`gate`] one row per zmm register (the scalar loop does not vectorise over 15 lanes):
+/// max(v, leak v) is the leaky gate for a leak below 1.
+///
+/// # Safety
+/// The CPU has AVX-512F. (Sizes are checked here.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn gate_avx512(acc: &Rows, bias: &[f32], dst: &mut [f32]) {
+    use std::arch::x86_64::*;
+    const ROW_MASK: __mmask16 = (1 << N) - 1;
+    if bias.len() < TEMPLATE_CELLS || dst.len() < PLANE {
+        return;
+    }
+    let leak = _mm512_set1_ps(MP_LEAK);
+    for (y, a) in acc.iter().enumerate() {
+        let v = _mm512_add_ps(_mm512_loadu_ps(a.as_ptr()), _mm512_maskz_loadu_ps(ROW_MASK, bias.as_ptr().add(y * N)));
+        _mm512_mask_storeu_ps(dst.as_mut_ptr().add((MAX_PAD + y) * ROW + MAX_PAD), ROW_MASK, _mm512_max_ps(v, _mm512_mul_ps(v, leak)));
     }
 }
 
@@ -980,6 +1017,54 @@ fn shared_terms(terms: &[Term], g: &[f32; MP_PLANE], pos: &Rows, neg: &Rows, acc
                 a[lane] = if v > a[lane] { v } else { a[lane] };
             }
         }
+    }
+}
+
+/// Locally connected max-plus terms into `acc`: every lane (cell) its own weights.
+#[inline(always)]
+fn local_terms<const FMA: bool>(rows: &[Vec<RowTerm>], g: &[f32; MP_PLANE], pos: &Rows, neg: &Rows, acc: &mut Rows) {
+    for (y, (a, terms)) in acc.iter_mut().zip(rows).enumerate() {
+        for t in terms {
+            let src: &[f32; LANES] = g[t.at.min(MP_PLANE)..].first_chunk().unwrap_or(&[MP_PAD; LANES]);
+            for lane in 0..LANES {
+                let v = if FMA {
+                    (-t.rise[lane]).mul_add(pos[y][lane], (-t.sink[lane]).mul_add(neg[y][lane], src[lane])) + t.weight[lane]
+                } else {
+                    src[lane] - t.rise[lane] * pos[y][lane] - t.sink[lane] * neg[y][lane] + t.weight[lane]
+                };
+                a[lane] = if v > a[lane] { v } else { a[lane] };
+            }
+        }
+    }
+}
+
+/// [`local_terms`] with FMA: four running maxima per row, so the max's latency does not
+/// serialise a row's terms.
+///
+/// # Safety
+/// The CPU has AVX-512F; `t.at + 16 <= MP_PLANE` for every row term.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn local_terms_avx512(rows: &[Vec<RowTerm>], g: &[f32; MP_PLANE], pos: &Rows, neg: &Rows, acc: &mut Rows) {
+    use std::arch::x86_64::*;
+    for (y, (a, terms)) in acc.iter_mut().zip(rows).enumerate() {
+        let (p, q) = (_mm512_loadu_ps(pos[y].as_ptr()), _mm512_loadu_ps(neg[y].as_ptr()));
+        let term = |t: &RowTerm| {
+            let src = _mm512_loadu_ps(g.as_ptr().add(t.at));
+            let v = _mm512_fnmadd_ps(_mm512_loadu_ps(t.rise.as_ptr()), p, _mm512_fnmadd_ps(_mm512_loadu_ps(t.sink.as_ptr()), q, src));
+            _mm512_add_ps(v, _mm512_loadu_ps(t.weight.as_ptr()))
+        };
+        let mut m = [_mm512_loadu_ps(a.as_ptr()), _mm512_set1_ps(f32::NEG_INFINITY), _mm512_set1_ps(f32::NEG_INFINITY), _mm512_set1_ps(f32::NEG_INFINITY)];
+        let mut quads = terms.chunks_exact(4);
+        for four in &mut quads {
+            for (mi, t) in m.iter_mut().zip(four) {
+                *mi = _mm512_max_ps(*mi, term(t));
+            }
+        }
+        for t in quads.remainder() {
+            m[0] = _mm512_max_ps(m[0], term(t));
+        }
+        _mm512_storeu_ps(a.as_mut_ptr(), _mm512_max_ps(_mm512_max_ps(m[0], m[1]), _mm512_max_ps(m[2], m[3])));
     }
 }
 
