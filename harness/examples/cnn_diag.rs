@@ -23,6 +23,10 @@ fn main() -> Result<()> {
     // Only cells near the centre (radius 5): where choices are made.
     for c in 0..j {
         let (mut tp, mut fp, mut fnn, mut tn) = (0, 0, 0, 0);
+        // Misses and failures per forward row of the left-leg frame and per height band.
+        let (mut miss_row, mut fail_row) = ([0usize; 15], [0usize; 15]);
+        let (mut miss_h, mut fail_h) = ([0usize; 8], [0usize; 8]);
+        let (mut miss_col, mut fail_col, mut miss_kind, mut fail_kind) = ([0usize; 15], [0usize; 15], [0usize; 2], [0usize; 2]);
         for (b, t) in templates.iter().enumerate() {
             for canon in Cell::all() {
                 let (fr, l) = canon.offset();
@@ -33,6 +37,19 @@ fn main() -> Result<()> {
                 let bits = labels.rejected[b * 225 + cell.index()];
                 let truth = if j == 1 { bits & 31 != 0 } else { (bits >> c) & 1 != 0 };
                 let pred = if j == 1 { h[b][0][canon.index()] < 0.0 } else { h[b][c][canon.index()] > 0.0 };
+                if truth {
+                    let band = t.height(cell).map_or(0, |h| ((h + 0.2) / 0.05).clamp(0.0, 7.0) as usize);
+                    fail_row[canon.row] += 1;
+                    fail_h[band] += 1;
+                    fail_col[canon.col] += 1;
+                    fail_kind[kd[b] as usize] += 1;
+                    if !pred {
+                        miss_col[canon.col] += 1;
+                        miss_kind[kd[b] as usize] += 1;
+                        miss_row[canon.row] += 1;
+                        miss_h[band] += 1;
+                    }
+                }
                 match (truth, pred) {
                     (true, true) => tp += 1,
                     (false, true) => fp += 1,
@@ -41,6 +58,9 @@ fn main() -> Result<()> {
                 }
             }
         }
+        let pct = |m: &[usize], f: &[usize]| m.iter().zip(f).map(|(&a, &b)| format!("{:.0}", 100.0 * a as f64 / b.max(1) as f64)).collect::<Vec<_>>().join(" ");
+        println!("  missed % per row {}   per height band of 5 cm from -20 cm {}", pct(&miss_row, &fail_row), pct(&miss_h, &fail_h));
+        println!("  missed % per column {}   front, hind {}", pct(&miss_col, &fail_col), pct(&miss_kind, &fail_kind));
         println!("{:<10} fails {:>6}  missed {:>5} ({:.2} %)  false alarms {:>5} ({:.2} %) of {} passing", if j == 1 { "any" } else { names[c] }, tp + fnn, fnn, 100.0 * fnn as f64 / (tp + fnn).max(1) as f64, fp, 100.0 * fp as f64 / (tn + fp).max(1) as f64, tn + fp);
     }
     Ok(())

@@ -182,10 +182,10 @@ impl MaxPlusVars {
         let g = Tensor::cat(&[&side, &g, &side], 3)?;
         let pos = h.relu()?;
         let neg = (&h - &pos)?;
-        let per_kind = |v: &Var| v.as_tensor().index_select(kind, 0); // [B, K, (225,) W]
         let last = if self.local { 3 } else { 2 };
         let shape = if self.local { (b, k, N, N) } else { (b, k, 1, 1) };
-        let (w, rise, sink) = (per_kind(&self.weight)?, per_kind(&self.rise)?, per_kind(&self.sink)?);
+        // Offset first, then kind: never a [B, K, 225, W] tensor.
+        let at = |v: &Var, o: usize| v.as_tensor().narrow(last, o, 1)?.contiguous()?.index_select(kind, 0)?.reshape(shape);
         let host_w: Vec<f32> = self.weight.flatten_all()?.to_vec1()?;
         let mut acc: Option<Tensor> = None;
         let groups = 2 * k * self.cells();
@@ -196,8 +196,7 @@ impl MaxPlusVars {
             }
             let (dr, dc) = mp_offset(o);
             let s = g.narrow(2, (MP_BACK as i32 + dr) as usize, N)?.narrow(3, (MP_SIDE as i32 + dc) as usize, N)?;
-            let at = |t: &Tensor| t.narrow(last, o, 1).and_then(|t| t.reshape(shape));
-            let t = s.broadcast_add(&at(&w)?)?.broadcast_sub(&at(&rise)?.broadcast_mul(&pos)?)?.broadcast_sub(&at(&sink)?.broadcast_mul(&neg)?)?;
+            let t = s.broadcast_add(&at(&self.weight, o)?)?.broadcast_sub(&at(&self.rise, o)?.broadcast_mul(&pos)?)?.broadcast_sub(&at(&self.sink, o)?.broadcast_mul(&neg)?)?;
             acc = Some(match acc {
                 None => t,
                 Some(a) => a.maximum(&t)?,

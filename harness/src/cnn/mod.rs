@@ -98,7 +98,8 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 5e-3)]
     pub lr: f64,
     /// Logit above which the FMU counts a cell as safe [default: chosen on the training half,
-    /// the grid -1..4 step 0.25 maximising 2 x safe % + optimal %].
+    /// maximising 2 x safe % + optimal %: for a criteria head one offset per criterion,
+    /// folded into the head's biases (threshold 0); otherwise the grid -1..4 step 0.25].
     #[arg(long)]
     pub threshold: Option<f32>,
     /// Loss weight of unsafe cells near enough the centre to steal the choice (safe ones weigh 1).
@@ -207,8 +208,17 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     );
     let start = std::time::Instant::now();
     let (net, epochs) = train::train(&config, &train_set, &test_set)?;
+    let mut offsets = None;
     let threshold = match a.threshold {
         Some(t) => t,
+        None if arch.criteria => {
+            // Per-criterion thresholds, folded into the head's biases: the file's threshold is then 0.
+            let (off, (o, s)) = train::choose_offsets(&net, &train_set, usize::MAX)?;
+            net.offset_head(&off)?;
+            println!("chose per-criterion offsets {off:?} on the training half (max 2 x safe % + optimal %): optimal {o:.2} % safe {s:.2} %");
+            offsets = Some(off);
+            0.0
+        }
         None => {
             let (t, grid) = train::choose_threshold(&net, &train_set, 8000)?;
             for (g, o, s) in &grid {
@@ -237,6 +247,9 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     ]);
     if let Some(l) = &last {
         meta.insert("final_epoch".into(), serde_json::to_string(l)?);
+    }
+    if let Some(off) = &offsets {
+        meta.insert("criterion_offsets".into(), serde_json::to_string(off)?);
     }
     net.save(&out, threshold, &meta)?;
     let series = |name: &'static str, f: fn(&train::EpochStats) -> f64, color| crate::plot::Series {

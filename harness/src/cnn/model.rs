@@ -57,6 +57,17 @@ impl Net {
         Ok(Net { arch: arch.clone(), margin, weights, biases, maxplus })
     }
 
+    /// Add `offsets` to the head's biases (one per head channel): per-criterion thresholds
+    /// folded into the weights, so the FMU needs nothing new.
+    pub fn offset_head(&self, offsets: &[f32]) -> Result<()> {
+        let Some(b) = self.biases.last() else { bail!("the network has no head") };
+        if b.dims() != [offsets.len()] {
+            bail!("{} offsets for a head of {:?} biases", offsets.len(), b.dims());
+        }
+        b.set(&(b.as_tensor() + Tensor::from_slice(offsets, offsets.len(), b.device())?)?)?;
+        Ok(())
+    }
+
     /// The architecture as the weights stand: a locally connected branch still in its
     /// shared phase (`--shared-epochs`) is a shared one.
     pub fn current_arch(&self) -> Arch {

@@ -115,13 +115,7 @@ fn evaluate(net: &Net, c: &TrainConfig, set: &TemplateSet, limit: usize, dev: &D
     let templates: Vec<&Template> = set.templates[..n].iter().collect();
     let picked = choices(net, &cnn, &templates, dev)?;
     let mut sub = set.clone();
-    sub.templates.truncate(n);
-    if let Some(l) = sub.labels.as_mut() {
-        l.label.truncate(n);
-        l.safe.truncate(n * 225);
-        l.rejected.truncate(n * 225);
-    }
-    sub.terrain.as_mut().map(|t| t.truncate(n));
+    super::truncate(&mut sub, n);
     metrics::report(&sub, &picked)
 }
 
@@ -265,7 +259,7 @@ pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f
     let dev = Device::Cpu;
     let n = set.len().min(limit);
     let mut sub = set.clone();
-    truncate_set(&mut sub, n);
+    super::truncate(&mut sub, n);
     let templates: Vec<&Template> = sub.templates.iter().collect();
     let scores = candle_scores(net, &templates, &dev, false)?;
     let mut cnn = net.to_cnn(0.0)?;
@@ -285,14 +279,81 @@ pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f
     Ok((best.1, grid))
 }
 
-fn truncate_set(sub: &mut TemplateSet, n: usize) {
-    sub.templates.truncate(n);
-    if let Some(l) = sub.labels.as_mut() {
-        l.label.truncate(n);
-        l.safe.truncate(n * 225);
-        l.rejected.truncate(n * 225);
+
+/// Per-criterion offsets of a criteria head, chosen on (the first `limit` templates of) the
+/// training half: a cell passes when every `failure logit + offset[j] < 0`, so one common
+/// offset is a safety threshold and unequal ones trade a false "safe" of one criterion
+/// against a lost optimum of another. Coordinate search from the best common offset of the
+/// grid, maximising 2 x safe % + optimal % as [`choose_threshold`] does. Returns the
+/// offsets and the (optimal %, safe %) reached.
+pub fn choose_offsets(net: &Net, set: &TemplateSet, limit: usize) -> Result<([f32; CRITERIA], (f64, f64))> {
+    use rayon::prelude::*;
+    if !net.arch.criteria {
+        bail!("per-criterion offsets need a criteria head (arch token c)");
     }
-    if let Some(t) = sub.terrain.as_mut() {
-        t.truncate(n);
+    let dev = Device::Cpu;
+    let mut sub = set.clone();
+    super::truncate(&mut sub, limit);
+    let templates: Vec<&Template> = sub.templates.iter().collect();
+    // The head's logits once ([n][CRITERIA * 225], left-leg frame); every trial is then host arithmetic.
+    let mut head: Vec<Vec<f32>> = Vec::with_capacity(templates.len());
+    for chunk in templates.chunks(1024) {
+        let (x, k) = batch_inputs(chunk, &dev)?;
+        let (f, kd) = (x.flatten_all()?.to_vec1::<f32>()?, k.to_vec1::<u32>()?);
+        let host = net.maxplus.as_ref().map(|_| HostBatch { features: &f, kinds: &kd });
+        head.extend(net.forward_head(&x, &k, host)?.flatten_from(1)?.to_vec2::<f32>()?);
     }
+    let cnn = net.to_cnn(0.0)?;
+    let disk = hyq_vfa::vfa::cnn::margin_disk(net.margin);
+    let score = |off: &[f32; CRITERIA]| -> Result<(f64, f64)> {
+        let picked: Vec<Option<Cell>> = head
+            .par_iter()
+            .zip(&templates)
+            .map(|(h, t)| {
+                let passes: Vec<f32> = (0..TEMPLATE_CELLS).map(|c| -(0..CRITERIA).map(|j| h[j * TEMPLATE_CELLS + c] + off[j]).fold(f32::NEG_INFINITY, f32::max)).collect();
+                let mut s = [0.0f32; TEMPLATE_CELLS];
+                for cell in Cell::all() {
+                    let canon = canonical_cell(t.leg, cell);
+                    let (r, c) = (canon.row as i32, canon.col as i32);
+                    // The margin's min over the disk, cells beyond the template not counting (as `Net::erode`).
+                    s[cell.index()] = disk
+                        .iter()
+                        .filter_map(|&(dr, dc)| Cell::new(usize::try_from(r + dr).ok()?, usize::try_from(c + dc).ok()?))
+                        .map(|nb| passes[nb.index()])
+                        .fold(f32::INFINITY, f32::min);
+                }
+                cnn.select(t.leg, &s)
+            })
+            .collect();
+        let r = metrics::report(&sub, &picked)?;
+        Ok((r.optimal_pct, r.safe_pct))
+    };
+    let objective = |(o, s): (f64, f64)| 2.0 * s + o;
+    // The best common offset first (a plain threshold), then each criterion's own.
+    let mut best = ([0.0f32; CRITERIA], (0.0, 0.0));
+    let mut best_value = f64::NEG_INFINITY;
+    for k in -16..=4 {
+        let off = [k as f32 * 0.25; CRITERIA];
+        let r = score(&off)?;
+        if objective(r) > best_value + 1e-9 {
+            (best, best_value) = ((off, r), objective(r));
+        }
+    }
+    for _round in 0..3 {
+        let mut moved = false;
+        for j in 0..CRITERIA {
+            for step in [-1.0f32, -0.5, -0.25, 0.25, 0.5, 1.0] {
+                let mut off = best.0;
+                off[j] += step;
+                let r = score(&off)?;
+                if objective(r) > best_value + 1e-9 {
+                    (best, best_value, moved) = ((off, r), objective(r), true);
+                }
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
+    Ok(best)
 }
