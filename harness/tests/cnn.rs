@@ -76,20 +76,31 @@ fn dataset_train_evaluate_end_to_end() {
 
     // A tiny model, trained twice with the same seed: the same weights, bit for bit.
     let a = cnn::train_run(&train_args(dir.path(), "a.safetensors", 3)).unwrap();
-    // The second run chooses its threshold on the training half (the default): same weights.
+    // The second run chooses per-criterion offsets on the training half (the default for a
+    // criteria head): the same weights but the head's biases, which carry the offsets.
     let mut b = train_args(dir.path(), "b.safetensors", 3);
     b.threshold = None;
     cnn::train_run(&b).unwrap();
-    let t = Cnn::load(&dir.path().join("b.safetensors")).unwrap().threshold();
-    assert!((-1.0..=4.0).contains(&t) && (t * 4.0).fract() == 0.0, "threshold {t} on the grid");
+    let fmu_b = Cnn::load(&dir.path().join("b.safetensors")).unwrap();
+    assert_eq!(fmu_b.threshold(), 0.0, "the offsets are in the head's biases");
+    let offsets: Vec<f32> = serde_json::from_str(fmu_b.metadata("criterion_offsets").expect("offsets recorded")).unwrap();
+    assert_eq!(offsets.len(), hyq_vfa::vfa::cnn::CRITERIA);
+    assert!(offsets.iter().all(|o| (o * 4.0).fract() == 0.0 && o.abs() <= 10.0), "offsets {offsets:?} on the 0.25 grid");
     assert_eq!(a.epochs.len(), 3, "two epochs and one of fine-tuning");
     assert!(dir.path().join("a_training.png").exists() && dir.path().join("a_training_loss.png").exists());
     let (fa, fb) = (std::fs::read(dir.path().join("a.safetensors")).unwrap(), std::fs::read(dir.path().join("b.safetensors")).unwrap());
     let (sa, sb) = (safetensors::SafeTensors::deserialize(&fa).unwrap(), safetensors::SafeTensors::deserialize(&fb).unwrap());
     // Three layers' weights and biases, the max-plus branch's four tensors.
     assert_eq!(sa.len(), 10);
+    let floats = |d: &[u8]| d.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect::<Vec<f32>>();
     for (name, t) in sa.tensors() {
-        assert!(t.data() == sb.tensor(&name).unwrap().data(), "training is reproducible from its seed: {name} differs");
+        let other = sb.tensor(&name).unwrap();
+        if name == "layer2.bias" {
+            let shifted: Vec<f32> = floats(t.data()).iter().zip(&offsets).map(|(x, o)| x + o).collect();
+            assert_eq!(floats(other.data()), shifted, "the head's biases plus the offsets");
+        } else {
+            assert!(t.data() == other.data(), "training is reproducible from its seed: {name} differs");
+        }
     }
 
     // The FMU loads the file; its forward pass agrees with candle's on the held-out half.
