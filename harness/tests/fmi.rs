@@ -208,6 +208,13 @@ fn debug_logging_categories() {
     i.enter_initialization_mode().unwrap();
     i.exit_initialization_mode().unwrap();
     assert!(i.messages().iter().any(|m| m.category == "logEvents"));
+    // fmi2Reset is a fresh fmi2Instantiate: logging is off again, as instantiated.
+    let before = i.messages().len();
+    i.reset().unwrap();
+    i.setup_experiment(0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.exit_initialization_mode().unwrap();
+    assert!(i.messages()[before..].iter().all(|m| m.category != "logEvents"), "{:?}", &i.messages()[before..]);
 }
 
 #[test]

@@ -147,6 +147,7 @@ impl<M: Model> Instance<M> {
         self.time = 0.0;
         self.stop_time = None;
         self.state = State::Instantiated;
+        self.logger.restore();
         self.logger.event("reset");
     }
 

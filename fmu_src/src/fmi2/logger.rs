@@ -31,6 +31,8 @@ pub struct Logger {
     instance_name: CString,
     /// Per category: logged (errors are logged whatever this says).
     enabled: [bool; LOG_CATEGORIES.len()],
+    /// fmi2Instantiate's loggingOn, which fmi2Reset brings back.
+    logging_on: bool,
 }
 
 impl Logger {
@@ -39,7 +41,14 @@ impl Logger {
             callbacks,
             instance_name: to_cstring(instance_name),
             enabled: [logging_on; LOG_CATEGORIES.len()],
+            logging_on,
         }
+    }
+
+    /// Back to the switches fmi2Instantiate set (fmi2Reset: "the same state as if
+    /// fmi2Instantiate would have been called").
+    pub fn restore(&mut self) {
+        self.enabled = [self.logging_on; LOG_CATEGORIES.len()];
     }
 
     /// fmi2SetDebugLogging: with no categories, logging of every category goes on or
