@@ -843,14 +843,18 @@ impl Cnn {
         let criteria = if self.arch.criteria { CRITERIA } else { 1 };
         let sign = if self.arch.criteria { -1.0 } else { 1.0 };
         for (y, row) in pp[MAX_MARGIN..MAX_MARGIN + N].iter_mut().enumerate() {
+            // Whole rows of 16 lanes (the 16th is padding): the loops vectorise.
             let o = (MAX_PAD + y) * ROW + MAX_PAD;
-            for (x, d) in row[MAX_MARGIN..MAX_MARGIN + N].iter_mut().enumerate() {
-                let mut worst = src[o + x];
-                for j in 1..criteria {
-                    let v = src[j * PLANE + o + x];
-                    worst = if v > worst { v } else { worst };
+            let lanes = |j: usize| src.get(j * PLANE + o..).and_then(|s| s.first_chunk::<LANES>()).copied().unwrap_or([0.0; LANES]);
+            let mut worst = lanes(0);
+            for j in 1..criteria {
+                let v = lanes(j);
+                for (w, &x) in worst.iter_mut().zip(&v) {
+                    *w = if x > *w { x } else { *w };
                 }
-                *d = sign * worst;
+            }
+            for (d, &w) in row[MAX_MARGIN..MAX_MARGIN + N].iter_mut().zip(&worst) {
+                *d = sign * w;
             }
         }
         // No margin set: the cell alone.
