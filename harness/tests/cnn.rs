@@ -22,7 +22,7 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         lr: 5e-3,
         threshold: Some(0.0),
         unsafe_weight: 3.0,
-        limit: Some(300),
+        limit: None,
         live: 6,
         tune: 1,
         shared_epochs: 1,
@@ -80,8 +80,22 @@ fn dataset_train_evaluate_end_to_end() {
     // criteria head): the same weights but the head's biases, which carry the offsets.
     let mut b = train_args(dir.path(), "b.safetensors", 3);
     b.threshold = None;
-    cnn::train_run(&b).unwrap();
+    let sb_run = cnn::train_run(&b).unwrap();
     let fmu_b = Cnn::load(&dir.path().join("b.safetensors")).unwrap();
+    // The search's own selection (host arithmetic on the head's logits) is the FMU's with the
+    // offsets folded in: the same scores on the training half (to a template, for ties at 0).
+    let (o, s) = sb_run.calibration.expect("a criteria head is calibrated");
+    let on_train = cnn::evaluate_run(&EvaluateArgs {
+        weights: Some(dir.path().join("b.safetensors")),
+        data: None,
+        templates: vec![dir.path().join("data/train.safetensors")],
+        threshold: None,
+        json: true,
+    })
+    .unwrap();
+    let r = &on_train.sets[0].report;
+    let one = 100.0 / r.count as f64 + 1e-9;
+    assert!((r.optimal_pct - o).abs() <= one && (r.safe_pct - s).abs() <= one, "search {o} / {s}, FMU {} / {}", r.optimal_pct, r.safe_pct);
     assert_eq!(fmu_b.threshold(), 0.0, "the offsets are in the head's biases");
     let offsets: Vec<f32> = serde_json::from_str(fmu_b.metadata("criterion_offsets").expect("offsets recorded")).unwrap();
     assert_eq!(offsets.len(), hyq_vfa::vfa::cnn::CRITERIA);

@@ -138,6 +138,10 @@ pub struct TrainSummary {
     pub train_count: usize,
     pub seconds: f64,
     pub epochs: Vec<train::EpochStats>,
+    /// A criteria head's per-criterion offsets (when the threshold was not given).
+    pub criterion_offsets: Option<[f32; hyq_vfa::vfa::cnn::CRITERIA]>,
+    /// Optimal % and safe % on the training half with those offsets, as the search saw them.
+    pub calibration: Option<(f64, f64)>,
 }
 
 /// The dataset in `dir`, built from the recipe when asked or missing.
@@ -208,7 +212,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     );
     let start = std::time::Instant::now();
     let (net, epochs) = train::train(&config, &train_set, &test_set)?;
-    let mut offsets = None;
+    let (mut offsets, mut calibration) = (None, None);
     let threshold = match a.threshold {
         Some(t) => t,
         None if arch.criteria => {
@@ -216,7 +220,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
             let (off, (o, s)) = train::choose_offsets(&net, &train_set, usize::MAX)?;
             net.offset_head(&off)?;
             println!("chose per-criterion offsets {off:?} on the training half (max 2 x safe % + optimal %): optimal {o:.2} % safe {s:.2} %");
-            offsets = Some(off);
+            (offsets, calibration) = (Some(off), Some((o, s)));
             0.0
         }
         None => {
@@ -281,6 +285,8 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         train_count: train_set.len(),
         seconds,
         epochs,
+        criterion_offsets: offsets,
+        calibration,
     };
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
