@@ -385,7 +385,6 @@ struct Layer {
     kernel: usize,
     dilation: usize,
     /// [cout][cin][k][k]
-    #[cfg_attr(not(test), allow(dead_code))]
     weight: Vec<f32>,
     /// The same, regrouped by [`blocked`].
     blocked: Vec<f32>,
@@ -734,6 +733,12 @@ impl Cnn {
         }
         self.threshold = threshold;
         Ok(())
+    }
+
+    /// Layer `i`'s weights as the forward pass uses them (a first-format layer 0 already
+    /// upgraded) and their shape [cout, cin, k, k]; the head is the last layer.
+    pub fn layer_weights(&self, i: usize) -> Option<(&[f32], [usize; 4])> {
+        self.layers.get(i).map(|l| (&l.weight[..], [l.cout, l.cin, l.kernel, l.kernel]))
     }
 
     /// Multiply-accumulates per template (max-plus: the live offsets).

@@ -212,13 +212,9 @@ impl Net {
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
         for i in 0..layers.len() {
             let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()));
-            let mut w = get(format!("layer{i}.weight"))?;
-            if i == 0 && w.dim(1)? == cnn::BASE_INPUT_CHANNELS {
-                // The first format: the statistics planes read with zero weights, as the FMU does.
-                let (c, _, k, _) = w.dims4()?;
-                w = Tensor::cat(&[&w, &Tensor::zeros((c, INPUT_CHANNELS - cnn::BASE_INPUT_CHANNELS, k, k), DType::F32, dev)?], 1)?;
-            }
-            weights.push(Var::from_tensor(&w)?);
+            // The weights as the FMU reads them (which upgrades first-format files).
+            let (w, shape) = fmu.layer_weights(i).ok_or_else(|| anyhow!("{} has no layer {i}", path.display()))?;
+            weights.push(Var::from_tensor(&Tensor::from_slice(w, shape.as_slice(), dev)?)?);
             biases.push(Var::from_tensor(&get(if i == 0 { "layer0.bias_map".into() } else { format!("layer{i}.bias") })?)?);
         }
         if weights.is_empty() {
