@@ -52,6 +52,10 @@ pub struct CnnTiming {
     pub cnn_us_median: f64,
     pub cnn_us_p99: f64,
     pub cnn_us_max: f64,
+    /// Per template the fastest of the --repeat passes, then the median and p99 over the
+    /// templates: the cost without the interruptions a shared machine adds to single calls.
+    pub cnn_us_best_median: f64,
+    pub cnn_us_best_p99: f64,
     /// Heuristic median / CNN median.
     pub speedup_median: f64,
     /// Four legs at the CNN's p99, against the 4 ms command period, %.
@@ -109,6 +113,12 @@ pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize) -> Vec<f64> {
     us
 }
 
+/// Per template its fastest time over the passes of [`time_cnn`] (pass-major: template
+/// t's passes are at t, t + n, t + 2n, ...).
+fn fastest_pass(us: &[f64], n: usize) -> Vec<f64> {
+    (0..n).map(|t| us.iter().skip(t).step_by(n.max(1)).copied().fold(f64::INFINITY, f64::min)).collect()
+}
+
 /// Min, median and max of per-item timings, µs.
 fn spread(mut us: Vec<f64>) -> (f64, f64, f64) {
     us.sort_by(f64::total_cmp);
@@ -153,6 +163,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let cnn = if args.weights.is_some() || weights.exists() { Some(Cnn::load(&weights).map_err(|e| anyhow!("{e}"))?) } else { None };
     let cnn_timing = cnn.as_ref().map(|cnn| {
         let mut us = time_cnn(cnn, &templates, args.repeat);
+        let mut best = fastest_pass(&us, templates.len());
+        best.sort_by(f64::total_cmp);
         us.sort_by(f64::total_cmp);
         let (_, cnn_median, cnn_max) = spread(us.clone());
         let p99 = percentile(&us, 99.0);
@@ -162,6 +174,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
             cnn_us_median: cnn_median,
             cnn_us_p99: p99,
             cnn_us_max: cnn_max,
+            cnn_us_best_median: percentile(&best, 50.0),
+            cnn_us_best_p99: percentile(&best, 99.0),
             speedup_median: median / cnn_median,
             four_legs_p99_pct_of_4ms: 100.0 * 4.0 * p99 / 4000.0,
             simd: simd_path().to_string(),
@@ -183,6 +197,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         match &cnn_timing {
             Some(c) => {
                 println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}", "cnn", "", c.cnn_us_median, c.cnn_us_p99, c.cnn_us_max);
+                println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "cnn best", "", c.cnn_us_best_median, c.cnn_us_best_p99, args.repeat);
                 println!(
                     "cnn {} ({} MACs, {}): {:.0}x faster at the median; four legs at p99 take {:.2} % of the 4 ms command period",
                     c.cnn_arch, c.cnn_macs, c.simd, c.speedup_median, c.four_legs_p99_pct_of_4ms
@@ -206,5 +221,11 @@ mod tests {
         assert_eq!(percentile(&sorted, 99.0), 99.0);
         assert_eq!(percentile(&sorted, 0.0), 0.0);
         assert_eq!(percentile(&[3.0], 99.0), 3.0);
+    }
+
+    #[test]
+    fn fastest_pass_takes_each_templates_minimum() {
+        // Two passes over three templates; the second pass's template 1 was interrupted.
+        assert_eq!(fastest_pass(&[5.0, 6.0, 9.0, 4.0, 60.0, 7.0], 3), vec![4.0, 6.0, 7.0]);
     }
 }
