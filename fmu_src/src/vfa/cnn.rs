@@ -875,10 +875,16 @@ impl Cnn {
         #[cfg(not(target_arch = "x86_64"))]
         erode(&pp, disk, &mut safe);
         let mirror = !t.leg.is_left();
-        for (y, v) in safe.iter().enumerate() {
-            for (x, &a) in v.iter().take(N).enumerate() {
-                out[y * N + if mirror { N - 1 - x } else { x }] = a.clamp(-SCORE_LIMIT, SCORE_LIMIT);
+        for (v, dst) in safe.iter().zip(out.chunks_exact_mut(N)) {
+            // Clamp the row, then mirror it whole (a per-cell mirrored index does not vectorise).
+            let mut row = [0.0f32; N];
+            for (r, &a) in row.iter_mut().zip(v) {
+                *r = a.clamp(-SCORE_LIMIT, SCORE_LIMIT);
             }
+            if mirror {
+                row.reverse();
+            }
+            dst.copy_from_slice(&row);
         }
     }
 }
