@@ -15,7 +15,7 @@ rows=()
 for arch in "${small[@]}"; do
   dir=target/cnn/y_${arch//,/_}
   if [ ! -f "$dir/cnn.safetensors" ]; then
-    "$hyq" train --data "$data" --seed 1 --arch "$arch" --epochs 5 --limit 8000 --threshold 0.5 --out "$dir/cnn.safetensors"
+    "$hyq" train --data "$data" --seed 1 --arch "$arch" --epochs 5 --limit 8000 --threshold 0.5 --live 0 --tune 0 --out "$dir/cnn.safetensors"
   fi
   rows+=("$arch (8k train, 5 epochs)|$dir/cnn.safetensors")
 done

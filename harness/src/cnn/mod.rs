@@ -28,12 +28,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Defaults of `hyq dataset` and `hyq train`: the artificial part and seed of the shipped
-/// model's dataset, and the previous shipped model's arch and epochs (the current model's
-/// command, in models/cnn/README.md, sets its arch, epochs, pruning and collected templates).
+/// model's dataset, and the shipped model's arch, epochs and pruning (its command, in
+/// models/cnn/README.md, also names the dataset with the templates collected in MuJoCo).
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
-pub const DEFAULT_ARCH: &str = "16,16d2,16d4";
-pub const DEFAULT_EPOCHS: usize = 22;
+pub const DEFAULT_ARCH: &str = "16k1,m8,16k1,c";
+pub const DEFAULT_EPOCHS: usize = 18;
+pub const DEFAULT_LIVE: usize = 32;
+pub const DEFAULT_TUNE: usize = 2;
 /// Where the shipped weights live, relative to the repository root.
 pub const WEIGHTS: &str = "models/cnn/cnn.safetensors";
 /// Where the dataset is built, relative to the repository root.
@@ -109,10 +111,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub limit: Option<usize>,
     /// Max-plus offsets kept per channel after training: the most frequent winners (0: all that ever win).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_LIVE)]
     pub live: usize,
     /// Epochs of fine-tuning after that pruning (a tenth of the learning rate).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_TUNE)]
     pub tune: usize,
     /// A locally connected max-plus branch (lK) first trains this many epochs with shared weights.
     #[arg(long, default_value_t = 0)]
