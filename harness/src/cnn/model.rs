@@ -256,9 +256,7 @@ pub fn batch_inputs(templates: &[&Template], dev: &Device) -> Result<(Tensor, Te
 /// candle; `reference`: the max-plus branch's all-candle pass (slower), else its training pass.
 pub fn candle_scores(net: &Net, templates: &[&Template], dev: &Device, reference: bool) -> Result<Vec<[f32; TEMPLATE_CELLS]>> {
     let mut out = Vec::with_capacity(templates.len());
-    // Locally connected max-plus weights are gathered per template ([B, K, 225, W]): smaller chunks.
-    let chunk_size = if net.maxplus.as_ref().is_some_and(|m| m.local) { 128 } else { 1024 };
-    for chunk in templates.chunks(chunk_size) {
+    for chunk in templates.chunks(1024) {
         let (x, k) = batch_inputs(chunk, dev)?;
         let host = if reference || net.maxplus.is_none() { None } else { Some((x.flatten_all()?.to_vec1::<f32>()?, k.to_vec1::<u32>()?)) };
         let hb = host.as_ref().map(|(f, kd)| HostBatch { features: f, kinds: kd });

@@ -252,6 +252,12 @@ impl Log1p for Tensor {
     }
 }
 
+/// What the threshold and offset choices maximise, from (optimal %, safe %): a false
+/// "safe" lands the foot badly, a false "unsafe" only loses the optimum.
+fn objective((optimal, safe): (f64, f64)) -> f64 {
+    2.0 * safe + optimal
+}
+
 /// The safety threshold (logit) chosen on (the first `limit` templates of) the training half:
 /// the one of a grid that maximises 2 x safe % + optimal % (a false "safe" lands the foot
 /// badly, a false "unsafe" only loses the optimum). Returns it and the grid's (t, optimal %, safe %).
@@ -270,7 +276,7 @@ pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f
         cnn.set_threshold(t).map_err(|e| anyhow::anyhow!("{e}"))?;
         let picked: Vec<Option<Cell>> = scores.iter().zip(&templates).map(|(s, tp)| cnn.select(tp.leg, s)).collect();
         let r = metrics::report(&sub, &picked)?;
-        let score = 2.0 * r.safe_pct + r.optimal_pct;
+        let score = objective((r.optimal_pct, r.safe_pct));
         if score > best.0 + 1e-9 {
             best = (score, t);
         }
@@ -328,7 +334,6 @@ pub fn choose_offsets(net: &Net, set: &TemplateSet, limit: usize) -> Result<([f3
         let r = metrics::report(&sub, &picked)?;
         Ok((r.optimal_pct, r.safe_pct))
     };
-    let objective = |(o, s): (f64, f64)| 2.0 * s + o;
     // The best common offset first (a plain threshold), then each criterion's own.
     let mut best = ([0.0f32; CRITERIA], (0.0, 0.0));
     let mut best_value = f64::NEG_INFINITY;
