@@ -26,6 +26,7 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         live: 6,
         tune: 1,
         shared_epochs: 1,
+        prune_at: None,
         out: Some(dir.join(out)),
         plot: None,
         json: false,

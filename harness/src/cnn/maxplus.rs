@@ -33,6 +33,9 @@ pub struct MaxPlusVars {
     pub bias_map: Var,
 }
 
+/// A term's parameters, flattened like the tensors: weight, rise, sink.
+type Params<'a> = (&'a [f32], &'a [f32], &'a [f32]);
+
 /// What the host computes per batch: the winning offsets and their inputs.
 pub struct Winners {
     /// [B * K * 225]: index into the flattened [2, K, W] parameters.
@@ -50,6 +53,70 @@ fn padded(features: &[f32]) -> [f32; MP_PLANE] {
         mp_input(f, &mut g);
     }
     g
+}
+
+/// The winners of one row of cells of a shared channel, 16 lanes per term (the 16th reads
+/// padding and is dropped): AVX-512 where the CPU has it, else a cell at a time. Both do
+/// the same arithmetic in the same order (no fused multiply-add), so they agree exactly.
+fn row_winners(terms: &[(u32, usize)], g: &[f32; MP_PLANE], heights: &[f32], y: usize, params: Params, out: (&mut [u32], &mut [f32], &mut [f32])) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // Every term's 16 lanes must lie inside the plane (the FMU's loader checks the same).
+        let inside = terms.iter().all(|&(_, at)| y * MP_ROW + at + 16 <= MP_PLANE);
+        if inside && heights.len() >= N && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F; every load is inside `g` (checked above).
+            return unsafe { row_winners_avx512(terms, g, heights, y, params, out) };
+        }
+    }
+    let (w, rise, sink) = params;
+    let (idx, val, mx) = out;
+    for (x, &h) in heights.iter().enumerate().take(N) {
+        let (p, q) = (h.max(0.0), h.min(0.0));
+        let (mut best, mut bi, mut bv) = (f32::NEG_INFINITY, 0u32, MP_PAD);
+        for &(pi, at) in terms {
+            let v = g[y * MP_ROW + at + x];
+            let i = pi as usize;
+            let t = v + w[i] - rise[i] * p - sink[i] * q;
+            if t > best {
+                (best, bi, bv) = (t, pi, v);
+            }
+        }
+        if let (Some(i), Some(v), Some(m)) = (idx.get_mut(x), val.get_mut(x), mx.get_mut(x)) {
+            (*i, *v, *m) = (bi, bv, best);
+        }
+    }
+}
+
+/// [`row_winners`] with one zmm register per quantity: the running max, its term and its input.
+///
+/// # Safety
+/// The CPU has AVX-512F; `y * MP_ROW + at + 16 <= MP_PLANE` for every term; `heights` holds 15.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn row_winners_avx512(terms: &[(u32, usize)], g: &[f32; MP_PLANE], heights: &[f32], y: usize, (w, rise, sink): Params, (idx, val, mx): (&mut [u32], &mut [f32], &mut [f32])) {
+    use std::arch::x86_64::*;
+    const ROW: __mmask16 = (1 << N) - 1;
+    let h = _mm512_maskz_loadu_ps(ROW, heights.as_ptr());
+    let (p, q) = (_mm512_max_ps(h, _mm512_setzero_ps()), _mm512_min_ps(h, _mm512_setzero_ps()));
+    let (mut best, mut bi, mut bv) = (_mm512_set1_ps(f32::NEG_INFINITY), _mm512_setzero_si512(), _mm512_set1_ps(MP_PAD));
+    let row = g.as_ptr().add(y * MP_ROW);
+    for &(pi, at) in terms {
+        let i = pi as usize;
+        let v = _mm512_loadu_ps(row.add(at));
+        let t = _mm512_sub_ps(_mm512_add_ps(v, _mm512_set1_ps(w[i])), _mm512_mul_ps(_mm512_set1_ps(rise[i]), p));
+        let t = _mm512_sub_ps(t, _mm512_mul_ps(_mm512_set1_ps(sink[i]), q));
+        let better = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(t, best);
+        best = _mm512_mask_mov_ps(best, better, t);
+        bv = _mm512_mask_mov_ps(bv, better, v);
+        bi = _mm512_mask_mov_epi32(bi, better, _mm512_set1_epi32(pi as i32));
+    }
+    let (mut b, mut v, mut k) = ([0.0f32; 16], [0.0f32; 16], [0u32; 16]);
+    _mm512_storeu_ps(b.as_mut_ptr(), best);
+    _mm512_storeu_ps(v.as_mut_ptr(), bv);
+    _mm512_storeu_si512(k.as_mut_ptr() as *mut __m512i, bi);
+    for x in 0..N.min(idx.len()).min(val.len()).min(mx.len()) {
+        (idx[x], val[x], mx[x]) = (k[x], v[x], b[x]);
+    }
 }
 
 impl MaxPlusVars {
@@ -90,13 +157,14 @@ impl MaxPlusVars {
         vec![self.weight.clone(), self.rise.clone(), self.sink.clone(), self.bias_map.clone()]
     }
 
-    fn host(&self) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>)> {
-        Ok((self.weight.flatten_all()?.to_vec1()?, self.rise.flatten_all()?.to_vec1()?, self.sink.flatten_all()?.to_vec1()?))
+    fn host(&self) -> Result<[Vec<f32>; 3]> {
+        let v = |t: &Var| -> Result<Vec<f32>> { Ok(t.flatten_all()?.to_vec1()?) };
+        Ok([v(&self.weight)?, v(&self.rise)?, v(&self.sink)?])
     }
 
     /// The winners for a batch: `features` [B * 2 * 225] (left-leg frame), `kinds` [B].
     pub fn winners(&self, features: &[f32], kinds: &[u32]) -> Result<Winners> {
-        let (w, rise, sink) = self.host()?;
+        let [w, rise, sink] = self.host()?;
         let k = self.channels;
         let cells = self.cells();
         // The live offsets and where they read in the padded plane, per channel of both kinds (and cell).
@@ -118,6 +186,15 @@ impl MaxPlusVars {
             .for_each(|(((idx, val), mx), (f, &kind))| {
                 let g = padded(f);
                 for kk in 0..k {
+                    if cells == 1 {
+                        let terms = &live[kind as usize * k + kk];
+                        for y in 0..N {
+                            let o = kk * TEMPLATE_CELLS + y * N;
+                            let (i, v, m) = (&mut idx[o..o + N], &mut val[o..o + N], &mut mx[o..o + N]);
+                            row_winners(terms, &g, &f[y * N..(y + 1) * N], y, (&w, &rise, &sink), (i, v, m));
+                        }
+                        continue;
+                    }
                     for c in 0..TEMPLATE_CELLS {
                         let terms = &live[(kind as usize * k + kk) * cells + if cells > 1 { c } else { 0 }];
                         let h = f[c];
@@ -311,5 +388,11 @@ mod tests {
         assert!(local.local && local.weight.dims() == [2, 2, TEMPLATE_CELLS, MP_WINDOW]);
         assert!(max_diff(&shared.dense(&x, &k).unwrap(), &local.dense(&x, &k).unwrap()) < 1e-6);
         assert!(max_diff(&shared.gathered(&f, &kd, &k).unwrap(), &local.gathered(&f, &kd, &k).unwrap()) < 1e-6);
+        // The shared branch's row-at-a-time winners are the cell-at-a-time ones, exactly.
+        let (ws, wl) = (shared.winners(&f, &kd).unwrap(), local.winners(&f, &kd).unwrap());
+        assert_eq!(ws.max, wl.max);
+        assert_eq!(ws.value, wl.value);
+        let offset = |i: &u32| *i as usize % MP_WINDOW;
+        assert_eq!(ws.index.iter().map(offset).collect::<Vec<_>>(), wl.index.iter().map(offset).collect::<Vec<_>>());
     }
 }

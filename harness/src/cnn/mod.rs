@@ -116,6 +116,10 @@ pub struct TrainArgs {
     /// Epochs of fine-tuning after that pruning (a tenth of the learning rate).
     #[arg(long, default_value_t = DEFAULT_TUNE)]
     pub tune: usize,
+    /// Prune at the start of this epoch instead of after the last one: the rest of the
+    /// learning-rate schedule then adapts the network to the pruned branch.
+    #[arg(long)]
+    pub prune_at: Option<usize>,
     /// A locally connected max-plus branch (lK) first trains this many epochs with shared weights.
     #[arg(long, default_value_t = 0)]
     pub shared_epochs: usize,
@@ -199,6 +203,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         unsafe_weight: a.unsafe_weight,
         live: a.live,
         tune: a.tune,
+        prune_at: a.prune_at,
         shared_epochs: a.shared_epochs,
     };
     println!(
@@ -245,6 +250,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ("unsafe_weight".to_string(), a.unsafe_weight.to_string()),
         ("live".to_string(), a.live.to_string()),
         ("tune".to_string(), a.tune.to_string()),
+        ("prune_at".to_string(), a.prune_at.map_or("end".to_string(), |e| e.to_string())),
         ("shared_epochs".to_string(), a.shared_epochs.to_string()),
         ("train_count".to_string(), train_set.len().to_string()),
         ("dataset_recipe".to_string(), serde_json::to_string(&recipe)?),

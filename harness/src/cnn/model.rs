@@ -142,7 +142,15 @@ impl Net {
                     h = Tensor::cat(&[&h, &g], 1)?;
                 }
             }
-            h = h.conv2d(self.weights[i].as_tensor(), l.pad(), 1, l.dilation, 1)?;
+            h = if l.kernel == 1 {
+                // A 1x1 convolution is a matrix product per template: much faster in candle
+                // (forward and backward) than its general convolution.
+                let (b, cin) = (h.dim(0)?, h.dim(1)?);
+                let w = self.weights[i].as_tensor().reshape((l.channels, cin))?;
+                w.broadcast_matmul(&h.reshape((b, cin, TEMPLATE_CELLS))?)?.reshape((b, l.channels, N, N))?
+            } else {
+                h.conv2d(self.weights[i].as_tensor(), l.pad(), 1, l.dilation, 1)?
+            };
             h = if i == 0 {
                 h.add(&self.biases[0].as_tensor().index_select(kind, 0)?)?
             } else {

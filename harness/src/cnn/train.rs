@@ -43,6 +43,9 @@ pub struct TrainConfig {
     pub live: usize,
     /// Epochs of fine-tuning after the pruning, at a tenth of the learning rate.
     pub tune: usize,
+    /// Prune at the start of this epoch instead, so the rest of the schedule adapts to the
+    /// pruned branch (None: after the last epoch).
+    pub prune_at: Option<usize>,
     /// A locally connected max-plus branch trains this many epochs with shared weights
     /// first, then each cell starts from the shared stencil.
     pub shared_epochs: usize,
@@ -169,7 +172,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         Ok(())
     };
     for epoch in 1..=c.epochs + tune {
-        if epoch > c.epochs {
+        if epoch > c.epochs || Some(epoch) == c.prune_at {
             prune(&net, &mut pruned)?;
         }
         if Some(epoch) == untie_at {
@@ -213,8 +216,9 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
             step += 1;
             bar.inc(1);
         }
-        let tr = evaluate(&net, c, train, 4000, &dev)?;
-        let te = evaluate(&net, c, test, 5000, &dev)?;
+        // The curves' samples: enough to see the trend, small beside an epoch's work.
+        let tr = evaluate(&net, c, train, 2000, &dev)?;
+        let te = evaluate(&net, c, test, 2500, &dev)?;
         let s = EpochStats {
             epoch,
             loss: loss_sum / batches as f64,
