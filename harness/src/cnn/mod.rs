@@ -33,9 +33,10 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
 pub const DEFAULT_ARCH: &str = "16k1,m8,16k1,c";
-pub const DEFAULT_EPOCHS: usize = 18;
+pub const DEFAULT_EPOCHS: usize = 36;
 pub const DEFAULT_LIVE: usize = 32;
-pub const DEFAULT_TUNE: usize = 2;
+pub const DEFAULT_TUNE: usize = 0;
+pub const DEFAULT_PRUNE_AT: usize = 22;
 /// Where the shipped weights live, relative to the repository root.
 pub const WEIGHTS: &str = "models/cnn/cnn.safetensors";
 /// Where the dataset is built, relative to the repository root.
@@ -116,10 +117,10 @@ pub struct TrainArgs {
     /// Epochs of fine-tuning after that pruning (a tenth of the learning rate).
     #[arg(long, default_value_t = DEFAULT_TUNE)]
     pub tune: usize,
-    /// Prune at the start of this epoch instead of after the last one: the rest of the
-    /// learning-rate schedule then adapts the network to the pruned branch.
-    #[arg(long)]
-    pub prune_at: Option<usize>,
+    /// Prune the max-plus offsets at the start of this epoch, so the rest of the
+    /// learning-rate schedule adapts the network to them (past --epochs: after the last one).
+    #[arg(long, default_value_t = DEFAULT_PRUNE_AT)]
+    pub prune_at: usize,
     /// A locally connected max-plus branch (lK) first trains this many epochs with shared weights.
     #[arg(long, default_value_t = 0)]
     pub shared_epochs: usize,
@@ -203,7 +204,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         unsafe_weight: a.unsafe_weight,
         live: a.live,
         tune: a.tune,
-        prune_at: a.prune_at,
+        prune_at: Some(a.prune_at),
         shared_epochs: a.shared_epochs,
     };
     println!(
@@ -250,7 +251,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ("unsafe_weight".to_string(), a.unsafe_weight.to_string()),
         ("live".to_string(), a.live.to_string()),
         ("tune".to_string(), a.tune.to_string()),
-        ("prune_at".to_string(), a.prune_at.map_or("end".to_string(), |e| e.to_string())),
+        ("prune_at".to_string(), a.prune_at.to_string()),
         ("shared_epochs".to_string(), a.shared_epochs.to_string()),
         ("train_count".to_string(), train_set.len().to_string()),
         ("dataset_recipe".to_string(), serde_json::to_string(&recipe)?),
