@@ -26,7 +26,8 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         live: 6,
         tune: 1,
         shared_epochs: 1,
-        prune_at: None,
+        // Past the epochs: pruned after the last one, then the fine-tuning.
+        prune_at: 3,
         out: Some(dir.join(out)),
         plot: None,
         json: false,
@@ -102,6 +103,16 @@ fn dataset_train_evaluate_end_to_end() {
     assert_eq!(offsets.len(), hyq_vfa::vfa::cnn::CRITERIA);
     assert!(offsets.iter().all(|o| (o * 4.0).fract() == 0.0 && o.abs() <= 10.0), "offsets {offsets:?} on the 0.25 grid");
     assert_eq!(a.epochs.len(), 3, "two epochs and one of fine-tuning");
+    // Pruned at the start of epoch 2 instead: the same first epoch, then a different net
+    // whose branch keeps at most the live budget per row of cells.
+    let mut c = train_args(dir.path(), "c.safetensors", 3);
+    (c.prune_at, c.tune) = (2, 0);
+    let sc = cnn::train_run(&c).unwrap();
+    assert_eq!(sc.epochs.len(), 2);
+    assert_eq!(sc.epochs[0].loss, a.epochs[0].loss);
+    assert_ne!(sc.epochs[1].loss, a.epochs[1].loss);
+    let fmu_c = Cnn::load(&dir.path().join("c.safetensors")).unwrap();
+    assert!(fmu_c.macs() <= hyq_vfa::vfa::cnn::macs_with(fmu_c.arch(), 6), "{} MACs", fmu_c.macs());
     assert!(dir.path().join("a_training.png").exists() && dir.path().join("a_training_loss.png").exists());
     let (fa, fb) = (std::fs::read(dir.path().join("a.safetensors")).unwrap(), std::fs::read(dir.path().join("b.safetensors")).unwrap());
     let (sa, sb) = (safetensors::SafeTensors::deserialize(&fa).unwrap(), safetensors::SafeTensors::deserialize(&fb).unwrap());
