@@ -55,45 +55,46 @@ fn padded(features: &[f32]) -> [f32; MP_PLANE] {
     g
 }
 
-/// The winners of one row of cells of a shared channel, 16 lanes per term (the 16th reads
-/// padding and is dropped): AVX-512 where the CPU has it, else a cell at a time. Both do
-/// the same arithmetic in the same order (no fused multiply-add), so they agree exactly.
-fn row_winners(terms: &[(u32, usize)], g: &[f32; MP_PLANE], heights: &[f32], y: usize, params: Params, out: (&mut [u32], &mut [f32], &mut [f32])) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        // Every term's 16 lanes must lie inside the plane (the FMU's loader checks the same).
-        let inside = terms.iter().all(|&(_, at)| y * MP_ROW + at + 16 <= MP_PLANE);
-        if inside && heights.len() >= N && std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F; every load is inside `g` (checked above).
-            return unsafe { row_winners_avx512(terms, g, heights, y, params, out) };
+/// The winning term of one cell (its index, its input value and the max) over `terms`,
+/// read from `base` on in the padded plane; the first of equal terms wins.
+fn cell_winner(terms: &[(u32, usize)], g: &[f32; MP_PLANE], base: usize, h: f32, (w, rise, sink): Params) -> (u32, f32, f32) {
+    let (p, q) = (h.max(0.0), h.min(0.0));
+    let (mut best, mut bi, mut bv) = (f32::NEG_INFINITY, 0u32, MP_PAD);
+    for &(pi, at) in terms {
+        let v = g[base + at];
+        let i = pi as usize;
+        let t = v + w[i] - rise[i] * p - sink[i] * q;
+        if t > best {
+            (best, bi, bv) = (t, pi, v);
         }
     }
-    let (w, rise, sink) = params;
-    let (idx, val, mx) = out;
-    for (x, &h) in heights.iter().enumerate().take(N) {
-        let (p, q) = (h.max(0.0), h.min(0.0));
-        let (mut best, mut bi, mut bv) = (f32::NEG_INFINITY, 0u32, MP_PAD);
-        for &(pi, at) in terms {
-            let v = g[y * MP_ROW + at + x];
-            let i = pi as usize;
-            let t = v + w[i] - rise[i] * p - sink[i] * q;
-            if t > best {
-                (best, bi, bv) = (t, pi, v);
-            }
-        }
-        if let (Some(i), Some(v), Some(m)) = (idx.get_mut(x), val.get_mut(x), mx.get_mut(x)) {
-            (*i, *v, *m) = (bi, bv, best);
-        }
+    (bi, bv, best)
+}
+
+/// Whether [`row_winners`] can run for these shared terms: the CPU has AVX-512F and every
+/// term's 16 lanes lie inside the plane for every row (the FMU's loader checks the same).
+fn row_winners_fit(live: &[Vec<(u32, usize)>]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f") && live.iter().flatten().all(|&(_, at)| at + (N - 1) * MP_ROW + 16 <= MP_PLANE)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = live;
+        false
     }
 }
 
-/// [`row_winners`] with one zmm register per quantity: the running max, its term and its input.
+/// The winners of one row of cells of a shared channel, 16 lanes per term (the 16th reads
+/// padding and is dropped), one zmm register per quantity: the running max, its term and
+/// its input. The arithmetic of [`cell_winner`] in the same order (no fused multiply-add),
+/// so the two agree exactly.
 ///
 /// # Safety
-/// The CPU has AVX-512F; `y * MP_ROW + at + 16 <= MP_PLANE` for every term; `heights` holds 15.
+/// [`row_winners_fit`] holds for the terms; `heights` holds 15.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn row_winners_avx512(terms: &[(u32, usize)], g: &[f32; MP_PLANE], heights: &[f32], y: usize, (w, rise, sink): Params, (idx, val, mx): (&mut [u32], &mut [f32], &mut [f32])) {
+unsafe fn row_winners(terms: &[(u32, usize)], g: &[f32; MP_PLANE], heights: &[f32], y: usize, (w, rise, sink): Params, (idx, val, mx): (&mut [u32], &mut [f32], &mut [f32])) {
     use std::arch::x86_64::*;
     const ROW: __mmask16 = (1 << N) - 1;
     let h = _mm512_maskz_loadu_ps(ROW, heights.as_ptr());
@@ -176,6 +177,8 @@ impl MaxPlusVars {
                     .collect()
             })
             .collect();
+        // Shared weights: a row of cells at a time where the CPU can.
+        let rows = cells == 1 && row_winners_fit(&live);
         let per = k * TEMPLATE_CELLS;
         let mut out = Winners { index: vec![0; kinds.len() * per], value: vec![0.0; kinds.len() * per], max: vec![0.0; kinds.len() * per] };
         out.index
@@ -186,31 +189,23 @@ impl MaxPlusVars {
             .for_each(|(((idx, val), mx), (f, &kind))| {
                 let g = padded(f);
                 for kk in 0..k {
-                    if cells == 1 {
+                    if rows {
                         let terms = &live[kind as usize * k + kk];
                         for y in 0..N {
                             let o = kk * TEMPLATE_CELLS + y * N;
                             let (i, v, m) = (&mut idx[o..o + N], &mut val[o..o + N], &mut mx[o..o + N]);
-                            row_winners(terms, &g, &f[y * N..(y + 1) * N], y, (&w, &rise, &sink), (i, v, m));
+                            #[cfg(target_arch = "x86_64")]
+                            // SAFETY: `rows` says the CPU and the terms fit (`row_winners_fit`).
+                            unsafe {
+                                row_winners(terms, &g, &f[y * N..(y + 1) * N], y, (&w, &rise, &sink), (i, v, m))
+                            };
                         }
                         continue;
                     }
                     for c in 0..TEMPLATE_CELLS {
                         let terms = &live[(kind as usize * k + kk) * cells + if cells > 1 { c } else { 0 }];
-                        let h = f[c];
-                        let (p, q) = (h.max(0.0), h.min(0.0));
-                        let base = (c / N) * MP_ROW + c % N;
-                        let (mut best, mut bi, mut bv) = (f32::NEG_INFINITY, 0u32, MP_PAD);
-                        for &(pi, at) in terms {
-                            let v = g[base + at];
-                            let i = pi as usize;
-                            let t = v + w[i] - rise[i] * p - sink[i] * q;
-                            if t > best {
-                                (best, bi, bv) = (t, pi, v);
-                            }
-                        }
                         let o = kk * TEMPLATE_CELLS + c;
-                        (idx[o], val[o], mx[o]) = (bi, bv, best);
+                        (idx[o], val[o], mx[o]) = cell_winner(terms, &g, (c / N) * MP_ROW + c % N, f[c], (&w, &rise, &sink));
                     }
                 }
             });

@@ -204,7 +204,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         unsafe_weight: a.unsafe_weight,
         live: a.live,
         tune: a.tune,
-        prune_at: Some(a.prune_at),
+        prune_at: a.prune_at,
         shared_epochs: a.shared_epochs,
     };
     println!(

@@ -43,9 +43,9 @@ pub struct TrainConfig {
     pub live: usize,
     /// Epochs of fine-tuning after the pruning, at a tenth of the learning rate.
     pub tune: usize,
-    /// Prune at the start of this epoch instead, so the rest of the schedule adapts to the
-    /// pruned branch (None: after the last epoch).
-    pub prune_at: Option<usize>,
+    /// Prune at the start of this epoch, so the rest of the schedule adapts to the pruned
+    /// branch (past `epochs`: after the last one).
+    pub prune_at: usize,
     /// A locally connected max-plus branch trains this many epochs with shared weights
     /// first, then each cell starts from the shared stencil.
     pub shared_epochs: usize,
@@ -172,7 +172,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         Ok(())
     };
     for epoch in 1..=c.epochs + tune {
-        if epoch > c.epochs || Some(epoch) == c.prune_at {
+        if epoch > c.epochs || epoch == c.prune_at {
             prune(&net, &mut pruned)?;
         }
         if Some(epoch) == untie_at {
