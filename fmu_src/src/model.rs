@@ -8,6 +8,7 @@ use crate::rcf::locomotion::{Command, Locomotion, LocomotionParams, LocomotionSt
 use crate::rcf::state::RobotState;
 use crate::rcf::swing::SwingParams;
 use crate::rcf::trunk::TrunkGains;
+use crate::vfa::clearance::ClearanceTable;
 use crate::vfa::cnn::{Cnn, CnnScratch};
 use crate::vfa::corrector::{CnnChooser, Correcting, CorrectorParams, CorrectorState, Mode};
 use crate::vfa::heuristics::{Heuristic, HeuristicParams};
@@ -181,7 +182,18 @@ impl Model for HyqModel {
         let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
         let weights = resources.join(CNN_RESOURCE);
         // Shipped but unreadable weights are an error; absent weights only disable mode 1.
-        let cnn = if weights.exists() { Some(Arc::new(Cnn::load(&weights)?)) } else { None };
+        let cnn = match weights.exists() {
+            true => {
+                let mut cnn = Cnn::load(&weights)?;
+                if cnn.arch().clearance {
+                    // The network learned the labels of the default heuristics: its clearance planes use them.
+                    let h = Heuristic::new(&kinematics, HeuristicParams::default())?;
+                    cnn.set_clearance(Arc::new(ClearanceTable::new(&h)));
+                }
+                Some(Arc::new(cnn))
+            }
+            false => None,
+        };
         Ok(Self {
             kinematics: Arc::new(kinematics),
             locomotion: Arc::new(locomotion),

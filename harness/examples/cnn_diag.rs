@@ -63,5 +63,70 @@ fn main() -> Result<()> {
         println!("  missed % per column {}   front, hind {}", pct(&miss_col, &fail_col), pct(&miss_kind, &fail_kind));
         println!("{:<10} fails {:>6}  missed {:>5} ({:.2} %)  false alarms {:>5} ({:.2} %) of {} passing", if j == 1 { "any" } else { names[c] }, tp + fnn, fnn, 100.0 * fnn as f64 / (tp + fnn).max(1) as f64, fp, 100.0 * fp as f64 / (tn + fp).max(1) as f64, tn + fp);
     }
+    if j > 1 {
+        decisions(&net, &templates, labels, &h);
+    }
     Ok(())
+}
+
+/// Why choices go wrong: for an unsafe choice, the criteria that really fail within its
+/// margin disk; for a safe but not optimal one, the criteria the network wrongly fails
+/// within the optimal cell's disk, by distance to the nearest really failing cell.
+fn decisions(net: &Net, templates: &[&Template], labels: &hyq::templates::dataset::Labels, head: &[Vec<Vec<f32>>]) {
+    let disk = hyq_vfa::vfa::cnn::margin_disk(net.margin);
+    let names = ["unknown", "roughness", "frontal", "shin", "reach"];
+    let (mut right, mut unsafe_, mut conservative) = (0usize, 0usize, 0usize);
+    let (mut missed, mut false_alarm) = ([0usize; 5], [0usize; 5]);
+    let mut alarm_distance = [0usize; 6];
+    let oracle: u8 = std::env::var("ORACLE").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    for (b, t) in templates.iter().enumerate() {
+        let fails = |canon: Cell| labels.rejected[b * 225 + canonical_cell(t.leg, canon).index()] & 31;
+        // ORACLE=bits: those criteria taken from the labels (what exact ones would give).
+        let predicted = |canon: Cell| (0..5).filter(|&c| head[b][c][canon.index()] > 0.0).fold(0u8, |m, c| m | 1 << c) & !oracle | fails(canon) & oracle;
+        let within = |centre: Cell| disk.iter().filter_map(move |&(dr, dc)| Cell::new((centre.row as i32 + dr).try_into().ok()?, (centre.col as i32 + dc).try_into().ok()?));
+        let safe_pred = |canon: Cell| within(canon).all(|c| predicted(c) == 0);
+        // The network's choice: the first predicted-safe cell in the heuristics' order of preference.
+        let mut order: Vec<Cell> = Cell::all().collect();
+        order.sort_by_key(|&c| hyq_vfa::vfa::heuristics::preference(t.leg, c));
+        let choice = order.iter().map(|&c| canonical_cell(t.leg, c)).find(|&c| safe_pred(c));
+        let optimal = labels.label[b];
+        let optimal = (optimal >= 0).then(|| canonical_cell(t.leg, Cell::from_index(optimal as usize).unwrap()));
+        if choice == optimal {
+            right += 1;
+            continue;
+        }
+        let truly_safe = |canon: Cell| within(canon).all(|c| fails(c) == 0);
+        match choice {
+            Some(c) if !truly_safe(c) => {
+                unsafe_ += 1;
+                for n in within(c) {
+                    for k in 0..5 {
+                        if fails(n) >> k & 1 != 0 {
+                            missed[k] += 1;
+                        }
+                    }
+                }
+            }
+            _ => {
+                conservative += 1;
+                let Some(o) = optimal else { continue };
+                for n in within(o) {
+                    let wrong = predicted(n) & !fails(n);
+                    for k in 0..5 {
+                        if wrong >> k & 1 != 0 {
+                            false_alarm[k] += 1;
+                            let d = Cell::all().filter(|&m| fails(m) != 0).map(|m| (m.row as i32 - n.row as i32).abs().max((m.col as i32 - n.col as i32).abs())).min().unwrap_or(5);
+                            alarm_distance[(d as usize).min(5)] += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let n = templates.len() as f64;
+    println!("choices: right {:.2} %, unsafe {:.2} %, safe but not optimal {:.2} %", 100.0 * right as f64 / n, 100.0 * unsafe_ as f64 / n, 100.0 * conservative as f64 / n);
+    for k in 0..5 {
+        println!("  {:<10} really failing cells in an unsafe choice's disk {:>5}   wrongly failed cells in the optimal's disk {:>5}", names[k], missed[k], false_alarm[k]);
+    }
+    println!("  wrongly failed cells by Chebyshev distance to the nearest really failing cell (0..5+): {alarm_distance:?}");
 }

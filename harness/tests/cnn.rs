@@ -14,9 +14,9 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         artificial: None,
         collected: vec![],
         seed,
-        // The shipped kind of network in miniature: convolutions, a max-plus branch (shared for
-        // an epoch, then locally connected), a criteria head.
-        arch: "4k1,l2,4k1,c".into(),
+        // The shipped kind of network in miniature (the clearance planes, convolutions, a
+        // criteria head) with a max-plus branch too (shared for an epoch, then locally connected).
+        arch: "g,4k1,l2,4k1,c".into(),
         epochs: 2,
         batch: 64,
         lr: 5e-3,

@@ -26,14 +26,20 @@
 //! **Input.** Four planes of 15 x 15: the height `clamp(h, -1, 1) * 10` (0 where unknown),
 //! the known mask (1 known, 0 unknown), and the mean and standard deviation of the scaled
 //! height differences to the known neighbours (0 for unknown cells); see [`input_features`].
+//! With the token `g` in the arch, layer 0 also reads the two **clearance planes**
+//! (`vfa::clearance`): per cell, how far the terrain rises into the nominal swing onto it
+//! and into the shin standing on it, from stencils tabulated from the nominal motion
+//! ([`Cnn::set_clearance`]; the FMU builds them from its URDF at instantiation). They are
+//! fixed features, as the statistics are: the network learns what to make of them.
 //! Weights whose layer 0 reads two planes (the first format) still load.
 //!
 //! **Layers.** `arch` is a comma list of hidden layers, each `C[kK][dD]` (C output
 //! channels, K x K kernel, default 3, dilation D, default 1), each with "same" zero padding
 //! and a ReLU, followed by a 1 x 1 head to one channel: e.g. `8,8d2,8`. One token `mK`
-//! (shared weights) or `lK` (every cell its own, "locally connected") adds a max-plus
+//! (shared weights), `rK` (each template row its own) or `lK` (every cell its own,
+//! "locally connected") adds a max-plus
 //! branch of K channels whose planes join the input of the next layer in the list, e.g.
-//! `16k1,m8,16k1`. The token `c` makes the head a **criteria head**: five logits per cell,
+//! `16k1,m8,16k1`. The token `g` adds the clearance planes to layer 0's input. The token `c` makes the head a **criteria head**: five logits per cell,
 //! one per criterion ([`CRITERIA`]), trained on the heuristics' per-criterion verdicts;
 //! "passes" is then minus the largest (a cell passes when no criterion fails), an exact AND.
 //!
@@ -46,15 +52,15 @@
 //! beyond the template: [`MP_PAD`]) and h_c the cell's own; then a leaky ReLU
 //! ([`MP_LEAK`]) of `m_k + beta_k(c)` with a learned per-position bias map, one set of
 //! everything per leg kind. The swing comes from the lift-off point, so the path over the
-//! template depends on where the cell is: locally connected weights (`lK`) let every cell
-//! have its own stencil. Offsets whose weight is at or below [`MP_PRUNED`] are absent
+//! template depends on where the cell is: row weights (`rK`) follow the distance to the
+//! lift-off, locally connected ones (`lK`) let every cell have its own stencil. Offsets whose weight is at or below [`MP_PRUNED`] are absent
 //! (training keeps the most frequent winners).
 //!
 //! **Weights file** (safetensors, F32, row-major): `layer0.weight` [C0, 4, K, K] (or
 //! [C0, 2, K, K], the first format), `layer0.bias_map` [2, C0, 15, 15] (front, hind),
 //! `layer{i}.weight` [Ci, Cin_i, K, K] and `layer{i}.bias` [Ci] for the other layers (the
 //! last is the head, [1 or 5, Cin, 1, 1]); with a max-plus branch also `maxplus.weight`,
-//! `maxplus.rise`, `maxplus.sink` [2, K, W] (`lK`: [2, K, 225, W]; W offsets, row-major
+//! `maxplus.rise`, `maxplus.sink` [2, K, W] (`rK`: [2, K, 15, W], `lK`: [2, K, 225, W]; W offsets, row-major
 //! over the window) and `maxplus.bias_map` [2, K, 15, 15], the layer it joins reading K
 //! more channels;
 //! metadata `format` = [`FORMAT`], `arch`, `threshold`, `margin_cells`, and whatever training records.
@@ -67,9 +73,12 @@
 //! has is picked at run time (`is_x86_feature_detected!`), so the binary runs on any
 //! x86-64.
 
+use super::clearance::{ClearanceTable, CLEARANCE_PLANES};
+use super::heuristics::preference;
 use super::template::{Cell, Leg, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use safetensors::tensor::{Dtype, SafeTensors};
 use std::path::Path;
+use std::sync::Arc;
 
 /// The value of the weights file's `format` metadata entry.
 pub const FORMAT: &str = "hyq-vfa-cnn/1";
@@ -183,8 +192,56 @@ pub struct Arch {
     pub join: usize,
     /// The head predicts each criterion's failure ([`CRITERIA`] logits) instead of one "passes" logit.
     pub criteria: bool,
-    /// The max-plus weights are the cell's own (locally connected, token `lK`) instead of shared (`mK`).
-    pub local: bool,
+    /// Whose max-plus weights: every cell's (`mK`), each row's (`rK`) or each cell's own (`lK`).
+    pub tying: Tying,
+    /// Layer 0 also reads the clearance planes (token `g`, `vfa::clearance`).
+    pub clearance: bool,
+}
+
+/// How far the max-plus weights are shared over the template's cells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Tying {
+    /// One stencil for every cell (token `mK`).
+    #[default]
+    Shared,
+    /// One stencil per template row, shared along the row (token `rK`): the swing's
+    /// descent onto a cell is steeper the nearer the cell lies to the lift-off, which is a
+    /// function of the row.
+    Row,
+    /// Every cell its own stencil (locally connected, token `lK`).
+    Cell,
+}
+
+impl Tying {
+    /// Weight groups per channel: 1, 15 or 225.
+    pub fn groups(self) -> usize {
+        match self {
+            Tying::Shared => 1,
+            Tying::Row => TEMPLATE_SIZE,
+            Tying::Cell => TEMPLATE_CELLS,
+        }
+    }
+
+    /// The weight group of cell `c` (`row * 15 + col`).
+    pub fn group_of(self, c: usize) -> usize {
+        c * self.groups() / TEMPLATE_CELLS
+    }
+
+    /// The shape of `maxplus.weight`, `.rise` and `.sink` for `k` channels.
+    pub fn shape(self, k: usize) -> Vec<usize> {
+        match self {
+            Tying::Shared => vec![2, k, MP_WINDOW],
+            t => vec![2, k, t.groups(), MP_WINDOW],
+        }
+    }
+
+    fn token(self) -> char {
+        match self {
+            Tying::Shared => 'm',
+            Tying::Row => 'r',
+            Tying::Cell => 'l',
+        }
+    }
 }
 
 /// The criteria a criteria head predicts, in the order of `heuristics::Criterion`'s bits:
@@ -201,9 +258,10 @@ impl Arch {
         }
     }
 
-    /// Input channels of layer `i` (the head is `layers.len()`), max-plus planes last.
+    /// Input channels of layer `i` (the head is `layers.len()`): layer 0 the input planes
+    /// (then the clearance planes), the others the previous layer's; max-plus planes last.
     pub fn inputs(&self, i: usize) -> usize {
-        let base = if i == 0 { INPUT_CHANNELS } else { self.layers.get(i - 1).map_or(0, |l| l.channels) };
+        let base = if i == 0 { INPUT_CHANNELS + if self.clearance { CLEARANCE_PLANES } else { 0 } } else { self.layers.get(i - 1).map_or(0, |l| l.channels) };
         base + if i == self.join { self.maxplus } else { 0 }
     }
 
@@ -216,15 +274,19 @@ impl Arch {
 /// Parse an architecture (`8,8d2,8k5`, `8,m8`): the hidden layers; the head is implicit.
 pub fn parse_arch(s: &str) -> Result<Arch, String> {
     let mut layers = Vec::new();
-    let (mut maxplus, mut join, mut criteria, mut local) = (0, 0, false, false);
+    let (mut maxplus, mut join, mut criteria, mut tying, mut clearance) = (0, 0, false, Tying::Shared, false);
     for token in s.split(',').map(str::trim) {
         if token == "c" {
             criteria = true;
             continue;
         }
-        if let Some(k) = token.strip_prefix('m').or_else(|| token.strip_prefix('l')) {
-            local = token.starts_with('l');
-            let k: usize = k.parse().map_err(|_| format!("architecture '{s}': '{token}' is not mK or lK (max-plus channels)"))?;
+        if token == "g" {
+            clearance = true;
+            continue;
+        }
+        if let Some(t) = [Tying::Shared, Tying::Row, Tying::Cell].into_iter().find(|t| token.starts_with(t.token())) {
+            tying = t;
+            let k: usize = token[1..].parse().map_err(|_| format!("architecture '{s}': '{token}' is not mK, rK or lK (max-plus channels)"))?;
             if !(1..=MAX_MAXPLUS).contains(&k) || maxplus != 0 {
                 return Err(format!("architecture '{s}': one max-plus branch of 1..{MAX_MAXPLUS} channels at most"));
             }
@@ -260,7 +322,7 @@ pub fn parse_arch(s: &str) -> Result<Arch, String> {
     if layers.is_empty() || layers.len() + 1 > MAX_LAYERS {
         return Err(format!("architecture '{s}': 1..{} hidden convolutions", MAX_LAYERS - 1));
     }
-    let arch = Arch { layers, maxplus, join, criteria, local };
+    let arch = Arch { layers, maxplus, join, criteria, tying, clearance };
     if (0..=arch.layers.len()).any(|i| arch.inputs(i) > MAX_CHANNELS) {
         return Err(format!("architecture '{s}': a layer would read more than {MAX_CHANNELS} channels"));
     }
@@ -284,10 +346,13 @@ pub fn arch_string(arch: &Arch) -> String {
         })
         .collect();
     if arch.maxplus > 0 {
-        parts.insert(arch.join.min(parts.len()), format!("{}{}", if arch.local { "l" } else { "m" }, arch.maxplus));
+        parts.insert(arch.join.min(parts.len()), format!("{}{}", arch.tying.token(), arch.maxplus));
     }
     if arch.criteria {
         parts.push("c".into());
+    }
+    if arch.clearance {
+        parts.insert(0, "g".into());
     }
     parts.join(",")
 }
@@ -369,14 +434,6 @@ pub fn canonical_cell(leg: Leg, cell: Cell) -> Cell {
     }
 }
 
-/// The heuristics' order of preference among cells (`vfa::heuristics`): nearest the
-/// centre, then the shorter step, then the wider stance.
-fn preference(leg: Leg, cell: Cell) -> (i32, i32, i32) {
-    let (forward, left) = cell.offset();
-    let outward = if leg.is_left() { left } else { -left };
-    (forward * forward + left * left, forward, -outward)
-}
-
 /// One layer's weights.
 #[derive(Clone, Debug)]
 struct Layer {
@@ -429,9 +486,9 @@ struct MaxPlus {
 }
 
 impl MaxPlus {
-    fn from_tensors(k: usize, local: bool, get: &dyn Fn(&str, &[usize]) -> Result<Vec<f32>, String>) -> Result<MaxPlus, String> {
-        if local {
-            return Self::local_from_tensors(k, get);
+    fn from_tensors(k: usize, tying: Tying, get: &dyn Fn(&str, &[usize]) -> Result<Vec<f32>, String>) -> Result<MaxPlus, String> {
+        if tying != Tying::Shared {
+            return Self::local_from_tensors(k, tying, get);
         }
         let shape = [2, k, MP_WINDOW];
         let (weight, rise, sink) = (get("maxplus.weight", &shape)?, get("maxplus.rise", &shape)?, get("maxplus.sink", &shape)?);
@@ -456,8 +513,10 @@ impl MaxPlus {
         Ok(MaxPlus { channels: k, live, rows: Vec::new(), bias_map })
     }
 
-    fn local_from_tensors(k: usize, get: &dyn Fn(&str, &[usize]) -> Result<Vec<f32>, String>) -> Result<MaxPlus, String> {
-        let shape = [2, k, TEMPLATE_CELLS, MP_WINDOW];
+    /// Row or cell weights as per-row terms with a weight per lane (row weights: the same in every lane).
+    fn local_from_tensors(k: usize, tying: Tying, get: &dyn Fn(&str, &[usize]) -> Result<Vec<f32>, String>) -> Result<MaxPlus, String> {
+        let shape = tying.shape(k);
+        let groups = tying.groups();
         let (weight, rise, sink) = (get("maxplus.weight", &shape)?, get("maxplus.rise", &shape)?, get("maxplus.sink", &shape)?);
         let bias_map = get("maxplus.bias_map", &[2, k, N, N])?;
         let mut rows = Vec::with_capacity(2 * k * N);
@@ -465,7 +524,7 @@ impl MaxPlus {
             for y in 0..N {
                 let mut terms = Vec::new();
                 for o in 0..MP_WINDOW {
-                    let at_cell = |x: usize| (ch * TEMPLATE_CELLS + y * N + x) * MP_WINDOW + o;
+                    let at_cell = |x: usize| (ch * groups + tying.group_of(y * N + x)) * MP_WINDOW + o;
                     if (0..N).all(|x| weight[at_cell(x)] <= MP_PRUNED) {
                         continue;
                     }
@@ -487,7 +546,7 @@ impl MaxPlus {
         }
         for ch in 0..2 * k {
             for c in 0..TEMPLATE_CELLS {
-                if (0..MP_WINDOW).all(|o| weight[(ch * TEMPLATE_CELLS + c) * MP_WINDOW + o] <= MP_PRUNED) {
+                if (0..MP_WINDOW).all(|o| weight[(ch * groups + tying.group_of(c)) * MP_WINDOW + o] <= MP_PRUNED) {
                     return Err(format!("max-plus channel {} of the {} legs has no live offset at cell {c}", ch % k, ["front", "hind"][ch / k]));
                 }
             }
@@ -521,6 +580,8 @@ pub struct Cnn {
     margin: f32,
     disk: Vec<(i32, i32)>,
     metadata: Vec<(String, String)>,
+    /// The clearance planes' stencils (an arch with `g`: set by [`Cnn::set_clearance`]).
+    clearance: Option<Arc<ClearanceTable>>,
 }
 
 /// Scores are logits clamped to +- this: the choice only asks which side of the
@@ -689,7 +750,7 @@ impl Cnn {
             cells.sort_by_key(|&c| preference(leg, c));
             cells
         };
-        let maxplus = if arch.maxplus > 0 { Some(MaxPlus::from_tensors(arch.maxplus, arch.local, &get)?) } else { None };
+        let maxplus = if arch.maxplus > 0 { Some(MaxPlus::from_tensors(arch.maxplus, arch.tying, &get)?) } else { None };
         Ok(Cnn {
             arch: arch.clone(),
             layers,
@@ -700,7 +761,15 @@ impl Cnn {
             margin: 0.0,
             disk: Vec::new(),
             metadata,
+            clearance: None,
         })
+    }
+
+    /// The stencils of the clearance planes: built from the heuristics the network was
+    /// trained on (their defaults), once per process or instance. Without them a network
+    /// that reads the planes predicts no safe cell.
+    pub fn set_clearance(&mut self, table: Arc<ClearanceTable>) {
+        self.clearance = Some(table);
     }
 
     /// The safety margin, in cells: a cell's safety logit is the least "passes" logit
@@ -806,14 +875,17 @@ impl Cnn {
         let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut features);
         let (a, b) = (&mut scratch.a[..], &mut scratch.b[..]);
-        for (c, plane) in features.chunks_exact(TEMPLATE_CELLS).enumerate() {
-            let dst = &mut a[c * PLANE..(c + 1) * PLANE];
-            for (y, row) in plane.chunks_exact(N).enumerate() {
-                let o = (MAX_PAD + y) * ROW + MAX_PAD;
-                dst[o..o + N].copy_from_slice(row);
-            }
-        }
+        into_padded(&features, a, 0);
         let kind = LegKind::of(t.leg) as usize;
+        if self.arch.clearance {
+            let Some(table) = &self.clearance else {
+                out.fill(-SCORE_LIMIT);
+                return;
+            };
+            let mut planes = [0.0f32; CLEARANCE_PLANES * TEMPLATE_CELLS];
+            table.planes(LegKind::of(t.leg), &features, &mut planes);
+            into_padded(&planes, a, INPUT_CHANNELS);
+        }
         let last = self.layers.len() - 1;
         let (mut src, mut dst) = (a, b);
         for (i, layer) in self.layers.iter().enumerate() {
@@ -985,6 +1057,17 @@ fn maxplus<const FMA: bool, const WIDE: bool>(
             continue;
         }
         gate(&acc, bias, dst);
+    }
+}
+
+/// Planes of 15 x 15 into the padded planes `first..` of `dst` (the padding untouched).
+fn into_padded(planes: &[f32], dst: &mut [f32], first: usize) {
+    for (c, plane) in planes.chunks_exact(TEMPLATE_CELLS).enumerate() {
+        let Some(d) = dst.get_mut((first + c) * PLANE..(first + c + 1) * PLANE) else { return };
+        for (y, row) in plane.chunks_exact(N).enumerate() {
+            let o = (MAX_PAD + y) * ROW + MAX_PAD;
+            d[o..o + N].copy_from_slice(row);
+        }
     }
 }
 
@@ -1280,7 +1363,7 @@ mod tests {
         }
         let k = parsed.maxplus;
         if k > 0 {
-            let shape = if parsed.local { vec![2, k, 225, MP_WINDOW] } else { vec![2, k, MP_WINDOW] };
+            let shape = parsed.tying.shape(k);
             let n: usize = shape.iter().product();
             // Heights around 0..1 (scaled): weights that let some offsets win, prune a third
             // (locally connected: offsets 2 and 5 of each cell stay, so every cell has some).
@@ -1339,6 +1422,11 @@ mod tests {
         input_features(t, &mut f);
         let mut x: Vec<Vec<f64>> = f.chunks(TEMPLATE_CELLS).map(|p| p.iter().map(|&v| v as f64).collect()).collect();
         let raw = x.clone();
+        if let Some(table) = net.clearance.as_ref().filter(|_| net.arch.clearance) {
+            let mut planes = [0.0f32; CLEARANCE_PLANES * TEMPLATE_CELLS];
+            table.planes_portable(LegKind::of(t.leg), &f, &mut planes);
+            x.extend(planes.chunks(TEMPLATE_CELLS).map(|p| p.iter().map(|&v| v as f64).collect::<Vec<f64>>()));
+        }
         let kind = LegKind::of(t.leg) as usize;
         for (i, l) in net.layers.iter().enumerate() {
             if i == net.arch.join {
@@ -1389,8 +1477,10 @@ mod tests {
 
     #[test]
     fn forward_pass_matches_a_direct_convolution_on_every_path() {
-        for arch in ["4", "6,5d2", "8,8k5,3k1,4d4", "4,m3", "5,4d2,m6", "m3,4", "4,m5,6k1", "4,c", "4,m3,5k1,c", "4k1,l2,4k1,c"] {
-            let net = random_net(arch, 3);
+        let table = Arc::new(ClearanceTable::new(&crate::vfa::heuristics::tests::heuristic()));
+        for arch in ["4", "6,5d2", "8,8k5,3k1,4d4", "4,m3", "5,4d2,m6", "m3,4", "4,m5,6k1", "4,c", "4,m3,5k1,c", "4k1,l2,4k1,c", "4k1,r2,4k1,c", "g,4k1,m2,4k1,c"] {
+            let mut net = random_net(arch, 3);
+            net.set_clearance(table.clone());
             let mut scratch = CnnScratch::new();
             for leg in Leg::ALL {
                 for seed in 0..3 {
@@ -1407,6 +1497,16 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_network_reading_clearance_planes_without_their_table_picks_nothing() {
+        let net = random_net("g,4k1,c", 5);
+        let mut scratch = CnnScratch::new();
+        let mut s = [0.0; TEMPLATE_CELLS];
+        net.scores(&Template::flat(Leg::LF), &mut scratch, &mut s);
+        assert!(s.iter().all(|&v| v == -SCORE_LIMIT));
+        assert_eq!(net.best(&Template::flat(Leg::LF), &mut scratch), None);
     }
 
     #[test]
@@ -1484,7 +1584,10 @@ mod tests {
         assert_eq!(arch_string(&parse_arch("8,m6,8k1").unwrap()), "8,m6,8k1");
         assert_eq!(parse_arch("8,m6,8k1").unwrap().join, 1);
         assert!(parse_arch("8,m6,c").unwrap().criteria);
-        assert!(parse_arch("8,l3,c").unwrap().local && !parse_arch("8,m3").unwrap().local);
+        assert_eq!(parse_arch("8,l3,c").unwrap().tying, Tying::Cell);
+        assert_eq!(parse_arch("8,r3,c").unwrap().tying, Tying::Row);
+        assert_eq!(parse_arch("8,m3").unwrap().tying, Tying::Shared);
+        assert_eq!(arch_string(&parse_arch("8k1,r3,8k1,c").unwrap()), "8k1,r3,8k1,c");
         assert_eq!(arch_string(&parse_arch("8k1,l3,8k1,c").unwrap()), "8k1,l3,8k1,c");
         assert_eq!(arch_string(&parse_arch("8,c,m6").unwrap()), "8,m6,c");
         for bad in ["", "x", "8,", "0", "33", "8k4", "8d5", "8q2", "8d", "m4", "8,m0", "8,m4,m4", "8,mx", "30,m8"] {

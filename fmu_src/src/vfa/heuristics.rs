@@ -172,7 +172,7 @@ impl Evaluation {
 /// Order of preference among cells: nearest the centre first; between cells equally
 /// near, the shorter step (behind), then the wider stance (outward). The lateral rule
 /// follows the leg's side, so mirrored terrain gives the mirrored choice.
-fn preference(leg: Leg, cell: Cell) -> (i32, i32, i32) {
+pub fn preference(leg: Leg, cell: Cell) -> (i32, i32, i32) {
     let (forward, left) = cell.offset();
     let outward = if leg.is_left() { left } else { -left };
     (forward * forward + left * left, forward, -outward)
@@ -326,11 +326,12 @@ pub fn evaluate(template: &Template, kin: &Kinematics, params: &HeuristicParams)
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::vfa::template::CENTRE;
 
-    fn heuristic() -> Heuristic {
+    /// The heuristics with the shipped URDF and default parameters (other modules' tests use it too).
+    pub(crate) fn heuristic() -> Heuristic {
         let kin = Kinematics::from_urdf_str(include_str!("../../../models/hyq/hyq.urdf")).unwrap();
         Heuristic::new(&kin, HeuristicParams::default()).unwrap()
     }

@@ -3,10 +3,13 @@
 //! - [`template`]: the 15 x 15 template around a nominal foothold, its cells and legs;
 //! - [`map`]: a borrowed elevation map and the extraction of templates from it;
 //! - [`nominal`]: the nominal motion the heuristics assume (trunk pose, swing, touchdown);
-//! - [`heuristics`]: the criteria, their parameters, and the optimal foothold.
+//! - [`heuristics`]: the criteria, their parameters, and the optimal foothold;
+//! - [`clearance`]: the two collision criteria tabulated as stencils, the CNN's clearance planes;
+//! - [`cnn`]: the network that replaces the heuristics at run time.
 //!
 //! Nothing here allocates after construction: the FMU runs the same code per template.
 
+pub mod clearance;
 pub mod cnn;
 pub mod corrector;
 pub mod heuristics;

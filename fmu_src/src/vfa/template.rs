@@ -136,6 +136,30 @@ fn index_span(x: f64, reach: f64) -> Option<(usize, usize)> {
     (lo <= hi).then_some((lo as usize, hi as usize))
 }
 
+/// The columns a sphere can touch, each with the height above which its column reaches
+/// more than `tolerance` into the sphere: the cells whose square lies within
+/// `radius - tolerance` of the centre sideways. A sphere hits the terrain exactly when some
+/// known cell rises above its height here, so this is the collision test as a threshold
+/// per cell (which the CNN's clearance planes tabulate).
+pub fn contact_heights(centre: &Vector3<f64>, radius: f64, tolerance: f64) -> impl Iterator<Item = (Cell, f64)> {
+    let reach = radius - tolerance;
+    let valid = reach > 0.0 && reach.is_finite() && centre.iter().all(|v| v.is_finite());
+    let span = |x: f64| if valid { index_span(x, reach) } else { None };
+    let (rows, cols) = match (span(centre.x), span(centre.y)) {
+        (Some((r0, r1)), Some((c0, c1))) => (r0..=r1, c0..=c1),
+        _ => (1..=0, 1..=0),
+    };
+    let (cx, cy, cz) = (centre.x, centre.y, centre.z);
+    rows.flat_map(move |row| cols.clone().map(move |col| Cell { row, col })).filter_map(move |cell| {
+        let p = cell.position();
+        let half = CELL_SIZE / 2.0;
+        let dx = ((cx - p.x).abs() - half).max(0.0);
+        let dy = ((cy - p.y).abs() - half).max(0.0);
+        let side = dx * dx + dy * dy;
+        (side < reach * reach).then(|| (cell, cz - (reach * reach - side).sqrt()))
+    })
+}
+
 /// The heights around one leg's nominal foothold (see the module documentation).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Template {
@@ -175,34 +199,7 @@ impl Template {
     /// unknown cells and the world beyond the template are no obstacle: the map gives no
     /// evidence of one there.
     pub fn sphere_hits(&self, centre: &Vector3<f64>, radius: f64, tolerance: f64) -> bool {
-        let reach = radius - tolerance;
-        if reach <= 0.0 || !reach.is_finite() || !centre.iter().all(|v| v.is_finite()) {
-            return false;
-        }
-        let (Some((r0, r1)), Some((c0, c1))) = (index_span(centre.x, reach), index_span(centre.y, reach)) else {
-            return false;
-        };
-        let half = CELL_SIZE / 2.0;
-        let reach2 = reach * reach;
-        for row in r0..=r1 {
-            for col in c0..=c1 {
-                let h = self.heights[row][col];
-                if !h.is_finite() {
-                    continue;
-                }
-                let dz = (centre.z - h as f64).max(0.0);
-                if dz >= reach {
-                    continue;
-                }
-                let p = Cell { row, col }.position();
-                let dx = ((centre.x - p.x).abs() - half).max(0.0);
-                let dy = ((centre.y - p.y).abs() - half).max(0.0);
-                if dx * dx + dy * dy + dz * dz < reach2 {
-                    return true;
-                }
-            }
-        }
-        false
+        contact_heights(centre, radius, tolerance).any(|(cell, top)| self.height(cell).is_some_and(|h| h > top))
     }
 }
 

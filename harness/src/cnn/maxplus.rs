@@ -8,9 +8,9 @@
 //! - **reference** ([`MaxPlusVars::dense`]): every live offset as candle tensor
 //!   operations, independent of the FMU's code, for the comparison of the two inferences.
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use hyq_vfa::vfa::cnn::{mp_at, mp_input, mp_offset, INPUT_CHANNELS, MP_AHEAD, MP_BACK, MP_LEAK, MP_PAD, MP_PLANE, MP_PRUNED, MP_ROW, MP_SIDE, MP_WINDOW};
+use hyq_vfa::vfa::cnn::{mp_at, mp_input, mp_offset, Tying, INPUT_CHANNELS, MP_AHEAD, MP_BACK, MP_LEAK, MP_PAD, MP_PLANE, MP_PRUNED, MP_ROW, MP_SIDE, MP_WINDOW};
 use hyq_vfa::vfa::{TEMPLATE_CELLS, TEMPLATE_SIZE};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -23,9 +23,9 @@ const ROWS: usize = MP_BACK + N + MP_AHEAD;
 /// The branch's trainable tensors.
 pub struct MaxPlusVars {
     pub channels: usize,
-    /// Locally connected: every cell its own weights.
-    pub local: bool,
-    /// [2, K, W] each (locally connected: [2, K, 225, W]).
+    /// Whose weights: every cell's, each row's or each cell's own.
+    pub tying: Tying,
+    /// [2, K, W] each (row: [2, K, 15, W]; locally connected: [2, K, 225, W]).
     pub weight: Var,
     pub rise: Var,
     pub sink: Var,
@@ -122,13 +122,13 @@ unsafe fn row_winners(terms: &[(u32, usize)], g: &[f32; MP_PLANE], heights: &[f3
 
 impl MaxPlusVars {
     /// Weights drawn low and spread (so channels start different and most offsets lose), slopes 1 (heights relative to the cell's own).
-    pub fn init(channels: usize, local: bool, rng: &mut ChaCha8Rng, dev: &Device) -> Result<Self> {
-        let shape = Self::shape(channels, local);
+    pub fn init(channels: usize, tying: Tying, rng: &mut ChaCha8Rng, dev: &Device) -> Result<Self> {
+        let shape = tying.shape(channels);
         let n = shape.iter().product();
         let w: Vec<f32> = (0..n).map(|_| -rng.gen_range(0.0..2.0f32)).collect();
         Ok(Self {
             channels,
-            local,
+            tying,
             weight: Var::from_tensor(&Tensor::from_vec(w, shape.as_slice(), dev)?)?,
             rise: Var::from_tensor(&Tensor::ones(shape.as_slice(), DType::F32, dev)?)?,
             sink: Var::from_tensor(&Tensor::ones(shape.as_slice(), DType::F32, dev)?)?,
@@ -136,22 +136,9 @@ impl MaxPlusVars {
         })
     }
 
-    /// The weights' shape (the weights file's).
-    pub fn shape(channels: usize, local: bool) -> Vec<usize> {
-        if local {
-            vec![2, channels, TEMPLATE_CELLS, MP_WINDOW]
-        } else {
-            vec![2, channels, MP_WINDOW]
-        }
-    }
-
-    /// Cells with weights of their own: 225 or 1.
-    fn cells(&self) -> usize {
-        if self.local {
-            TEMPLATE_CELLS
-        } else {
-            1
-        }
+    /// Weight groups per channel: 1, 15 or 225.
+    fn groups(&self) -> usize {
+        self.tying.groups()
     }
 
     pub fn vars(&self) -> Vec<Var> {
@@ -167,9 +154,9 @@ impl MaxPlusVars {
     pub fn winners(&self, features: &[f32], kinds: &[u32]) -> Result<Winners> {
         let [w, rise, sink] = self.host()?;
         let k = self.channels;
-        let cells = self.cells();
-        // The live offsets and where they read in the padded plane, per channel of both kinds (and cell).
-        let live: Vec<Vec<(u32, usize)>> = (0..2 * k * cells)
+        let groups = self.groups();
+        // The live offsets and where they read in the padded plane, per channel of both kinds (and group).
+        let live: Vec<Vec<(u32, usize)>> = (0..2 * k * groups)
             .map(|group| {
                 (0..MP_WINDOW)
                     .filter(|&o| w[group * MP_WINDOW + o] > MP_PRUNED)
@@ -177,8 +164,8 @@ impl MaxPlusVars {
                     .collect()
             })
             .collect();
-        // Shared weights: a row of cells at a time where the CPU can.
-        let rows = cells == 1 && row_winners_fit(&live);
+        // Weights shared along rows: a row of cells at a time where the CPU can.
+        let rows = self.tying != Tying::Cell && row_winners_fit(&live);
         let per = k * TEMPLATE_CELLS;
         let mut out = Winners { index: vec![0; kinds.len() * per], value: vec![0.0; kinds.len() * per], max: vec![0.0; kinds.len() * per] };
         out.index
@@ -190,8 +177,8 @@ impl MaxPlusVars {
                 let g = padded(f);
                 for kk in 0..k {
                     if rows {
-                        let terms = &live[kind as usize * k + kk];
                         for y in 0..N {
+                            let terms = &live[(kind as usize * k + kk) * groups + self.tying.group_of(y * N)];
                             let o = kk * TEMPLATE_CELLS + y * N;
                             let (i, v, m) = (&mut idx[o..o + N], &mut val[o..o + N], &mut mx[o..o + N]);
                             #[cfg(target_arch = "x86_64")]
@@ -203,7 +190,7 @@ impl MaxPlusVars {
                         continue;
                     }
                     for c in 0..TEMPLATE_CELLS {
-                        let terms = &live[(kind as usize * k + kk) * cells + if cells > 1 { c } else { 0 }];
+                        let terms = &live[(kind as usize * k + kk) * groups + self.tying.group_of(c)];
                         let o = kk * TEMPLATE_CELLS + c;
                         (idx[o], val[o], mx[o]) = cell_winner(terms, &g, (c / N) * MP_ROW + c % N, f[c], (&w, &rise, &sink));
                     }
@@ -254,13 +241,17 @@ impl MaxPlusVars {
         let g = Tensor::cat(&[&side, &g, &side], 3)?;
         let pos = h.relu()?;
         let neg = (&h - &pos)?;
-        let last = if self.local { 3 } else { 2 };
-        let shape = if self.local { (b, k, N, N) } else { (b, k, 1, 1) };
+        let last = if self.tying == Tying::Shared { 2 } else { 3 };
+        let shape = match self.tying {
+            Tying::Shared => (b, k, 1, 1),
+            Tying::Row => (b, k, N, 1),
+            Tying::Cell => (b, k, N, N),
+        };
         // Offset first, then kind: never a [B, K, 225, W] tensor.
         let at = |v: &Var, o: usize| v.as_tensor().narrow(last, o, 1)?.contiguous()?.index_select(kind, 0)?.reshape(shape);
         let host_w: Vec<f32> = self.weight.flatten_all()?.to_vec1()?;
         let mut acc: Option<Tensor> = None;
-        let groups = 2 * k * self.cells();
+        let groups = 2 * k * self.groups();
         for o in 0..MP_WINDOW {
             // An offset pruned in every channel of both kinds (and every cell) is absent.
             if (0..groups).all(|gr| host_w[gr * MP_WINDOW + o] <= MP_PRUNED) {
@@ -281,14 +272,17 @@ impl MaxPlusVars {
         self.gate(&m, kind)
     }
 
-    /// The same function with every cell's own copy of the weights (locally connected):
-    /// shared weights learn the common stencil fast, untied ones then learn each cell's.
-    pub fn untie(&self) -> Result<MaxPlusVars> {
-        let shape = Self::shape(self.channels, true);
+    /// The same function with each row's or cell's own copy of shared weights: shared
+    /// weights learn the common stencil fast, untied ones then learn each group's.
+    pub fn untie(&self, to: Tying) -> Result<MaxPlusVars> {
+        if self.tying != Tying::Shared {
+            bail!("only shared max-plus weights can be untied");
+        }
+        let shape = to.shape(self.channels);
         let spread = |v: &Var| -> Result<Var> { Ok(Var::from_tensor(&v.as_tensor().unsqueeze(2)?.broadcast_as(shape.as_slice())?.contiguous()?)?) };
         Ok(MaxPlusVars {
             channels: self.channels,
-            local: true,
+            tying: to,
             weight: spread(&self.weight)?,
             rise: spread(&self.rise)?,
             sink: spread(&self.sink)?,
@@ -302,7 +296,7 @@ impl MaxPlusVars {
     /// channel and cell after pruning (mean).
     pub fn prune(&self, features: &[f32], kinds: &[u32], budget: usize) -> Result<f64> {
         let k = self.channels;
-        let mut wins = vec![0usize; 2 * k * self.cells() * MP_WINDOW];
+        let mut wins = vec![0usize; 2 * k * self.groups() * MP_WINDOW];
         let step = 2048;
         for (f, kd) in features.chunks(step * INPUT_CHANNELS * TEMPLATE_CELLS).zip(kinds.chunks(step)) {
             let win = self.winners(f, kd)?;
@@ -310,9 +304,14 @@ impl MaxPlusVars {
                 wins[i as usize] += 1;
             }
         }
-        // Locally connected: the FMU runs a row of cells together, so the budget is per
-        // row (the offsets that win most often over its cells); shared: per channel.
-        let (rows, span) = if self.local { (N, N) } else { (1, 1) };
+        // The FMU runs a row of cells together, so the budget is per row where the weights
+        // differ between rows (the offsets that win most often over its cells); shared: per
+        // channel. (budget groups per channel, weight groups per budget group)
+        let (rows, span) = match self.tying {
+            Tying::Shared => (1, 1),
+            Tying::Row => (N, 1),
+            Tying::Cell => (N, N),
+        };
         let mut used = vec![false; wins.len()];
         for group in 0..2 * k * rows {
             let cell0 = group * span;
@@ -327,7 +326,7 @@ impl MaxPlusVars {
                 }
             }
         }
-        let shape = Self::shape(k, self.local);
+        let shape = self.tying.shape(k);
         // Pruned entries get constant values (they never win): the weights file compresses.
         for (v, fill) in [(&self.weight, MP_PRUNED * 2.0), (&self.rise, 0.0), (&self.sink, 0.0)] {
             let mut x: Vec<f32> = v.flatten_all()?.to_vec1()?;
@@ -338,7 +337,7 @@ impl MaxPlusVars {
             }
             v.set(&Tensor::from_vec(x, shape.as_slice(), v.device())?)?;
         }
-        Ok(used.iter().filter(|&&u| u).count() as f64 / (2 * k * self.cells()) as f64)
+        Ok(used.iter().filter(|&&u| u).count() as f64 / (2 * k * self.groups()) as f64)
     }
 }
 
@@ -364,12 +363,12 @@ mod tests {
     #[test]
     fn the_training_pass_is_the_reference_pass() {
         let (x, f, kd, k) = batch();
-        for local in [false, true] {
-            let mp = MaxPlusVars::init(3, local, &mut ChaCha8Rng::seed_from_u64(2), &Device::Cpu).unwrap();
+        for tying in [Tying::Shared, Tying::Row, Tying::Cell] {
+            let mp = MaxPlusVars::init(3, tying, &mut ChaCha8Rng::seed_from_u64(2), &Device::Cpu).unwrap();
             for budget in [0, 5] {
                 mp.prune(&f, &kd, budget).unwrap();
                 let d = max_diff(&mp.gathered(&f, &kd, &k).unwrap(), &mp.dense(&x, &k).unwrap());
-                assert!(d < 1e-4, "local {local}, budget {budget}: {d}");
+                assert!(d < 1e-4, "{tying:?}, budget {budget}: {d}");
             }
         }
     }
@@ -377,17 +376,21 @@ mod tests {
     #[test]
     fn untied_weights_start_as_the_same_function() {
         let (x, f, kd, k) = batch();
-        let shared = MaxPlusVars::init(2, false, &mut ChaCha8Rng::seed_from_u64(3), &Device::Cpu).unwrap();
+        let shared = MaxPlusVars::init(2, Tying::Shared, &mut ChaCha8Rng::seed_from_u64(3), &Device::Cpu).unwrap();
         shared.prune(&f, &kd, 7).unwrap();
-        let local = shared.untie().unwrap();
-        assert!(local.local && local.weight.dims() == [2, 2, TEMPLATE_CELLS, MP_WINDOW]);
-        assert!(max_diff(&shared.dense(&x, &k).unwrap(), &local.dense(&x, &k).unwrap()) < 1e-6);
-        assert!(max_diff(&shared.gathered(&f, &kd, &k).unwrap(), &local.gathered(&f, &kd, &k).unwrap()) < 1e-6);
-        // The shared branch's row-at-a-time winners are the cell-at-a-time ones, exactly.
-        let (ws, wl) = (shared.winners(&f, &kd).unwrap(), local.winners(&f, &kd).unwrap());
-        assert_eq!(ws.max, wl.max);
-        assert_eq!(ws.value, wl.value);
-        let offset = |i: &u32| *i as usize % MP_WINDOW;
-        assert_eq!(ws.index.iter().map(offset).collect::<Vec<_>>(), wl.index.iter().map(offset).collect::<Vec<_>>());
+        let ws = shared.winners(&f, &kd).unwrap();
+        for to in [Tying::Row, Tying::Cell] {
+            let untied = shared.untie(to).unwrap();
+            assert!(untied.tying == to && untied.weight.dims() == to.shape(2).as_slice());
+            assert!(max_diff(&shared.dense(&x, &k).unwrap(), &untied.dense(&x, &k).unwrap()) < 1e-6);
+            assert!(max_diff(&shared.gathered(&f, &kd, &k).unwrap(), &untied.gathered(&f, &kd, &k).unwrap()) < 1e-6);
+            // Row-at-a-time winners (shared, row) are the cell-at-a-time ones (cell), exactly.
+            let wu = untied.winners(&f, &kd).unwrap();
+            assert_eq!(ws.max, wu.max);
+            assert_eq!(ws.value, wu.value);
+            let offset = |i: &u32| *i as usize % MP_WINDOW;
+            assert_eq!(ws.index.iter().map(offset).collect::<Vec<_>>(), wu.index.iter().map(offset).collect::<Vec<_>>());
+        }
+        assert!(shared.untie(Tying::Row).unwrap().untie(Tying::Cell).is_err());
     }
 }

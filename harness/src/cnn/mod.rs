@@ -121,7 +121,7 @@ pub struct TrainArgs {
     /// learning-rate schedule adapts the network to them (past --epochs: after the last one).
     #[arg(long, default_value_t = DEFAULT_PRUNE_AT)]
     pub prune_at: usize,
-    /// A locally connected max-plus branch (lK) first trains this many epochs with shared weights.
+    /// A row (rK) or locally connected (lK) max-plus branch first trains this many epochs with shared weights.
     #[arg(long, default_value_t = 0)]
     pub shared_epochs: usize,
     /// Weights file to write [default: models/cnn/cnn.safetensors].

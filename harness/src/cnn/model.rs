@@ -4,7 +4,10 @@
 use anyhow::{anyhow, bail, Context, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use super::maxplus::MaxPlusVars;
-use hyq_vfa::vfa::cnn::{self, Arch, Cnn, LayerSpec, NamedTensor, INPUT_CHANNELS};
+use hyq_vfa::vfa::clearance::{ClearanceTable, CLEARANCE_PLANES};
+use hyq_vfa::vfa::cnn::{self, Arch, Cnn, LayerSpec, LegKind, NamedTensor, INPUT_CHANNELS};
+use rayon::prelude::*;
+use std::sync::Arc;
 use hyq_vfa::vfa::{Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -22,6 +25,13 @@ pub struct Net {
     weights: Vec<Var>,
     biases: Vec<Var>,
     pub maxplus: Option<MaxPlusVars>,
+    /// The clearance planes' stencils, for an arch that reads them (fixed, not trained).
+    pub clearance: Option<Arc<ClearanceTable>>,
+}
+
+/// The clearance stencils of the heuristics that label the data, when `arch` reads them.
+fn clearance_for(arch: &Arch) -> Result<Option<Arc<ClearanceTable>>> {
+    Ok(if arch.clearance { Some(Arc::new(ClearanceTable::new(&crate::templates::heuristic()?))) } else { None })
 }
 
 /// The layers of an architecture with the head, each with its input channels.
@@ -53,8 +63,23 @@ impl Net {
             let b = if i == 0 { Tensor::zeros((2, l.channels, N, N), DType::F32, dev)? } else { Tensor::zeros(l.channels, DType::F32, dev)? };
             biases.push(Var::from_tensor(&b)?);
         }
-        let maxplus = if arch.maxplus > 0 { Some(MaxPlusVars::init(arch.maxplus, arch.local, &mut rng, dev)?) } else { None };
-        Ok(Net { arch: arch.clone(), margin, weights, biases, maxplus })
+        let maxplus = if arch.maxplus > 0 { Some(MaxPlusVars::init(arch.maxplus, arch.tying, &mut rng, dev)?) } else { None };
+        Ok(Net { arch: arch.clone(), margin, weights, biases, maxplus, clearance: clearance_for(arch)? })
+    }
+
+    /// The clearance planes [B, 2, 15, 15] of features [B, >= 4, 15, 15] (on the host:
+    /// fixed features, no gradient).
+    fn clearance_planes(&self, table: &ClearanceTable, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
+        let b = x.dim(0)?;
+        let f: Vec<f32> = x.narrow(1, 0, INPUT_CHANNELS)?.flatten_all()?.to_vec1()?;
+        let kinds: Vec<u32> = kind.to_vec1()?;
+        let mut out = vec![0.0f32; b * CLEARANCE_PLANES * TEMPLATE_CELLS];
+        out.par_chunks_mut(CLEARANCE_PLANES * TEMPLATE_CELLS).zip(f.par_chunks(INPUT_CHANNELS * TEMPLATE_CELLS)).zip(kinds.par_iter()).for_each(|((o, f), &k)| {
+            if let (Ok(o), Ok(f)) = (<&mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]>::try_from(o), <&[f32; INPUT_CHANNELS * TEMPLATE_CELLS]>::try_from(f)) {
+                table.planes(if k == 0 { LegKind::Front } else { LegKind::Hind }, f, o);
+            }
+        });
+        Ok(Tensor::from_vec(out, (b, CLEARANCE_PLANES, N, N), x.device())?)
     }
 
     /// Add `offsets` to the head's biases (one per head channel): per-criterion thresholds
@@ -72,7 +97,9 @@ impl Net {
     /// shared phase (`--shared-epochs`) is a shared one.
     pub fn current_arch(&self) -> Arch {
         let mut a = self.arch.clone();
-        a.local = self.maxplus.as_ref().is_some_and(|m| m.local);
+        if let Some(m) = &self.maxplus {
+            a.tying = m.tying;
+        }
         a
     }
 
@@ -132,6 +159,10 @@ impl Net {
     pub fn forward_head(&self, x: &Tensor, kind: &Tensor, host: Option<HostBatch>) -> Result<Tensor> {
         let layers = with_head(&self.arch);
         let mut h = x.clone();
+        if self.arch.clearance {
+            let table = self.clearance.as_ref().ok_or_else(|| anyhow!("the network reads clearance planes but has no stencils"))?;
+            h = Tensor::cat(&[&h, &self.clearance_planes(table, x, kind)?], 1)?;
+        }
         for (i, (_, l)) in layers.iter().enumerate() {
             if i == self.arch.join {
                 if let Some(mp) = &self.maxplus {
@@ -183,6 +214,9 @@ impl Net {
     pub fn to_cnn(&self, threshold: f32) -> Result<Cnn> {
         let mut c = Cnn::from_tensors(&self.current_arch(), &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
         c.set_margin(self.margin).map_err(|e| anyhow!("{e}"))?;
+        if let Some(t) = &self.clearance {
+            c.set_clearance(t.clone());
+        }
         Ok(c)
     }
 
@@ -214,7 +248,11 @@ impl Net {
 
     /// The candle twin of a loaded FMU network (same tensors), for the comparison of the two forward passes.
     pub fn from_file(path: &Path, dev: &Device) -> Result<(Net, Cnn)> {
-        let fmu = Cnn::load(path).map_err(|e| anyhow!("{e}"))?;
+        let mut fmu = Cnn::load(path).map_err(|e| anyhow!("{e}"))?;
+        let clearance = clearance_for(fmu.arch())?;
+        if let Some(t) = &clearance {
+            fmu.set_clearance(t.clone());
+        }
         let tensors = candle_core::safetensors::load(path, dev)?;
         let layers = with_head(fmu.arch());
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
@@ -236,7 +274,7 @@ impl Net {
                 };
                 Some(MaxPlusVars {
                     channels: k,
-                    local: fmu.arch().local,
+                    tying: fmu.arch().tying,
                     weight: get("maxplus.weight")?,
                     rise: get("maxplus.rise")?,
                     sink: get("maxplus.sink")?,
@@ -244,7 +282,7 @@ impl Net {
                 })
             }
         };
-        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, maxplus }, fmu))
+        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, maxplus, clearance }, fmu))
     }
 }
 

@@ -12,7 +12,7 @@ use crate::templates::{progress_bar, say};
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use hyq_vfa::vfa::cnn::{canonical_cell, Arch, Cnn, CRITERIA, INPUT_CHANNELS};
+use hyq_vfa::vfa::cnn::{canonical_cell, Arch, Cnn, Tying, CRITERIA, INPUT_CHANNELS};
 use hyq_vfa::vfa::{Cell, Criterion, Template, TEMPLATE_CELLS};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
@@ -46,8 +46,8 @@ pub struct TrainConfig {
     /// Prune at the start of this epoch, so the rest of the schedule adapts to the pruned
     /// branch (past `epochs`: after the last one).
     pub prune_at: usize,
-    /// A locally connected max-plus branch trains this many epochs with shared weights
-    /// first, then each cell starts from the shared stencil.
+    /// A row or locally connected max-plus branch trains this many epochs with shared
+    /// weights first, then each row or cell starts from the shared stencil.
     pub shared_epochs: usize,
 }
 
@@ -129,10 +129,10 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
     }
     let dev = Device::Cpu;
     let mut net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
-    let untie_at = (c.arch.local && c.shared_epochs > 0).then_some(c.shared_epochs + 1);
+    let untie_at = (c.arch.tying != Tying::Shared && c.shared_epochs > 0).then_some(c.shared_epochs + 1);
     if untie_at.is_some() {
         let mut rng = ChaCha8Rng::seed_from_u64(c.seed ^ 0x5AA7_ED);
-        net.maxplus = Some(super::maxplus::MaxPlusVars::init(c.arch.maxplus, false, &mut rng, &dev)?);
+        net.maxplus = Some(super::maxplus::MaxPlusVars::init(c.arch.maxplus, Tying::Shared, &mut rng, &dev)?);
     }
     let templates: Vec<&Template> = train.templates.iter().collect();
     let (x, kind) = batch_inputs(&templates, &dev)?;
@@ -177,7 +177,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         }
         if Some(epoch) == untie_at {
             if let Some(mp) = &net.maxplus {
-                net.maxplus = Some(mp.untie()?);
+                net.maxplus = Some(mp.untie(c.arch.tying)?);
                 opt_mp = AdamW::new(net.maxplus_vars(), ParamsAdamW { lr: c.lr, weight_decay: 0.0, ..Default::default() })?;
             }
         }
