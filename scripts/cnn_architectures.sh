@@ -10,7 +10,7 @@ hyq=./target/release/hyq
 data=target/cnn/ds_mix50
 out=target/cnn/architectures
 mkdir -p "$out"
-small=(16,16d2,16d4,c 8,8d2,8d4,c 16k1,m8,16k1,c)
+small=(16,16d2,16d4,c 8,8d2,8d4,c 16k1,m8,16k1,c g,16k1,16k1,c g,16k1,m8,16k1,c)
 rows=()
 for arch in "${small[@]}"; do
   dir=target/cnn/y_${arch//,/_}
@@ -21,7 +21,9 @@ for arch in "${small[@]}"; do
 done
 git show cab26af:models/cnn/cnn.safetensors > "$out/previous_16_16d2_16d4.safetensors"
 rows+=("16,16d2,16d4 previous shipped (21k train, 22 epochs)|$out/previous_16_16d2_16d4.safetensors")
-rows+=("16k1,m8,16k1,c shipped (21k train, 18+2 epochs)|models/cnn/cnn.safetensors")
+git show b5b9e1a:models/cnn/cnn.safetensors > "$out/previous_16k1_m8_16k1_c.safetensors"
+rows+=("16k1,m8,16k1,c previous shipped (21k train, 36 epochs, 32 live offsets)|$out/previous_16k1_m8_16k1_c.safetensors")
+rows+=("shipped (21k train, the full recipe)|models/cnn/cnn.safetensors")
 echo "| arch | MACs | CNN median us | CNN p99 us | optimal % | safe % |"
 echo "|---|---|---|---|---|---|"
 for row in "${rows[@]}"; do

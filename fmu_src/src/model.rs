@@ -17,7 +17,7 @@ use model_description::{boolean, integer, real, MAP_COLS, MAP_RESOLUTION, MAP_RO
 use serde::{Deserialize, Serialize};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// The URDF the kinematics are read from, inside the FMU's resources/.
 pub const URDF_RESOURCE: &str = "hyq.urdf";
@@ -172,6 +172,22 @@ impl HyqModel {
     }
 }
 
+/// The clearance stencils for a URDF, built once per process (a few tenths of a second
+/// and some 20 MB) and shared by every instance with the same robot. The network learned
+/// the labels of the default heuristics, so its stencils use them.
+fn shared_clearance(urdf: &Path, kinematics: &Kinematics) -> Result<Arc<ClearanceTable>, String> {
+    static TABLES: Mutex<Vec<(Vec<u8>, Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
+    let key = std::fs::read(urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?;
+    // A poisoned lock only means another instance failed while building: the list is still sound.
+    let mut tables = TABLES.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((_, t)) = tables.iter().find(|(k, _)| *k == key) {
+        return Ok(t.clone());
+    }
+    let table = Arc::new(ClearanceTable::new(&Heuristic::new(kinematics, HeuristicParams::default())?));
+    tables.push((key, table.clone()));
+    Ok(table)
+}
+
 impl Model for HyqModel {
     fn instantiate(resources: &Path) -> Result<Self, String> {
         let urdf = resources.join(URDF_RESOURCE);
@@ -186,9 +202,7 @@ impl Model for HyqModel {
             true => {
                 let mut cnn = Cnn::load(&weights)?;
                 if cnn.arch().clearance {
-                    // The network learned the labels of the default heuristics: its clearance planes use them.
-                    let h = Heuristic::new(&kinematics, HeuristicParams::default())?;
-                    cnn.set_clearance(Arc::new(ClearanceTable::new(&h)));
+                    cnn.set_clearance(shared_clearance(&urdf, &kinematics)?);
                 }
                 Some(Arc::new(cnn))
             }

@@ -5,7 +5,7 @@ use anyhow::Result;
 use candle_core::Device;
 use hyq::cnn::model::{batch_inputs, Net};
 use hyq::templates::dataset::TemplateSet;
-use hyq_vfa::vfa::cnn::{parse_arch, Cnn, CnnScratch};
+use hyq_vfa::vfa::cnn::{parse_arch, CnnScratch};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -23,7 +23,7 @@ fn main() -> Result<()> {
         }
         let path = std::env::temp_dir().join("cnn_speed.safetensors");
         net.save(&path, 0.0, &BTreeMap::new())?;
-        let cnn = Cnn::load(&path).map_err(anyhow::Error::msg)?;
+        let cnn = hyq::cnn::model::load_cnn(&path)?;
         let mut s = CnnScratch::new();
         let mut times = Vec::new();
         let reps: usize = std::env::var("REPS").ok().and_then(|r| r.parse().ok()).unwrap_or(5);

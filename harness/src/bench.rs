@@ -160,7 +160,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .collect();
     let (min, median, max) = spread(us);
     let weights = args.weights.clone().unwrap_or_else(|| crate::package::repository_root().join(crate::cnn::WEIGHTS));
-    let cnn = if args.weights.is_some() || weights.exists() { Some(Cnn::load(&weights).map_err(|e| anyhow!("{e}"))?) } else { None };
+    let cnn = if args.weights.is_some() || weights.exists() { Some(crate::cnn::model::load_cnn(&weights)?) } else { None };
     let cnn_timing = cnn.as_ref().map(|cnn| {
         let mut us = time_cnn(cnn, &templates, args.repeat);
         let mut best = fastest_pass(&us, templates.len());

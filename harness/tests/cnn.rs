@@ -130,7 +130,7 @@ fn dataset_train_evaluate_end_to_end() {
     }
 
     // The FMU loads the file; its forward pass agrees with candle's on the held-out half.
-    let fmu = Cnn::load(&dir.path().join("a.safetensors")).unwrap();
+    let fmu = hyq::cnn::model::load_cnn(&dir.path().join("a.safetensors")).unwrap();
     assert_eq!(fmu.metadata("seed"), Some("3"));
     let mut scratch = CnnScratch::new();
     let _ = fmu.best(&train.templates[0], &mut scratch);

@@ -1,6 +1,8 @@
 //! Clearance planes: for every cell of a template, how far the terrain rises into the
 //! nominal swing onto that cell (frontal collision) and into the shin standing on it
-//! (shin collision), the two criteria the CNN otherwise learns worst.
+//! (shin collision), the two criteria the CNN otherwise learns worst; then how far the
+//! cell's height lies from where the leg can no longer reach it, and how far the neighbour
+//! statistics exceed the roughness limits. Each is positive where its criterion fails.
 //!
 //! Both collisions are an "any" over columns: the foot sphere (or a piece of the shin)
 //! touches the terrain when some cell's column rises above a height that depends only on
@@ -20,8 +22,8 @@ use super::heuristics::Heuristic;
 use super::template::{contact_heights, Cell, Leg, TEMPLATE_CELLS};
 use nalgebra::Vector3;
 
-/// Planes per template: frontal (swing) and shin clearance, then the reach margin.
-pub const CLEARANCE_PLANES: usize = 3;
+/// Planes per template: frontal (swing) and shin clearance, the reach margin, the roughness excess.
+pub const CLEARANCE_PLANES: usize = 4;
 /// The planes from stencils (frontal, shin); the reach margin comes from height bounds.
 const STENCIL_PLANES: usize = 2;
 /// Most reachability boundaries along the height per cell (an interval has two).
@@ -60,6 +62,10 @@ pub struct ClearanceTable {
     slope: [Vec<f32>; 2],
     /// [kind][cell]: where reachability changes along the cell's height.
     reach: Vec<ReachBounds>,
+    /// The roughness criterion's limits on the mean and the spread of the differences to
+    /// the neighbours (scaled).
+    rough_mean: f32,
+    rough_std: f32,
 }
 
 /// The heights (scaled, ascending) where a cell's reachability changes, and whether it is
@@ -147,7 +153,7 @@ impl ClearanceTable {
         };
         // The swing starts one stride behind for every leg: the frontal stencils are the kinds' common ones.
         let frontal: Vec<Levels> = Cell::all().map(|c| contact(c, Leg::LF, 0).0).collect();
-        let mut t = ClearanceTable { bins: Vec::new(), column: Vec::new(), base: [Vec::new(), Vec::new()], slope: [Vec::new(), Vec::new()], reach: Vec::new() };
+        let mut t = ClearanceTable { bins: Vec::new(), column: Vec::new(), base: [Vec::new(), Vec::new()], slope: [Vec::new(), Vec::new()], reach: Vec::new(), rough_mean: (p.roughness_mean_max * HEIGHT_SCALE as f64) as f32, rough_std: (p.roughness_std_max * HEIGHT_SCALE as f64) as f32 };
         let scaled = |v: f64| if v.is_finite() { (v * HEIGHT_SCALE as f64) as f32 } else { OUT_OF_REACH };
         for leg in [Leg::LF, Leg::LH] {
             for plane in 0..STENCIL_PLANES {
@@ -181,6 +187,12 @@ impl ClearanceTable {
             }
         }
         t
+    }
+
+    /// Multiply-accumulates of [`Self::planes`] per template: two per stencil entry of
+    /// every cell (padding included).
+    pub fn macs(&self) -> usize {
+        (2.0 * self.mean_columns() * (STENCIL_PLANES * TEMPLATE_CELLS) as f64).round() as usize
     }
 
     /// One stencil entry from the contact heights at the two levels (see [`Self::base`]).
@@ -274,13 +286,19 @@ impl ClearanceTable {
     /// The reach margin plane (the last): how far each cell's height lies from where the
     /// heuristics' reachability changes, positive where it fails; 0 where unknown.
     fn reach_plane(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], at: &CellLevels, out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
-        let plane = &mut out[STENCIL_PLANES * TEMPLATE_CELLS..];
-        for (c, d) in plane.iter_mut().enumerate() {
+        let (reach, rough) = out[STENCIL_PLANES * TEMPLATE_CELLS..].split_at_mut(TEMPLATE_CELLS);
+        for (c, d) in reach.iter_mut().enumerate() {
             let r = self.reach.get(kind as usize * TEMPLATE_CELLS + c);
             *d = match r {
                 Some(r) if at.known[c] => r.margin(features[c]).clamp(-CLEARANCE_CLIP, CLEARANCE_CLIP),
                 _ => 0.0,
             };
+        }
+        // The roughness excess: the larger of |mean| and spread over their limits (positive: rough).
+        let (mean, std) = features[2 * TEMPLATE_CELLS..].split_at(TEMPLATE_CELLS);
+        for (c, d) in rough.iter_mut().take(TEMPLATE_CELLS).enumerate() {
+            let e = (mean[c].abs() - self.rough_mean).max(std[c] - self.rough_std);
+            *d = if at.known[c] { e.clamp(-CLEARANCE_CLIP, CLEARANCE_CLIP) } else { 0.0 };
         }
     }
 
@@ -417,6 +435,8 @@ mod tests {
                 // Reachability: every cell (the bounds are bisected to 0.1 mm).
                 cells += 1;
                 wrong += ((planes[2 * TEMPLATE_CELLS + canon] > 0.0) != e.rejects(cell, Criterion::Reachability)) as usize;
+                cells += 1;
+                wrong += ((planes[3 * TEMPLATE_CELLS + canon] > 0.0) != e.rejects(cell, Criterion::Roughness)) as usize;
                 // The collisions: where the heuristics check them.
                 if e.rejects(cell, Criterion::Reachability) {
                     continue;

@@ -772,6 +772,10 @@ impl Cnn {
         self.clearance = Some(table);
     }
 
+    pub fn clearance(&self) -> Option<&Arc<ClearanceTable>> {
+        self.clearance.as_ref()
+    }
+
     /// The safety margin, in cells: a cell's safety logit is the least "passes" logit
     /// within this radius (the heuristics' criterion 5 as a fixed min-pooling).
     pub fn set_margin(&mut self, cells: f32) -> Result<(), String> {
@@ -810,9 +814,11 @@ impl Cnn {
         self.layers.get(i).map(|l| (&l.weight[..], [l.cout, l.cin, l.kernel, l.kernel]))
     }
 
-    /// Multiply-accumulates per template (max-plus: the live offsets).
+    /// Multiply-accumulates per template (max-plus: the live offsets; clearance planes: a
+    /// stencil entry counts as two, its interpolation and its comparison).
     pub fn macs(&self) -> usize {
-        macs_with(&self.arch, self.maxplus.as_ref().map_or(0, MaxPlus::mean_live))
+        let clearance = if self.arch.clearance { self.clearance.as_ref().map_or(0, |t| t.macs()) } else { 0 };
+        macs_with(&self.arch, self.maxplus.as_ref().map_or(0, MaxPlus::mean_live)) + clearance
     }
 
     /// A metadata entry of the weights file.

@@ -28,12 +28,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Defaults of `hyq dataset` and `hyq train`: the artificial part and seed of the shipped
-/// model's dataset, and the shipped model's arch, epochs and pruning (its command, in
-/// models/cnn/README.md, also names the dataset with the templates collected in MuJoCo).
+/// model's dataset, and the shipped model's arch and epochs (its command, in
+/// models/cnn/README.md, also names the dataset with the templates collected in MuJoCo);
+/// the max-plus pruning of the previous shipped model (16k1,m8,16k1,c), for archs with a branch.
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
-pub const DEFAULT_ARCH: &str = "16k1,m8,16k1,c";
-pub const DEFAULT_EPOCHS: usize = 36;
+pub const DEFAULT_ARCH: &str = "g,32k1,32k1,c";
+pub const DEFAULT_EPOCHS: usize = 40;
 pub const DEFAULT_LIVE: usize = 32;
 pub const DEFAULT_TUNE: usize = 0;
 pub const DEFAULT_PRUNE_AT: usize = 22;

@@ -248,11 +248,8 @@ impl Net {
 
     /// The candle twin of a loaded FMU network (same tensors), for the comparison of the two forward passes.
     pub fn from_file(path: &Path, dev: &Device) -> Result<(Net, Cnn)> {
-        let mut fmu = Cnn::load(path).map_err(|e| anyhow!("{e}"))?;
-        let clearance = clearance_for(fmu.arch())?;
-        if let Some(t) = &clearance {
-            fmu.set_clearance(t.clone());
-        }
+        let fmu = load_cnn(path)?;
+        let clearance = fmu.clearance().cloned();
         let tensors = candle_core::safetensors::load(path, dev)?;
         let layers = with_head(fmu.arch());
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
@@ -284,6 +281,16 @@ impl Net {
         };
         Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, maxplus, clearance }, fmu))
     }
+}
+
+/// The FMU's inference of a weights file, as the FMU sets it up (with the clearance
+/// stencils of the labelling heuristics when the network reads them).
+pub fn load_cnn(path: &Path) -> Result<Cnn> {
+    let mut cnn = Cnn::load(path).map_err(|e| anyhow!("{e}"))?;
+    if let Some(t) = clearance_for(cnn.arch())? {
+        cnn.set_clearance(t);
+    }
+    Ok(cnn)
 }
 
 /// Features [B, 2, 15, 15] (left-leg frame) and leg kinds [B] of templates, as the FMU makes them.
