@@ -1,5 +1,7 @@
 //! Per-criterion, per-cell confusion of a criteria-head network on held-out templates
-//! (development aid): `cargo run --release --example cnn_diag -- WEIGHTS DATA_DIR [N]`.
+//! (development aid): `cargo run --release --example cnn_diag -- WEIGHTS DATA_DIR [N]`;
+//! then why choices go wrong. `ORACLE=BITS` (criterion bits, e.g. 12 for frontal and shin)
+//! puts the heuristics' verdicts of those criteria in place of the network's.
 use anyhow::Result;
 use candle_core::Device;
 use hyq::cnn::model::{batch_inputs, HostBatch, Net};

@@ -1,6 +1,8 @@
 //! Development aid: how often the clearance planes (`hyq_vfa::vfa::clearance`) give the
-//! heuristics' frontal and shin collision verdicts on a template set, and what they cost.
-//! `cargo run --release --example geometry_probe -- DATA_DIR [N]`.
+//! heuristics' verdicts on a labelled template set, whether the heuristics still give the
+//! stored labels, and what the planes cost.
+//! `cargo run --release --example geometry_probe -- DATA_DIR [N]` (`REPEAT=K`: timing passes
+//! over one template, default 2000).
 use anyhow::Result;
 use hyq::templates::dataset::TemplateSet;
 use hyq_vfa::vfa::clearance::{ClearanceTable, CLEARANCE_PLANES};
@@ -8,21 +10,23 @@ use hyq_vfa::vfa::cnn::{canonical_cell, input_features, LegKind, INPUT_CHANNELS}
 use hyq_vfa::vfa::{Cell, Criterion, TEMPLATE_CELLS};
 use std::time::Instant;
 
-fn heur_motion() -> hyq_vfa::vfa::Heuristic {
-    hyq::templates::heuristic().unwrap()
-}
+/// The planes in order, with the criterion each stands for.
+const PLANES: [(usize, Criterion); CLEARANCE_PLANES] =
+    [(0, Criterion::FrontalCollision), (1, Criterion::ShinCollision), (2, Criterion::Reachability), (3, Criterion::Roughness)];
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let set = TemplateSet::read(&std::path::Path::new(&args[1]).join("test.safetensors"))?;
-    let n: usize = args.get(2).map_or(2000, |s| s.parse().unwrap()).min(set.len());
+    let n: usize = args.get(2).map_or(Ok(2000), |s| s.parse())?.min(set.len());
+    let heuristic = hyq::templates::heuristic()?;
     let start = Instant::now();
-    let table = ClearanceTable::new(&hyq::templates::heuristic()?);
-    println!("table built in {:.0} ms, {:.1} columns per stencil", start.elapsed().as_secs_f64() * 1e3, table.mean_columns());
-    let labels = set.labels.as_ref().unwrap();
-    let (mut total, mut missed, mut false_) = (0usize, [0usize; 2], [0usize; 2]);
+    let table = ClearanceTable::new(&heuristic);
+    println!("table built in {:.0} ms, {:.1} entries per stencil", start.elapsed().as_secs_f64() * 1e3, table.mean_columns());
+    let labels = set.labels.as_ref().ok_or_else(|| anyhow::anyhow!("the set has no labels"))?;
+    // Per plane: cells judged, missed failures, false failures. The collisions are judged
+    // where the heuristics check them (reachable cells), the others on every known cell.
+    let (mut judged, mut missed, mut false_) = ([0usize; CLEARANCE_PLANES], [0usize; CLEARANCE_PLANES], [0usize; CLEARANCE_PLANES]);
     let mut spent = 0.0;
-    let mut reach_wrong = 0usize;
     for (i, t) in set.templates[..n].iter().enumerate() {
         let mut f = [0.0; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut f);
@@ -30,57 +34,34 @@ fn main() -> Result<()> {
         let s = Instant::now();
         table.planes(LegKind::of(t.leg), &f, &mut planes);
         spent += s.elapsed().as_secs_f64();
-        for cell in Cell::all() {
+        for cell in Cell::all().filter(|&c| t.height(c).is_some()) {
             let bits = labels.rejected[i * TEMPLATE_CELLS + cell.index()];
             let canon = canonical_cell(t.leg, cell).index();
-            if t.height(cell).is_none() {
-                continue;
-            }
-            let (hit, truth) = (planes[2 * TEMPLATE_CELLS + canon] > 0.0, bits & Criterion::Reachability.bit() != 0);
-            reach_wrong += (hit != truth) as usize;
-            if truth {
-                continue;
-            }
-            total += 1;
-            for (p, c) in [(0, Criterion::FrontalCollision), (1, Criterion::ShinCollision)] {
+            let reachable = bits & Criterion::Reachability.bit() == 0;
+            for (p, c) in PLANES.into_iter().filter(|&(p, _)| p > 1 || reachable) {
                 let (hit, truth) = (planes[p * TEMPLATE_CELLS + canon] > 0.0, bits & c.bit() != 0);
+                judged[p] += 1;
                 missed[p] += (truth && !hit) as usize;
                 false_[p] += (hit && !truth) as usize;
             }
         }
     }
+    for (p, c) in PLANES {
+        println!("{:<18} {:>8} cells: {:>5} missed, {:>5} false", c.name(), judged[p], missed[p], false_[p]);
+    }
+    println!("planes {:.1} us per template over {n} templates", spent / n as f64 * 1e6);
     // The same template again and again: the cost without cache misses.
-    let t = &set.templates[0];
     let mut f = [0.0; INPUT_CHANNELS * TEMPLATE_CELLS];
-    input_features(t, &mut f);
+    input_features(&set.templates[0], &mut f);
     let mut planes = [0.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
-    let s = Instant::now();
     let repeats: usize = std::env::var("REPEAT").ok().and_then(|v| v.parse().ok()).unwrap_or(2000);
+    let s = Instant::now();
     for _ in 0..repeats {
-        table.planes(LegKind::of(t.leg), std::hint::black_box(&f), &mut planes);
+        table.planes(LegKind::of(set.templates[0].leg), std::hint::black_box(&f), &mut planes);
     }
-    println!("one template repeated: {:.1} us", s.elapsed().as_secs_f64() / repeats as f64 * 1e6);
-    // Reachability along the height, per leg kind and cell: one interval?
-    {
-        let (m, p) = (heur_motion(), ());
-        let _ = p;
-        let mut shapes = std::collections::BTreeMap::new();
-        for leg in [hyq_vfa::vfa::Leg::LF, hyq_vfa::vfa::Leg::LH] {
-            for c in Cell::all() {
-                let reach: Vec<bool> = (-50..=60).map(|k| {
-                    let td = m.motion().touchdown(leg, &m.motion().foot_on(c, k as f64 * 0.01));
-                    td.error <= m.params().ik_tolerance && td.within_limits
-                }).collect();
-                let changes = reach.windows(2).filter(|w| w[0] != w[1]).count();
-                *shapes.entry((reach[0], changes)).or_insert(0) += 1;
-            }
-        }
-        println!("reachability along the height (reachable at -50 cm, changes): cells {shapes:?}");
-    }
-    // The heuristics (with the contact-height form of the sphere test) against the stored labels.
-    let heur = hyq::templates::heuristic()?;
-    let same = set.templates[..n].iter().enumerate().filter(|(i, t)| heur.evaluate(t).rejected[..] == labels.rejected[i * TEMPLATE_CELLS..(i + 1) * TEMPLATE_CELLS]).count();
-    println!("heuristics now give the stored labels on {same} of {n} templates");
-    println!("{n} templates, {total} reachable known cells: frontal {} missed {} false, shin {} missed {} false; reach {} wrong; planes {:.1} us per template", missed[0], false_[0], missed[1], false_[1], reach_wrong, spent / n as f64 * 1e6);
+    println!("one template repeated: {:.1} us", s.elapsed().as_secs_f64() / repeats.max(1) as f64 * 1e6);
+    // The heuristics (whose sphere test is the contact heights' too) against the stored labels.
+    let same = set.templates[..n].iter().enumerate().filter(|(i, t)| heuristic.evaluate(t).rejected[..] == labels.rejected[i * TEMPLATE_CELLS..(i + 1) * TEMPLATE_CELLS]).count();
+    println!("the heuristics give the stored labels on {same} of {n} templates");
     Ok(())
 }
