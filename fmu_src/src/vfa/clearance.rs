@@ -35,12 +35,12 @@ pub const LEVELS: usize = 56;
 /// Planes are clipped to +- this (scaled height units, 20 cm): beyond it the answer is plain.
 pub const CLEARANCE_CLIP: f32 = 2.0;
 /// The column index of padding entries: beyond the template, where the heights read -inf.
-const PAD_COLUMN: i32 = 255;
+const PAD_COLUMN: u8 = 255;
 /// The stencil value of a column the sphere cannot reach at a level (scaled units).
 const OUT_OF_REACH: f32 = 1.0e4;
 
 /// One cell's stencil for one plane between two neighbouring levels: its entries in
-/// [`ClearanceTable::column`], [`ClearanceTable::low`] and [`ClearanceTable::high`].
+/// [`ClearanceTable::column`], [`ClearanceTable::base`] and [`ClearanceTable::slope`].
 #[derive(Clone, Copy, Debug, Default)]
 struct Bin {
     first: u32,
@@ -52,8 +52,9 @@ struct Bin {
 pub struct ClearanceTable {
     /// [kind][plane][cell][level pair]
     bins: Vec<Bin>,
-    /// Per entry, the column's cell index (0..225; [`PAD_COLUMN`] for padding).
-    column: Vec<i32>,
+    /// Per entry, the column's cell index (0..225; [`PAD_COLUMN`] for padding): a byte, as
+    /// the lookups are memory-bound.
+    column: Vec<u8>,
     /// Per entry and half of the level pair (the cell's height nearer the lower level, or
     /// the upper), the column's contact height (scaled) as `base + slope * fraction`: the
     /// linear interpolation between the two levels, or, where the sphere cannot reach the
@@ -175,7 +176,7 @@ impl ClearanceTable {
                         let first = t.column.len() as u32;
                         for b in (0..TEMPLATE_CELLS).filter(|&b| pair[0][b].is_finite() || pair[1][b].is_finite()) {
                             let (lo, hi) = (scaled(pair[0][b]), scaled(pair[1][b]));
-                            t.push(b as i32, lo, hi);
+                            t.push(b as u8, lo, hi);
                         }
                         // Whole blocks of 16 for the vector path: padding reads the -inf beyond the template.
                         while (t.column.len() - first as usize) % 16 != 0 {
@@ -196,7 +197,7 @@ impl ClearanceTable {
     }
 
     /// One stencil entry from the contact heights at the two levels (see [`Self::base`]).
-    fn push(&mut self, column: i32, lo: f32, hi: f32) {
+    fn push(&mut self, column: u8, lo: f32, hi: f32) {
         let [(b0, s0), (b1, s1)] = match (lo >= OUT_OF_REACH, hi >= OUT_OF_REACH) {
             (false, false) => [(lo, hi - lo), (lo, hi - lo)],
             _ => [(lo, 0.0), (hi, 0.0)],
@@ -236,7 +237,7 @@ impl ClearanceTable {
                 let mut worst = -CLEARANCE_CLIP;
                 for ((&b, &base), &slope) in self.column[e.clone()].iter().zip(&self.base[half][e.clone()]).zip(&self.slope[half][e]) {
                     // Not fused: the vector path computes the same, bit for bit.
-                    let v = g[b as usize & 255] - (slope * f + base);
+                    let v = g[b as usize] - (slope * f + base);
                     worst = if v > worst { v } else { worst };
                 }
                 out[plane * TEMPLATE_CELLS + c] = if at.known[c] { worst.min(CLEARANCE_CLIP) } else { 0.0 };
@@ -267,7 +268,7 @@ impl ClearanceTable {
                     // length), whose stencils are whole blocks of 16 (`new` pads them).
                     let (cols, base, slope) = (self.column.as_ptr().add(e.start), self.base[half].as_ptr().add(e.start), self.slope[half].as_ptr().add(e.start));
                     for k in (0..e.len()).step_by(16) {
-                        let h = lookup256(&regs, _mm512_loadu_si512(cols.add(k) as *const __m512i));
+                        let h = lookup256(&regs, _mm512_cvtepu8_epi32(_mm_loadu_si128(cols.add(k) as *const __m128i)));
                         let t = _mm512_add_ps(_mm512_mul_ps(_mm512_loadu_ps(slope.add(k)), fv), _mm512_loadu_ps(base.add(k)));
                         *a = _mm512_max_ps(*a, _mm512_sub_ps(h, t));
                     }
@@ -380,7 +381,7 @@ unsafe fn hmax16(v: &[std::arch::x86_64::__m512; 16]) -> std::arch::x86_64::__m5
 }
 
 /// The known heights (scaled) of the network input, -inf for unknown cells and for the
-/// padding up to 256 (any index masked to 8 bits reads inside).
+/// padding up to 256 (any byte index reads inside).
 fn padded_heights(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> [f32; 256] {
     let mut g = [f32::NEG_INFINITY; 256];
     let (heights, known) = features.split_at(TEMPLATE_CELLS);
