@@ -14,7 +14,7 @@
 //! interpolation between the two levels around its height. The planes hold that max, so
 //! a positive value is a collision (up to the interpolation).
 //!
-//! Built once (allocates; tens of milliseconds); [`ClearanceTable::planes`] allocates
+//! Built once (allocates; about 0.3 s and 20 MB); [`ClearanceTable::planes`] allocates
 //! nothing and cannot panic.
 
 use super::cnn::{LegKind, HEIGHT_SCALE, INPUT_CHANNELS};
