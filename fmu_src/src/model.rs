@@ -173,8 +173,8 @@ impl HyqModel {
 }
 
 /// The clearance stencils for a URDF, built once per process (a few tenths of a second
-/// and some 20 MB) and shared by every instance with the same robot. The network learned
-/// the labels of the default heuristics, so its stencils use them.
+/// and some 20 MB, kept until the process ends) and shared by every instance with the same
+/// robot. The network learned the labels of the default heuristics, so its stencils use them.
 fn shared_clearance(urdf: &Path, kinematics: &Kinematics) -> Result<Arc<ClearanceTable>, String> {
     static TABLES: Mutex<Vec<(Vec<u8>, Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
     let key = std::fs::read(urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?;
@@ -198,15 +198,14 @@ impl Model for HyqModel {
         let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
         let weights = resources.join(CNN_RESOURCE);
         // Shipped but unreadable weights are an error; absent weights only disable mode 1.
-        let cnn = match weights.exists() {
-            true => {
-                let mut cnn = Cnn::load(&weights)?;
-                if cnn.arch().clearance {
-                    cnn.set_clearance(shared_clearance(&urdf, &kinematics)?);
-                }
-                Some(Arc::new(cnn))
+        let cnn = if weights.exists() {
+            let mut cnn = Cnn::load(&weights)?;
+            if cnn.arch().clearance {
+                cnn.set_clearance(shared_clearance(&urdf, &kinematics)?);
             }
-            false => None,
+            Some(Arc::new(cnn))
+        } else {
+            None
         };
         Ok(Self {
             kinematics: Arc::new(kinematics),
