@@ -14,12 +14,15 @@
 //! interpolation between the two levels around its height. The planes hold that max, so
 //! a positive value is a collision (up to the interpolation).
 //!
-//! Built once (allocates; about 0.3 s and 20 MB); [`ClearanceTable::planes`] allocates
-//! nothing and cannot panic.
+//! The stencils are stored per half level (the level pair and the half of it nearer the
+//! cell's height) in 16-bit fixed point (0.1 mm), as windows of 8 consecutive rows of one
+//! template column: the swing and the shin run forward, so a stencil is a few short column
+//! runs, and each window's heights are one plain load, no gather. Built once (allocates;
+//! about 0.25 s and 10 MB); [`ClearanceTable::planes`] allocates nothing and cannot panic.
 
 use super::cnn::{LegKind, HEIGHT_SCALE, INPUT_CHANNELS};
 use super::heuristics::Heuristic;
-use super::template::{contact_heights, Cell, Leg, TEMPLATE_CELLS};
+use super::template::{contact_heights, Cell, Leg, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use nalgebra::Vector3;
 
 /// Planes per template: frontal (swing) and shin clearance, the reach margin, the roughness excess.
@@ -34,15 +37,61 @@ pub const LEVEL_STEP: f64 = 0.02;
 pub const LEVELS: usize = 56;
 /// Planes are clipped to +- this (scaled height units, 20 cm): beyond it the answer is plain.
 pub const CLEARANCE_CLIP: f32 = 2.0;
-/// The column index of padding entries: beyond the template, where the heights read -inf.
-const PAD_COLUMN: u8 = 255;
-/// The stencil value of a column the sphere cannot reach at a level (scaled units).
-const OUT_OF_REACH: f32 = 1.0e4;
 
-/// One cell's stencil for one plane between two neighbouring levels: its entries in
-/// [`ClearanceTable::column`], [`ClearanceTable::base`] and [`ClearanceTable::slope`].
+/// Rows per window: a stencil's entries in one template column and 8 consecutive rows (the
+/// swing and the shin run forward, along the columns), 8 lanes of 16 bits.
+const WINDOW: usize = 8;
+/// Lanes per block: two windows, one 256-bit vector.
+const BLOCK: usize = 2 * WINDOW;
+/// The heights by template column ([`fixed_columns`]): its 15 rows, then nothing up to the
+/// stride, so that a window starting on any row reads inside.
+const COLUMN_STRIDE: usize = TEMPLATE_SIZE + WINDOW + 1;
+/// The window of padding: column 0 below its last row, where nothing is.
+const PAD_WINDOW: u16 = TEMPLATE_SIZE as u16;
+/// The contact height of a lane without an entry: above every height (it never wins).
+const FIXED_ABSENT: i16 = i16::MAX;
+/// Stencil sets: the frontal swing (both leg kinds: the swing starts one stride behind for
+/// every leg), the front shin and the hind shin.
+const SETS: usize = 3;
+/// Half levels per cell: the level pair and the half of it the cell's height is nearer.
+const HALF_LEVELS: usize = 2 * (LEVELS - 1);
+/// Fixed point of the stencil arithmetic: one unit is 1/1000 of a scaled height (0.1 mm).
+/// Heights of +- 3.2 m fit 16 bits, twice the lanes of f32 per vector and half the table,
+/// and integer maxima are the same on every path.
+const FIXED: f32 = 1000.0;
+/// Fixed point to scaled heights (a product, not a division: cheaper, and the same on every path).
+const UNFIXED: f32 = 1.0 / FIXED;
+/// The fixed-point height of padding and unknown cells: below every contact height (the
+/// subtraction saturates, so nothing overflows).
+const FIXED_NONE: i16 = i16::MIN;
+/// [`CLEARANCE_CLIP`] in fixed point.
+const FIXED_CLIP: i16 = (CLEARANCE_CLIP * FIXED) as i16;
+
+/// Two windows of a stencil: where each starts in [`fixed_columns`] (column * stride + row)
+/// and, per lane, the contact height `base + slope * fraction` (fixed point, fraction in Q15;
+/// [`FIXED_ABSENT`] where the window's row is not in the stencil).
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+struct Block {
+    at: [u16; 2],
+    base: [i16; BLOCK],
+    slope: [i16; BLOCK],
+}
+
+#[cfg(test)]
+impl Block {
+    /// The cells of the block's lanes (None for lanes beyond the template).
+    fn cells(&self) -> [Option<usize>; BLOCK] {
+        std::array::from_fn(|l| {
+            let (col, row) = (self.at[l / WINDOW] as usize / COLUMN_STRIDE, self.at[l / WINDOW] as usize % COLUMN_STRIDE + l % WINDOW);
+            (row < TEMPLATE_SIZE).then_some(row * TEMPLATE_SIZE + col)
+        })
+    }
+}
+
+/// One stencil's blocks in [`ClearanceTable::blocks`].
 #[derive(Clone, Copy, Debug, Default)]
-struct Bin {
+struct Stencil {
     first: u32,
     len: u32,
 }
@@ -50,18 +99,11 @@ struct Bin {
 /// The stencils of both leg kinds (left-leg frame, as the CNN sees every template).
 #[derive(Clone, Debug)]
 pub struct ClearanceTable {
-    /// [kind][plane][cell][level pair]
-    bins: Vec<Bin>,
-    /// Per entry, the column's cell index (0..225; [`PAD_COLUMN`] for padding): a byte, as
-    /// the lookups are memory-bound.
-    column: Vec<u8>,
-    /// Per entry and half of the level pair (the cell's height nearer the lower level, or
-    /// the upper), the column's contact height (scaled) as `base + slope * fraction`: the
-    /// linear interpolation between the two levels, or, where the sphere cannot reach the
-    /// column at one of them, the nearer level's value ([`OUT_OF_REACH`] or the other's).
-    base: [Vec<f32>; 2],
-    slope: [Vec<f32>; 2],
-    /// [kind][cell]: where reachability changes along the cell's height.
+    /// [set][cell][half level] (see [`SETS`], [`HALF_LEVELS`]).
+    stencils: Vec<Stencil>,
+    /// Each stencil's entries, contiguous: one stream of memory per cell and plane.
+    blocks: Vec<Block>,
+    /// Per leg kind: where reachability changes along each cell's height.
     reach: Vec<ReachBounds>,
     /// The roughness criterion's limits on the mean and the spread of the differences to
     /// the neighbours (scaled).
@@ -69,36 +111,55 @@ pub struct ClearanceTable {
     rough_std: f32,
 }
 
-/// The heights (scaled, ascending) where a cell's reachability changes, and whether it is
-/// reachable below the first.
-#[derive(Clone, Copy, Debug)]
+/// Per cell the heights (scaled, ascending; +inf after the last) where its reachability
+/// changes, and whether it is reachable below the first (1) or not (0). Bound-major, so the
+/// margin vectorises over the cells.
+#[derive(Clone, Debug)]
 struct ReachBounds {
-    /// Ascending, +inf after the last.
-    bounds: [f32; MAX_BOUNDS],
-    reachable_below: bool,
+    bounds: [[f32; TEMPLATE_CELLS]; MAX_BOUNDS],
+    reachable_below: [u32; TEMPLATE_CELLS],
 }
 
 impl ReachBounds {
-    /// Signed distance (scaled) from `h` to the nearest change: positive where unreachable.
-    fn margin(&self, h: f32) -> f32 {
+    /// Per cell the signed distance (scaled, clipped) from its height to the nearest change:
+    /// positive where unreachable.
+    fn margins(&self, heights: &[f32; TEMPLATE_CELLS], out: &mut [f32; TEMPLATE_CELLS]) {
+        let mut reachable = self.reachable_below;
+        out.fill(CLEARANCE_CLIP);
         // Unused bounds are +inf: never at or below h, never the nearest. Branch-free, so it vectorises.
-        let (mut above, mut d) = (0u32, CLEARANCE_CLIP);
-        for &b in &self.bounds {
-            above += (b <= h) as u32;
-            let e = (b - h).abs();
-            d = if e < d { e } else { d };
+        for bounds in &self.bounds {
+            for c in 0..TEMPLATE_CELLS {
+                let (b, h) = (bounds[c], heights[c]);
+                reachable[c] ^= (b <= h) as u32;
+                let e = (b - h).abs();
+                out[c] = if e < out[c] { e } else { out[c] };
+            }
         }
-        let reachable = self.reachable_below ^ (above & 1 == 1);
-        if reachable {
-            -d
-        } else {
-            d
+        for c in 0..TEMPLATE_CELLS {
+            out[c] = if reachable[c] == 1 { -out[c] } else { out[c] };
         }
     }
 }
 
 /// Per level, per column: the contact height (m) at one cell for one plane, infinite out of reach.
 type Levels = Vec<[f64; TEMPLATE_CELLS]>;
+
+/// The stencil set of a plane for a leg kind.
+fn set_of(kind: LegKind, plane: usize) -> usize {
+    if plane == 0 {
+        0
+    } else {
+        1 + kind as usize
+    }
+}
+
+/// A scaled height in fixed point, saturated to 16 bits.
+fn fixed(v: f32) -> i16 {
+    // Half away from zero, by hand: `f32::round` is a library call on x86-64.
+    let x = v * FIXED;
+    let x = x + if x >= 0.0 { 0.5 } else { -0.5 };
+    (x as i32).clamp(i16::MIN as i32, i16::MAX as i32) as i16
+}
 
 impl ClearanceTable {
     /// Tabulate the heuristics' swing and touchdown (their parameters and kinematics).
@@ -152,42 +213,69 @@ impl ClearanceTable {
             }
             (0.5 * (lo + hi) * HEIGHT_SCALE as f64) as f32
         };
-        // The swing starts one stride behind for every leg: the frontal stencils are the kinds' common ones.
-        let frontal: Vec<Levels> = Cell::all().map(|c| contact(c, Leg::LF, 0).0).collect();
-        let mut t = ClearanceTable { bins: Vec::new(), column: Vec::new(), base: [Vec::new(), Vec::new()], slope: [Vec::new(), Vec::new()], reach: Vec::new(), rough_mean: (p.roughness_mean_max * HEIGHT_SCALE as f64) as f32, rough_std: (p.roughness_std_max * HEIGHT_SCALE as f64) as f32 };
-        let scaled = |v: f64| if v.is_finite() { (v * HEIGHT_SCALE as f64) as f32 } else { OUT_OF_REACH };
-        for leg in [Leg::LF, Leg::LH] {
-            for plane in 0..STENCIL_PLANES {
-                for cell in Cell::all() {
-                    let own;
-                    let levels = if plane == 0 {
-                        &frontal[cell.index()]
-                    } else {
-                        let (shin, reached) = contact(cell, leg, plane);
-                        let mut r = ReachBounds { bounds: [f32::INFINITY; MAX_BOUNDS], reachable_below: reached[0] };
-                        for (k, j) in (0..LEVELS - 1).filter(|&j| reached[j] != reached[j + 1]).take(MAX_BOUNDS).enumerate() {
-                            r.bounds[k] = bound(cell, leg, j);
-                        }
-                        t.reach.push(r);
-                        own = shin;
-                        &own
-                    };
-                    for pair in levels.windows(2) {
-                        let first = t.column.len() as u32;
-                        for b in (0..TEMPLATE_CELLS).filter(|&b| pair[0][b].is_finite() || pair[1][b].is_finite()) {
-                            let (lo, hi) = (scaled(pair[0][b]), scaled(pair[1][b]));
-                            t.push(b as u8, lo, hi);
-                        }
-                        // Whole blocks of 16 for the vector path: padding reads the -inf beyond the template.
-                        while (t.column.len() - first as usize) % 16 != 0 {
-                            t.push(PAD_COLUMN, 0.0, 0.0);
-                        }
-                        t.bins.push(Bin { first, len: t.column.len() as u32 - first });
+        let unbounded = ReachBounds { bounds: [[f32::INFINITY; TEMPLATE_CELLS]; MAX_BOUNDS], reachable_below: [0; TEMPLATE_CELLS] };
+        let mut t = ClearanceTable { stencils: Vec::new(), blocks: Vec::new(), reach: vec![unbounded.clone(), unbounded], rough_mean: (p.roughness_mean_max * HEIGHT_SCALE as f64) as f32, rough_std: (p.roughness_std_max * HEIGHT_SCALE as f64) as f32 };
+        // Set by set, in the order of `set_of`: the frontal set once, then the shins of LF and LH.
+        let sets: [(usize, Leg); SETS] = [(0, Leg::LF), (1, Leg::LF), (1, Leg::LH)];
+        for (set, leg) in sets {
+            for cell in Cell::all() {
+                let (levels, reached) = contact(cell, leg, set);
+                if let (1, Some(r)) = (set, t.reach.get_mut(LegKind::of(leg) as usize)) {
+                    r.reachable_below[cell.index()] = reached[0] as u32;
+                    for (k, j) in (0..LEVELS - 1).filter(|&j| reached[j] != reached[j + 1]).take(MAX_BOUNDS).enumerate() {
+                        r.bounds[k][cell.index()] = bound(cell, leg, j);
+                    }
+                }
+                for pair in levels.windows(2) {
+                    for half in 0..2 {
+                        t.push_stencil(pair, half);
                     }
                 }
             }
         }
         t
+    }
+
+    /// The stencil of one half of a level pair: per column the contact height as the linear
+    /// interpolation between the two levels, or, where the sphere cannot reach the column
+    /// at one of them, the nearer level's value (columns out of reach there are left out).
+    fn push_stencil(&mut self, pair: &[[f64; TEMPLATE_CELLS]], half: usize) {
+        let scaled = |v: f64| (v * HEIGHT_SCALE as f64) as f32;
+        let entries = (0..TEMPLATE_CELLS).filter_map(|b| {
+            let (lo, hi) = (pair[0][b], pair[1][b]);
+            match (lo.is_finite(), hi.is_finite()) {
+                (true, true) => Some((b, fixed(scaled(lo)), fixed(scaled(hi) - scaled(lo)))),
+                (true, false) if half == 0 => Some((b, fixed(scaled(lo)), 0)),
+                (false, true) if half == 1 => Some((b, fixed(scaled(hi)), 0)),
+                _ => None,
+            }
+        });
+        // Per template column, windows over its rows: each from the first row not yet covered.
+        let mut windows: Vec<(u16, [i16; WINDOW], [i16; WINDOW])> = Vec::new();
+        let mut last: Option<(usize, usize)> = None;
+        let mut by_column: Vec<(usize, usize, i16, i16)> = entries.map(|(b, base, slope)| (b as usize % TEMPLATE_SIZE, b as usize / TEMPLATE_SIZE, base, slope)).collect();
+        by_column.sort_unstable_by_key(|&(col, row, _, _)| (col, row));
+        for (col, row, base, slope) in by_column {
+            if !last.is_some_and(|(c, start)| c == col && row < start + WINDOW) {
+                windows.push(((col * COLUMN_STRIDE + row) as u16, [FIXED_ABSENT; WINDOW], [0; WINDOW]));
+                last = Some((col, row));
+            }
+            if let (Some((_, start)), Some(w)) = (last, windows.last_mut()) {
+                (w.1[row - start], w.2[row - start]) = (base, slope);
+            }
+        }
+        let first = self.blocks.len() as u32;
+        for pair in windows.chunks(2) {
+            let pad = (PAD_WINDOW, [FIXED_ABSENT; WINDOW], [0; WINDOW]);
+            let (a, b) = (pair[0], pair.get(1).copied().unwrap_or(pad));
+            let mut block = Block { at: [a.0, b.0], base: [FIXED_ABSENT; BLOCK], slope: [0; BLOCK] };
+            block.base[..WINDOW].copy_from_slice(&a.1);
+            block.base[WINDOW..].copy_from_slice(&b.1);
+            block.slope[..WINDOW].copy_from_slice(&a.2);
+            block.slope[WINDOW..].copy_from_slice(&b.2);
+            self.blocks.push(block);
+        }
+        self.stencils.push(Stencil { first, len: self.blocks.len() as u32 - first });
     }
 
     /// Multiply-accumulates of [`Self::planes`] per template: two per stencil entry of
@@ -196,104 +284,91 @@ impl ClearanceTable {
         (2.0 * self.mean_columns() * (STENCIL_PLANES * TEMPLATE_CELLS) as f64).round() as usize
     }
 
-    /// One stencil entry from the contact heights at the two levels (see [`Self::base`]).
-    fn push(&mut self, column: u8, lo: f32, hi: f32) {
-        let [(b0, s0), (b1, s1)] = match (lo >= OUT_OF_REACH, hi >= OUT_OF_REACH) {
-            (false, false) => [(lo, hi - lo), (lo, hi - lo)],
-            _ => [(lo, 0.0), (hi, 0.0)],
-        };
-        self.column.push(column);
-        self.base[0].push(b0);
-        self.slope[0].push(s0);
-        self.base[1].push(b1);
-        self.slope[1].push(s1);
-    }
-
-    /// Columns per stencil (cell, plane and level pair), on average, padding included: the
+    /// Columns per stencil (cell, plane and half level), on average, padding included: the
     /// work of [`Self::planes`] per cell and plane.
     pub fn mean_columns(&self) -> f64 {
-        self.column.len() as f64 / self.bins.len().max(1) as f64
+        (self.blocks.len() * BLOCK) as f64 / self.stencils.len().max(1) as f64
     }
 
     /// The clearance planes of a template from its network input (left-leg frame; see
     /// `cnn::input_features`): `out[plane * 225 + cell]`, scaled heights clipped to
-    /// +- [`CLEARANCE_CLIP`]; 0 where the cell is unknown.
+    /// +- [`CLEARANCE_CLIP`], to 0.1 mm; 0 where the cell is unknown.
     pub fn planes(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F.
-            return unsafe { self.planes_avx512(kind, features, out) };
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.planes_avx2(kind, features, out) };
         }
         self.planes_portable(kind, features, out)
     }
 
-    /// [`Self::planes`] without SIMD (the reference of the vector path).
+    /// [`Self::planes`] without SIMD (the reference of the vector paths, bit for bit).
     pub fn planes_portable(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
-        let (g, at) = (padded_heights(features), level_of(features));
+        let (g, at) = (fixed_columns(features), level_of(features));
         self.reach_plane(kind, features, &at, out);
-        for plane in 0..STENCIL_PLANES {
-            for c in 0..TEMPLATE_CELLS {
-                let (e, half, f) = self.entries(kind, plane, c, &at);
-                let mut worst = -CLEARANCE_CLIP;
-                for ((&b, &base), &slope) in self.column[e.clone()].iter().zip(&self.base[half][e.clone()]).zip(&self.slope[half][e]) {
-                    // Not fused: the vector path computes the same, bit for bit.
-                    let v = g[b as usize] - (slope * f + base);
-                    worst = if v > worst { v } else { worst };
+        for o in 0..STENCIL_PLANES * TEMPLATE_CELLS {
+            let (blocks, f) = self.stencil(kind, o / TEMPLATE_CELLS, o % TEMPLATE_CELLS, &at);
+            let mut worst = -FIXED_CLIP;
+            for b in blocks {
+                for l in 0..BLOCK {
+                    let t = b.base[l].saturating_add(mulhrs(b.slope[l], f));
+                    let h = g.get(b.at[l / WINDOW] as usize + l % WINDOW).copied().unwrap_or(FIXED_NONE);
+                    worst = worst.max(h.saturating_sub(t));
                 }
-                out[plane * TEMPLATE_CELLS + c] = if at.known[c] { worst.min(CLEARANCE_CLIP) } else { 0.0 };
             }
+            out[o] = worst as f32 * UNFIXED;
         }
+        finish(&at, out);
     }
 
     /// # Safety
-    /// The CPU has AVX-512F.
+    /// The CPU has AVX2.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn planes_avx512(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
+    #[target_feature(enable = "avx2")]
+    unsafe fn planes_avx2(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
         use std::arch::x86_64::*;
-        let (g, at) = (padded_heights(features), level_of(features));
-        // The 256 heights in 16 registers: a lookup by permutes (gathers are far slower on
-        // CPUs with the gather data sampling mitigation).
-        let regs: [__m512; 16] = std::array::from_fn(|r| _mm512_loadu_ps(g.as_ptr().add(16 * r)));
+        let (g, at) = (fixed_columns(features), level_of(features));
         self.reach_plane(kind, features, &at, out);
-        for plane in 0..STENCIL_PLANES {
-            // 16 cells at a time: each cell's maximum stays a vector until one transposing
-            // reduction gives the 16 maxima together.
-            for first in (0..TEMPLATE_CELLS).step_by(16) {
-                let mut acc = [_mm512_set1_ps(-CLEARANCE_CLIP); 16];
-                for (lane, a) in acc.iter_mut().enumerate().take(TEMPLATE_CELLS - first) {
-                    let (e, half, f) = self.entries(kind, plane, first + lane, &at);
-                    let fv = _mm512_set1_ps(f);
-                    // SAFETY: `entries` keeps the range within the entry arrays (all of one
-                    // length), whose stencils are whole blocks of 16 (`new` pads them).
-                    let (cols, base, slope) = (self.column.as_ptr().add(e.start), self.base[half].as_ptr().add(e.start), self.slope[half].as_ptr().add(e.start));
-                    for k in (0..e.len()).step_by(16) {
-                        let h = lookup256(&regs, _mm512_cvtepu8_epi32(_mm_loadu_si128(cols.add(k) as *const __m128i)));
-                        let t = _mm512_add_ps(_mm512_mul_ps(_mm512_loadu_ps(slope.add(k)), fv), _mm512_loadu_ps(base.add(k)));
-                        *a = _mm512_max_ps(*a, _mm512_sub_ps(h, t));
-                    }
+        for o in 0..STENCIL_PLANES * TEMPLATE_CELLS {
+            let (blocks, f) = self.stencil(kind, o / TEMPLATE_CELLS, o % TEMPLATE_CELLS, &at);
+            let fv = _mm256_set1_epi16(f);
+            let mut acc = _mm256_set1_epi16(-FIXED_CLIP);
+            for b in blocks {
+                // Each window's heights are 8 consecutive rows of one template column: two
+                // plain loads, no gather. `new` keeps every window inside `g`; checked here.
+                let (p, q) = (b.at[0] as usize, b.at[1] as usize);
+                if p.max(q) + WINDOW > g.len() {
+                    continue;
                 }
-                let m = _mm512_min_ps(hmax16(&acc), _mm512_set1_ps(CLEARANCE_CLIP));
-                let mut v = [0.0f32; 16];
-                _mm512_storeu_ps(v.as_mut_ptr(), m);
-                let dst = &mut out[plane * TEMPLATE_CELLS + first..(plane + 1) * TEMPLATE_CELLS];
-                for (lane, d) in dst.iter_mut().take(16).enumerate() {
-                    *d = if at.known[first + lane] { v[lane] } else { 0.0 };
-                }
+                let h = _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(_mm_loadu_si128(g.as_ptr().add(p) as *const __m128i)), _mm_loadu_si128(g.as_ptr().add(q) as *const __m128i));
+                acc = clearance_step(acc, h, b, fv);
             }
+            out[o] = hmax_epi16(acc) as f32 * UNFIXED;
         }
+        finish(&at, out);
     }
 
-    /// The reach margin plane (the last): how far each cell's height lies from where the
-    /// heuristics' reachability changes, positive where it fails; 0 where unknown.
+    /// One cell's stencil for one plane at the cell's height: its blocks and the fraction
+    /// (Q15) between its two levels.
+    #[inline(always)]
+    fn stencil(&self, kind: LegKind, plane: usize, c: usize, at: &CellLevels) -> (&[Block], i16) {
+        let i = (set_of(kind, plane) * TEMPLATE_CELLS + c) * HALF_LEVELS + at.half_level[c] as usize;
+        let blocks = self.stencils.get(i).and_then(|s| self.blocks.get(s.first as usize..(s.first + s.len) as usize)).unwrap_or(&[]);
+        (blocks, at.frac[c])
+    }
+
+    /// The reach margin and roughness planes (the last two): how far each cell's height lies
+    /// from where the heuristics' reachability changes, and how far its neighbour statistics
+    /// exceed the roughness limits; each positive where its criterion fails.
     fn reach_plane(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], at: &CellLevels, out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
         let (reach, rough) = out[STENCIL_PLANES * TEMPLATE_CELLS..].split_at_mut(TEMPLATE_CELLS);
-        for (c, d) in reach.iter_mut().enumerate() {
-            let r = self.reach.get(kind as usize * TEMPLATE_CELLS + c);
-            *d = match r {
-                Some(r) if at.known[c] => r.margin(features[c]).clamp(-CLEARANCE_CLIP, CLEARANCE_CLIP),
-                _ => 0.0,
-            };
+        let (Ok(reach), Some(heights)) = (<&mut [f32; TEMPLATE_CELLS]>::try_from(reach), features.first_chunk::<TEMPLATE_CELLS>()) else { return };
+        match self.reach.get(kind as usize) {
+            Some(r) => r.margins(heights, reach),
+            None => reach.fill(0.0),
+        }
+        for (d, &known) in reach.iter_mut().zip(&at.known) {
+            *d = if known { *d } else { 0.0 };
         }
         // The roughness excess: the larger of |mean| and spread over their limits (positive: rough).
         let (mean, std) = features[2 * TEMPLATE_CELLS..].split_at(TEMPLATE_CELLS);
@@ -302,29 +377,66 @@ impl ClearanceTable {
             *d = if at.known[c] { e.clamp(-CLEARANCE_CLIP, CLEARANCE_CLIP) } else { 0.0 };
         }
     }
+}
 
-    /// The stencil entries of one cell and plane at its height (a whole number of blocks of
-    /// 16, within the entry arrays), the half of the level pair and the fraction.
-    #[inline(always)]
-    fn entries(&self, kind: LegKind, plane: usize, c: usize, at: &CellLevels) -> (std::ops::Range<usize>, usize, f32) {
-        let i = ((kind as usize * STENCIL_PLANES + plane) * TEMPLATE_CELLS + c) * (LEVELS - 1) + at.bin[c] as usize;
-        let e = self.bins.get(i).map_or(0..0, |b| b.first as usize..(b.first + b.len) as usize);
-        let f = at.frac[c];
-        (if e.end <= self.column.len() && e.len() % 16 == 0 { e } else { 0..0 }, (f >= 0.5) as usize, f)
+/// The stencil planes' last step: clipped above (the maxima start at the lower clip), 0 where unknown.
+fn finish(at: &CellLevels, out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
+    for plane in out[..STENCIL_PLANES * TEMPLATE_CELLS].chunks_exact_mut(TEMPLATE_CELLS) {
+        for (v, &known) in plane.iter_mut().zip(&at.known) {
+            *v = if known { v.min(CLEARANCE_CLIP) } else { 0.0 };
+        }
     }
+}
+
+/// `_mm_mulhrs_epi16` of one lane: the rounded high half of a Q15 product.
+fn mulhrs(a: i16, b: i16) -> i16 {
+    ((a as i32 * b as i32 + (1 << 14)) >> 15) as i16
+}
+
+/// One block of a stencil: the heights `h` of its columns less their contact heights,
+/// into the running maxima (saturating, as the portable path).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn clearance_step(acc: std::arch::x86_64::__m256i, h: std::arch::x86_64::__m256i, b: &Block, f: std::arch::x86_64::__m256i) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    let base = _mm256_loadu_si256(b.base.as_ptr() as *const __m256i);
+    let slope = _mm256_loadu_si256(b.slope.as_ptr() as *const __m256i);
+    let t = _mm256_adds_epi16(base, _mm256_mulhrs_epi16(slope, f));
+    _mm256_max_epi16(acc, _mm256_subs_epi16(h, t))
+}
+
+/// The largest of 16 signed 16-bit lanes: `minpos` finds the smallest unsigned lane, and
+/// `x ^ 0x7fff` reverses the signed order into the unsigned one.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn hmax_epi16(v: std::arch::x86_64::__m256i) -> i16 {
+    use std::arch::x86_64::*;
+    let m = _mm_max_epi16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+    let flip = _mm_set1_epi16(0x7fff);
+    let r = _mm_minpos_epu16(_mm_xor_si128(m, flip));
+    (_mm_extract_epi16::<0>(r) as u16 as i16) ^ 0x7fff
 }
 
 /// Where each cell's height lies on the level grid.
 struct CellLevels {
-    /// The lower level (0..LEVELS - 1) and the fraction to the next.
-    bin: [u8; TEMPLATE_CELLS],
-    frac: [f32; TEMPLATE_CELLS],
+    /// The level pair (0..LEVELS - 1) and its half: `2 * pair + (fraction >= 0.5)`.
+    half_level: [u8; TEMPLATE_CELLS],
+    /// The fraction from the lower level to the upper, Q15.
+    frac: [i16; TEMPLATE_CELLS],
     known: [bool; TEMPLATE_CELLS],
 }
 
 fn level_of(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> CellLevels {
     let (heights, known) = features.split_at(TEMPLATE_CELLS);
-    let mut out = CellLevels { bin: [0; TEMPLATE_CELLS], frac: [0.0; TEMPLATE_CELLS], known: [false; TEMPLATE_CELLS] };
+    let mut out = CellLevels { half_level: [0; TEMPLATE_CELLS], frac: [0; TEMPLATE_CELLS], known: [false; TEMPLATE_CELLS] };
     // Scaled height to level: (h / HEIGHT_SCALE - LEVEL_MIN) / LEVEL_STEP.
     let (a, b) = ((1.0 / (HEIGHT_SCALE as f64 * LEVEL_STEP)) as f32, (-LEVEL_MIN / LEVEL_STEP) as f32);
     let top = (LEVELS - 1) as f32;
@@ -333,61 +445,22 @@ fn level_of(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> CellLevels {
         let x = heights[c] * a + b;
         let x = if x < 0.0 { 0.0 } else if x > top { top } else { x };
         let j = (x as usize).min(LEVELS - 2);
-        out.bin[c] = j as u8;
-        out.frac[c] = x - j as f32;
+        let f = x - j as f32;
+        out.half_level[c] = (2 * j + (f >= 0.5) as usize) as u8;
+        out.frac[c] = ((f * 32768.0) as i32).min(i16::MAX as i32) as i16;
         out.known[c] = known[c] > 0.0;
     }
     out
 }
 
-/// `table[idx & 255]` per lane from 256 values in 16 registers: 8 two-register permutes
-/// on the low 5 bits, then blends on bits 5, 6 and 7.
-///
-/// # Safety
-/// The CPU has AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn lookup256(table: &[std::arch::x86_64::__m512; 16], idx: std::arch::x86_64::__m512i) -> std::arch::x86_64::__m512 {
-    use std::arch::x86_64::*;
-    let p: [__m512; 8] = std::array::from_fn(|k| _mm512_permutex2var_ps(table[2 * k], idx, table[2 * k + 1]));
-    let bit = |b: i32| _mm512_test_epi32_mask(idx, _mm512_set1_epi32(b));
-    let (b5, b6, b7) = (bit(32), bit(64), bit(128));
-    let q: [__m512; 4] = std::array::from_fn(|k| _mm512_mask_blend_ps(b5, p[2 * k], p[2 * k + 1]));
-    let s = [_mm512_mask_blend_ps(b6, q[0], q[1]), _mm512_mask_blend_ps(b6, q[2], q[3])];
-    _mm512_mask_blend_ps(b7, s[0], s[1])
-}
-
-/// The 16 horizontal maxima of 16 vectors (lane i: the largest of `v[i]`), by a
-/// butterfly of shuffles: 15 maxima in all instead of 4 per vector.
-///
-/// # Safety
-/// The CPU has AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn hmax16(v: &[std::arch::x86_64::__m512; 16]) -> std::arch::x86_64::__m512 {
-    use std::arch::x86_64::*;
-    // Halves: vector k holds 8 partial maxima of v[2k], then 8 of v[2k + 1].
-    let m: [__m512; 8] = std::array::from_fn(|k| _mm512_max_ps(_mm512_shuffle_f32x4::<0x44>(v[2 * k], v[2 * k + 1]), _mm512_shuffle_f32x4::<0xEE>(v[2 * k], v[2 * k + 1])));
-    // Quarters: 128-bit lane j of vector k holds 4 partial maxima of v[4k + j].
-    let n: [__m512; 4] = std::array::from_fn(|k| _mm512_max_ps(_mm512_shuffle_f32x4::<0x88>(m[2 * k], m[2 * k + 1]), _mm512_shuffle_f32x4::<0xDD>(m[2 * k], m[2 * k + 1])));
-    // Pairs: lane j of vector k holds 2 of v[8k + j], then 2 of v[8k + 4 + j].
-    let p: [__m512; 2] = std::array::from_fn(|k| {
-        let (a, b) = (_mm512_castps_pd(n[2 * k]), _mm512_castps_pd(n[2 * k + 1]));
-        _mm512_max_ps(_mm512_castpd_ps(_mm512_unpacklo_pd(a, b)), _mm512_castpd_ps(_mm512_unpackhi_pd(a, b)))
-    });
-    // Element e of 128-bit lane j: the maximum of v[j + 4e]; then back into order.
-    let r = _mm512_max_ps(_mm512_shuffle_ps::<0x88>(p[0], p[1]), _mm512_shuffle_ps::<0xDD>(p[0], p[1]));
-    _mm512_permutexvar_ps(_mm512_setr_epi32(0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15), r)
-}
-
-/// The known heights (scaled) of the network input, -inf for unknown cells and for the
-/// padding up to 256 (any byte index reads inside).
-fn padded_heights(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> [f32; 256] {
-    let mut g = [f32::NEG_INFINITY; 256];
+/// The known heights of the network input in fixed point by template column
+/// (`column * COLUMN_STRIDE + row`), [`FIXED_NONE`] for unknown cells and below the last row.
+fn fixed_columns(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> [i16; TEMPLATE_SIZE * COLUMN_STRIDE] {
+    let mut g = [FIXED_NONE; TEMPLATE_SIZE * COLUMN_STRIDE];
     let (heights, known) = features.split_at(TEMPLATE_CELLS);
-    for ((g, &h), &k) in g.iter_mut().zip(heights).zip(known) {
+    for (c, (&h, &k)) in heights.iter().zip(known).enumerate() {
         if k > 0.0 {
-            *g = h;
+            g[c % TEMPLATE_SIZE * COLUMN_STRIDE + c / TEMPLATE_SIZE] = fixed(h);
         }
     }
     g
@@ -453,56 +526,70 @@ mod tests {
     }
 
     #[test]
-    fn the_vector_path_is_the_portable_one() {
+    fn every_vector_path_is_the_portable_one() {
         let table = ClearanceTable::new(&heuristic());
         for t in terrains() {
             let mut f = [0.0; INPUT_CHANNELS * TEMPLATE_CELLS];
             input_features(&t, &mut f);
-            let (mut a, mut b) = ([0.0; CLEARANCE_PLANES * TEMPLATE_CELLS], [1.0; CLEARANCE_PLANES * TEMPLATE_CELLS]);
-            table.planes(LegKind::of(t.leg), &f, &mut a);
-            table.planes_portable(LegKind::of(t.leg), &f, &mut b);
-            assert_eq!(a, b);
+            let kind = LegKind::of(t.leg);
+            let mut want = [1.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
+            table.planes_portable(kind, &f, &mut want);
+            let mut got = [0.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
+            table.planes(kind, &f, &mut got);
+            assert_eq!(got, want);
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    let mut got = [0.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe { table.planes_avx2(kind, &f, &mut got) };
+                    assert_eq!(got, want, "avx2");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_fixed_point_planes_are_the_f64_maxima() {
+        // The definition, in f64 from the blocks: max over entries of height - contact height.
+        let table = ClearanceTable::new(&heuristic());
+        for t in terrains() {
+            let mut f = [0.0; INPUT_CHANNELS * TEMPLATE_CELLS];
+            input_features(&t, &mut f);
+            let kind = LegKind::of(t.leg);
+            let mut got = [0.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
+            table.planes(kind, &f, &mut got);
+            let at = level_of(&f);
+            for o in 0..STENCIL_PLANES * TEMPLATE_CELLS {
+                let c = o % TEMPLATE_CELLS;
+                let (blocks, q) = table.stencil(kind, o / TEMPLATE_CELLS, c, &at);
+                let mut worst = -CLEARANCE_CLIP as f64;
+                for b in blocks {
+                    for (l, cell) in b.cells().into_iter().enumerate() {
+                        let Some(cell) = cell.filter(|&cell| f[TEMPLATE_CELLS + cell] > 0.0 && b.base[l] != FIXED_ABSENT) else { continue };
+                        let contact = (b.base[l] as f64 + b.slope[l] as f64 * q as f64 / 32768.0) / FIXED as f64;
+                        worst = worst.max(f[cell] as f64 - contact);
+                    }
+                }
+                let want = if at.known[c] { worst.min(CLEARANCE_CLIP as f64) } else { 0.0 };
+                // Heights and rounding to 0.1 mm (1e-3 scaled): a few units at most.
+                assert!((got[o] as f64 - want).abs() <= 2.5e-3, "{o}: {} vs {want}", got[o]);
+            }
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_transposing_reduction_gives_each_vectors_maximum() {
+    fn the_horizontal_maximum_is_the_largest_lane() {
         use std::arch::x86_64::*;
-        if !std::arch::is_x86_feature_detected!("avx512f") {
+        if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
-        let x: [[f32; 16]; 16] = std::array::from_fn(|i| std::array::from_fn(|j| ((i * 7 + j * 13) % 29) as f32 - 0.5 * i as f32));
-        let mut got = [0.0f32; 16];
-        // SAFETY: the CPU has AVX-512F (checked above).
-        unsafe {
-            let v: [__m512; 16] = std::array::from_fn(|i| _mm512_loadu_ps(x[i].as_ptr()));
-            _mm512_storeu_ps(got.as_mut_ptr(), hmax16(&v));
-        }
-        for i in 0..16 {
-            assert_eq!(got[i], x[i].iter().copied().fold(f32::NEG_INFINITY, f32::max), "vector {i}");
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn the_register_lookup_reads_the_table() {
-        use std::arch::x86_64::*;
-        if !std::arch::is_x86_feature_detected!("avx512f") {
-            return;
-        }
-        let table: [f32; 256] = std::array::from_fn(|i| i as f32 * 0.5 - 3.0);
-        for start in (0..256).step_by(7) {
-            let idx: [i32; 16] = std::array::from_fn(|l| ((start + l * 37) % 256) as i32);
-            let mut got = [0.0f32; 16];
-            // SAFETY: the CPU has AVX-512F (checked above).
-            unsafe {
-                let regs: [__m512; 16] = std::array::from_fn(|r| _mm512_loadu_ps(table.as_ptr().add(16 * r)));
-                _mm512_storeu_ps(got.as_mut_ptr(), lookup256(&regs, _mm512_loadu_si512(idx.as_ptr() as *const __m512i)));
-            }
-            for l in 0..16 {
-                assert_eq!(got[l], table[idx[l] as usize]);
-            }
+        for k in 0..40i32 {
+            let x: [i16; 16] = std::array::from_fn(|j| (((j as i32 * 7919 + k * 104_729) % 65_536) - 32_768) as i16);
+            // SAFETY: the CPU has AVX2 (checked above).
+            let got = unsafe { hmax_epi16(_mm256_loadu_si256(x.as_ptr() as *const __m256i)) };
+            assert_eq!(got, *x.iter().max().unwrap(), "{x:?}");
         }
     }
 

@@ -911,6 +911,9 @@ impl Cnn {
                         _ => conv_avx512::<16>(layer, map, src, dst, i != last),
                     }
                 }
+            } else if FMA {
+                // SAFETY: FMA is set only by the AVX2+FMA and AVX-512F entry points.
+                unsafe { conv_avx2(layer, map, src, dst, i != last) };
             } else {
                 conv::<FMA>(layer, map, src, dst, i != last);
             }
@@ -975,13 +978,16 @@ type Passes = [[f32; PP_ROW]; PP_ROWS];
 /// The margin's min-pooling, portable: every offset of the disk (|dr|, |dc| <= MAX_MARGIN).
 fn erode(pp: &Passes, disk: &[(i32, i32)], safe: &mut Rows) {
     for (y, v) in safe.iter_mut().enumerate() {
+        // A local row: LLVM otherwise turns the selects into slow masked stores.
+        let mut m = *v;
         for &(dr, dc) in disk {
             let (r, c) = ((MAX_MARGIN as i32 + y as i32 + dr) as usize, (MAX_MARGIN as i32 + dc) as usize);
             let Some(row) = pp.get(r).and_then(|row| row.get(c..c + LANES)) else { continue };
-            for (a, &b) in v.iter_mut().zip(row) {
+            for (a, &b) in m.iter_mut().zip(row) {
                 *a = if b < *a { b } else { *a };
             }
         }
+        *v = m;
     }
 }
 
@@ -1285,6 +1291,68 @@ unsafe fn conv_avx512<const B: usize>(l: &Layer, map: Option<&[f32]>, input: &[f
             for (b, a) in acc.iter().enumerate().take(channels) {
                 let v = if relu { _mm512_max_ps(*a, _mm512_setzero_ps()) } else { *a };
                 _mm512_mask_storeu_ps(output.as_mut_ptr().add((blk * B + b) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD), ROW_MASK, v);
+            }
+        }
+    }
+}
+
+/// [`conv`] for AVX2 and FMA: [`BLOCK`] output channels of one row in two ymm registers
+/// each, every input row loaded once for all of them. (The portable loop's 15-lane rows do
+/// not vectorise well.)
+///
+/// # Safety
+/// The CPU has AVX2 and FMA. (Sizes are checked here: a layer that does not fit returns.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn conv_avx2(l: &Layer, map: Option<&[f32]>, input: &[f32], output: &mut [f32], relu: bool) {
+    use std::arch::x86_64::*;
+    let (k, d) = (l.kernel, l.dilation);
+    let pad = (k - 1) / 2 * d;
+    let taps = l.cin * k * k;
+    let blocks = l.cout.div_ceil(BLOCK);
+    // Every load below stays inside these bounds: rows and columns within the padding.
+    if pad > MAX_PAD || input.len() < l.cin * PLANE || output.len() < l.cout * PLANE || l.blocked.len() < blocks * taps * BLOCK || l.bias.len() < l.cout {
+        return;
+    }
+    if map.is_some_and(|m| m.len() < l.cout * TEMPLATE_CELLS) {
+        return;
+    }
+    // The row's last 7 lanes (8..15) in the upper register: lane 15 is padding, never written.
+    let tail = _mm256_setr_epi32(-1, -1, -1, -1, -1, -1, -1, 0);
+    for blk in 0..blocks {
+        let channels = (l.cout - blk * BLOCK).min(BLOCK);
+        for y in 0..N {
+            let mut acc = [[_mm256_setzero_ps(); 2]; BLOCK];
+            for (b, a) in acc.iter_mut().enumerate().take(channels) {
+                let co = blk * BLOCK + b;
+                *a = match map {
+                    Some(m) => {
+                        let row = m.as_ptr().add(co * TEMPLATE_CELLS + y * N);
+                        [_mm256_loadu_ps(row), _mm256_maskload_ps(row.add(8), tail)]
+                    }
+                    None => [_mm256_set1_ps(*l.bias.get_unchecked(co)); 2],
+                };
+            }
+            let mut wp = l.blocked.as_ptr().add(blk * taps * BLOCK);
+            for ci in 0..l.cin {
+                for ky in 0..k {
+                    let row = input.as_ptr().add(ci * PLANE + (MAX_PAD + y + ky * d - pad) * ROW + MAX_PAD - pad);
+                    for kx in 0..k {
+                        let src = [_mm256_loadu_ps(row.add(kx * d)), _mm256_loadu_ps(row.add(kx * d + 8))];
+                        for (b, a) in acc.iter_mut().enumerate() {
+                            let w = _mm256_broadcast_ss(&*wp.add(b));
+                            a[0] = _mm256_fmadd_ps(w, src[0], a[0]);
+                            a[1] = _mm256_fmadd_ps(w, src[1], a[1]);
+                        }
+                        wp = wp.add(BLOCK);
+                    }
+                }
+            }
+            for (b, a) in acc.iter().enumerate().take(channels) {
+                let v = if relu { [_mm256_max_ps(a[0], _mm256_setzero_ps()), _mm256_max_ps(a[1], _mm256_setzero_ps())] } else { *a };
+                let dst = output.as_mut_ptr().add((blk * BLOCK + b) * PLANE + (MAX_PAD + y) * ROW + MAX_PAD);
+                _mm256_storeu_ps(dst, v[0]);
+                _mm256_maskstore_ps(dst.add(8), tail, v[1]);
             }
         }
     }
