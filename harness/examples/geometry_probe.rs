@@ -21,7 +21,7 @@ fn main() -> Result<()> {
     let heuristic = hyq::templates::heuristic()?;
     let start = Instant::now();
     let table = ClearanceTable::new(&heuristic);
-    println!("table built in {:.0} ms, {:.1} entries per stencil", start.elapsed().as_secs_f64() * 1e3, table.mean_columns());
+    println!("table built in {:.0} ms, {:.1} MB, {:.1} entries per stencil", start.elapsed().as_secs_f64() * 1e3, table.bytes() as f64 / 1e6, table.mean_columns());
     let labels = set.labels.as_ref().ok_or_else(|| anyhow::anyhow!("the set has no labels"))?;
     // Per plane: cells judged, missed failures, false failures. The collisions are judged
     // where the heuristics check them (reachable cells), the others on every known cell.

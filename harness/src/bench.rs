@@ -56,6 +56,10 @@ pub struct CnnTiming {
     /// templates: the cost without the interruptions a shared machine adds to single calls.
     pub cnn_us_best_median: f64,
     pub cnn_us_best_p99: f64,
+    /// The same choice from the scores of all 225 cells (`Cnn::best_of_all`; the timings
+    /// above are `Cnn::best`, which a pointwise network answers cell by cell).
+    pub cnn_all_cells_us_median: f64,
+    pub cnn_all_cells_us_p99: f64,
     /// Heuristic median / CNN median.
     pub speedup_median: f64,
     /// Four legs at the CNN's p99, against the 4 ms command period, %.
@@ -96,17 +100,19 @@ pub fn simd_path() -> &'static str {
     "portable"
 }
 
-/// Per-template CNN timings (forward pass and selection), µs, over `repeat` passes.
-pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize) -> Vec<f64> {
+/// Per-template CNN timings (forward pass and selection: `Cnn::best`, or with `all_cells`
+/// `Cnn::best_of_all`), µs, over `repeat` passes.
+pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize, all_cells: bool) -> Vec<f64> {
     let mut scratch = CnnScratch::new();
+    let mut choose = |t: &Template| if all_cells { cnn.best_of_all(t, &mut scratch) } else { cnn.best(t, &mut scratch) };
     for t in templates.iter().take(200) {
-        black_box(cnn.best(black_box(t), &mut scratch));
+        black_box(choose(black_box(t)));
     }
     let mut us = Vec::with_capacity(templates.len() * repeat.max(1));
     for _ in 0..repeat.max(1) {
         for t in templates {
             let start = Instant::now();
-            black_box(cnn.best(black_box(t), &mut scratch));
+            black_box(choose(black_box(t)));
             us.push(start.elapsed().as_secs_f64() * 1e6);
         }
     }
@@ -162,7 +168,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let weights = args.weights.clone().unwrap_or_else(|| crate::package::repository_root().join(crate::cnn::WEIGHTS));
     let cnn = if args.weights.is_some() || weights.exists() { Some(crate::cnn::model::load_cnn(&weights)?) } else { None };
     let cnn_timing = cnn.as_ref().map(|cnn| {
-        let mut us = time_cnn(cnn, &templates, args.repeat);
+        let mut us = time_cnn(cnn, &templates, args.repeat, false);
+        let mut all = time_cnn(cnn, &templates, args.repeat, true);
+        all.sort_by(f64::total_cmp);
         let mut best = fastest_pass(&us, templates.len());
         best.sort_by(f64::total_cmp);
         us.sort_by(f64::total_cmp);
@@ -176,6 +184,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
             cnn_us_max: cnn_max,
             cnn_us_best_median: percentile(&best, 50.0),
             cnn_us_best_p99: percentile(&best, 99.0),
+            cnn_all_cells_us_median: percentile(&all, 50.0),
+            cnn_all_cells_us_p99: percentile(&all, 99.0),
             speedup_median: median / cnn_median,
             four_legs_p99_pct_of_4ms: 100.0 * 4.0 * p99 / 4000.0,
             simd: simd_path().to_string(),
@@ -198,6 +208,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             Some(c) => {
                 println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}", "cnn", "", c.cnn_us_median, c.cnn_us_p99, c.cnn_us_max);
                 println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "cnn best", "", c.cnn_us_best_median, c.cnn_us_best_p99, args.repeat);
+                println!("{:<12} {:>10} {:>10.2} {:>10.2}   (the same choice from all 225 cells' scores)", "cnn all", "", c.cnn_all_cells_us_median, c.cnn_all_cells_us_p99);
                 println!(
                     "cnn {} ({} MACs, {}): {:.0}x faster at the median; four legs at p99 take {:.2} % of the 4 ms command period",
                     c.cnn_arch, c.cnn_macs, c.simd, c.speedup_median, c.four_legs_p99_pct_of_4ms

@@ -71,7 +71,7 @@ const FIXED_CLIP: i16 = (CLEARANCE_CLIP * FIXED) as i16;
 /// and, per lane, the contact height `base + slope * fraction` (fixed point, fraction in Q15;
 /// [`FIXED_ABSENT`] where the window's row is not in the stencil).
 #[repr(C)]
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Block {
     at: [u16; 2],
     base: [i16; BLOCK],
@@ -118,6 +118,8 @@ pub struct ClearanceTable {
 struct ReachBounds {
     bounds: [[f32; TEMPLATE_CELLS]; MAX_BOUNDS],
     reachable_below: [u32; TEMPLATE_CELLS],
+    /// How many of the bounds some cell uses: the rest are +inf everywhere.
+    used: usize,
 }
 
 impl ReachBounds {
@@ -127,7 +129,7 @@ impl ReachBounds {
         let mut reachable = self.reachable_below;
         out.fill(CLEARANCE_CLIP);
         // Unused bounds are +inf: never at or below h, never the nearest. Branch-free, so it vectorises.
-        for bounds in &self.bounds {
+        for bounds in self.bounds.iter().take(self.used) {
             for c in 0..TEMPLATE_CELLS {
                 let (b, h) = (bounds[c], heights[c]);
                 reachable[c] ^= (b <= h) as u32;
@@ -137,6 +139,22 @@ impl ReachBounds {
         }
         for c in 0..TEMPLATE_CELLS {
             out[c] = if reachable[c] == 1 { -out[c] } else { out[c] };
+        }
+    }
+
+    /// [`Self::margins`] of one cell, the same operations in the same order.
+    fn margin(&self, h: f32, c: usize) -> f32 {
+        let (mut reachable, mut d) = (self.reachable_below.get(c).copied().unwrap_or(0), CLEARANCE_CLIP);
+        for bounds in self.bounds.iter().take(self.used) {
+            let b = bounds.get(c).copied().unwrap_or(f32::INFINITY);
+            reachable ^= (b <= h) as u32;
+            let e = (b - h).abs();
+            d = if e < d { e } else { d };
+        }
+        if reachable == 1 {
+            -d
+        } else {
+            d
         }
     }
 }
@@ -213,7 +231,7 @@ impl ClearanceTable {
             }
             (0.5 * (lo + hi) * HEIGHT_SCALE as f64) as f32
         };
-        let unbounded = ReachBounds { bounds: [[f32::INFINITY; TEMPLATE_CELLS]; MAX_BOUNDS], reachable_below: [0; TEMPLATE_CELLS] };
+        let unbounded = ReachBounds { bounds: [[f32::INFINITY; TEMPLATE_CELLS]; MAX_BOUNDS], reachable_below: [0; TEMPLATE_CELLS], used: 0 };
         let mut t = ClearanceTable { stencils: Vec::new(), blocks: Vec::new(), reach: vec![unbounded.clone(), unbounded], rough_mean: (p.roughness_mean_max * HEIGHT_SCALE as f64) as f32, rough_std: (p.roughness_std_max * HEIGHT_SCALE as f64) as f32 };
         // Set by set, in the order of `set_of`: the frontal set once, then the shins of LF and LH.
         let sets: [(usize, Leg); SETS] = [(0, Leg::LF), (1, Leg::LF), (1, Leg::LH)];
@@ -224,6 +242,7 @@ impl ClearanceTable {
                     r.reachable_below[cell.index()] = reached[0] as u32;
                     for (k, j) in (0..LEVELS - 1).filter(|&j| reached[j] != reached[j + 1]).take(MAX_BOUNDS).enumerate() {
                         r.bounds[k][cell.index()] = bound(cell, leg, j);
+                        r.used = r.used.max(k + 1);
                     }
                 }
                 for pair in levels.windows(2) {
@@ -275,7 +294,18 @@ impl ClearanceTable {
             block.slope[WINDOW..].copy_from_slice(&b.2);
             self.blocks.push(block);
         }
-        self.stencils.push(Stencil { first, len: self.blocks.len() as u32 - first });
+        let len = self.blocks.len() as u32 - first;
+        // Both halves of a level pair are the same where no column is out of reach at either
+        // level: stored once (half the table, so more of it stays in cache).
+        let lower = self.stencils.last().copied().filter(|p| half == 1 && p.len == len);
+        let same = lower.filter(|p| self.blocks.get(p.first as usize..(p.first + len) as usize) == self.blocks.get(first as usize..));
+        match same {
+            Some(p) => {
+                self.blocks.truncate(first as usize);
+                self.stencils.push(p);
+            }
+            None => self.stencils.push(Stencil { first, len }),
+        }
     }
 
     /// Multiply-accumulates of [`Self::planes`] per template: two per stencil entry of
@@ -287,7 +317,13 @@ impl ClearanceTable {
     /// Columns per stencil (cell, plane and half level), on average, padding included: the
     /// work of [`Self::planes`] per cell and plane.
     pub fn mean_columns(&self) -> f64 {
-        (self.blocks.len() * BLOCK) as f64 / self.stencils.len().max(1) as f64
+        let lanes: usize = self.stencils.iter().map(|s| s.len as usize * BLOCK).sum();
+        lanes as f64 / self.stencils.len().max(1) as f64
+    }
+
+    /// The table's size in bytes (stencils, blocks, reach bounds).
+    pub fn bytes(&self) -> usize {
+        self.stencils.len() * std::mem::size_of::<Stencil>() + self.blocks.len() * std::mem::size_of::<Block>() + self.reach.len() * std::mem::size_of::<ReachBounds>()
     }
 
     /// The clearance planes of a template from its network input (left-leg frame; see
@@ -306,19 +342,24 @@ impl ClearanceTable {
     pub fn planes_portable(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
         let (g, at) = (fixed_columns(features), level_of(features));
         self.reach_plane(kind, features, &at, out);
-        for o in 0..STENCIL_PLANES * TEMPLATE_CELLS {
-            let (blocks, f) = self.stencil(kind, o / TEMPLATE_CELLS, o % TEMPLATE_CELLS, &at);
-            let mut worst = -FIXED_CLIP;
-            for b in blocks {
-                for l in 0..BLOCK {
-                    let t = b.base[l].saturating_add(mulhrs(b.slope[l], f));
-                    let h = g.get(b.at[l / WINDOW] as usize + l % WINDOW).copied().unwrap_or(FIXED_NONE);
-                    worst = worst.max(h.saturating_sub(t));
-                }
-            }
-            out[o] = worst as f32 * UNFIXED;
+        for (o, v) in out.iter_mut().take(STENCIL_PLANES * TEMPLATE_CELLS).enumerate() {
+            *v = self.stencil_max_portable(kind, o, &at, &g) as f32 * UNFIXED;
         }
         finish(&at, out);
+    }
+
+    /// The maximum of stencil `o` (plane-major) over the column heights `g`, portable.
+    fn stencil_max_portable(&self, kind: LegKind, o: usize, at: &CellLevels, g: &[i16; TEMPLATE_SIZE * COLUMN_STRIDE]) -> i16 {
+        let (blocks, f) = self.stencil(kind, o / TEMPLATE_CELLS, o % TEMPLATE_CELLS, at);
+        let mut worst = -FIXED_CLIP;
+        for b in blocks {
+            for l in 0..BLOCK {
+                let t = b.base[l].saturating_add(mulhrs(b.slope[l], f));
+                let h = g.get(b.at[l / WINDOW] as usize + l % WINDOW).copied().unwrap_or(FIXED_NONE);
+                worst = worst.max(h.saturating_sub(t));
+            }
+        }
+        worst
     }
 
     /// # Safety
@@ -329,23 +370,46 @@ impl ClearanceTable {
         use std::arch::x86_64::*;
         let (g, at) = (fixed_columns(features), level_of(features));
         self.reach_plane(kind, features, &at, out);
-        for o in 0..STENCIL_PLANES * TEMPLATE_CELLS {
-            let (blocks, f) = self.stencil(kind, o / TEMPLATE_CELLS, o % TEMPLATE_CELLS, &at);
-            let fv = _mm256_set1_epi16(f);
-            let mut acc = _mm256_set1_epi16(-FIXED_CLIP);
-            for b in blocks {
-                // Each window's heights are 8 consecutive rows of one template column: two
-                // plain loads, no gather. `new` keeps every window inside `g`; checked here.
-                let (p, q) = (b.at[0] as usize, b.at[1] as usize);
-                if p.max(q) + WINDOW > g.len() {
-                    continue;
-                }
-                let h = _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(_mm_loadu_si128(g.as_ptr().add(p) as *const __m128i)), _mm_loadu_si128(g.as_ptr().add(q) as *const __m128i));
-                acc = clearance_step(acc, h, b, fv);
+        // Eight stencils at a time, so that one transposing reduction gives their maxima.
+        let (n, unfix) = (STENCIL_PLANES * TEMPLATE_CELLS, _mm256_set1_ps(UNFIXED));
+        let mut o = 0;
+        while o + 8 <= n {
+            let mut acc = [_mm256_setzero_si256(); 8];
+            for (i, a) in acc.iter_mut().enumerate() {
+                *a = self.stencil_max_avx2(kind, o + i, &at, &g);
             }
-            out[o] = hmax_epi16(acc) as f32 * UNFIXED;
+            _mm256_storeu_ps(out.as_mut_ptr().add(o), _mm256_mul_ps(_mm256_cvtepi32_ps(hmax8_epi16(&acc)), unfix));
+            o += 8;
+        }
+        for o in o..n {
+            out[o] = hmax_epi16(self.stencil_max_avx2(kind, o, &at, &g)) as f32 * UNFIXED;
         }
         finish(&at, out);
+    }
+
+    /// The running maxima (16 lanes) of stencil `o` (plane-major) over the column heights `g`.
+    ///
+    /// # Safety
+    /// The CPU has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn stencil_max_avx2(&self, kind: LegKind, o: usize, at: &CellLevels, g: &[i16; TEMPLATE_SIZE * COLUMN_STRIDE]) -> std::arch::x86_64::__m256i {
+        use std::arch::x86_64::*;
+        let (blocks, f) = self.stencil(kind, o / TEMPLATE_CELLS, o % TEMPLATE_CELLS, at);
+        let fv = _mm256_set1_epi16(f);
+        let mut acc = _mm256_set1_epi16(-FIXED_CLIP);
+        for b in blocks {
+            // Each window's heights are 8 consecutive rows of one template column: two
+            // plain loads, no gather. `new` keeps every window inside `g`; checked here.
+            let (p, q) = (b.at[0] as usize, b.at[1] as usize);
+            if p.max(q) + WINDOW > g.len() {
+                continue;
+            }
+            let h = _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(_mm_loadu_si128(g.as_ptr().add(p) as *const __m128i)), _mm_loadu_si128(g.as_ptr().add(q) as *const __m128i));
+            acc = clearance_step(acc, h, b, fv);
+        }
+        acc
     }
 
     /// One cell's stencil for one plane at the cell's height: its blocks and the fraction
@@ -373,9 +437,64 @@ impl ClearanceTable {
         // The roughness excess: the larger of |mean| and spread over their limits (positive: rough).
         let (mean, std) = features[2 * TEMPLATE_CELLS..].split_at(TEMPLATE_CELLS);
         for (c, d) in rough.iter_mut().take(TEMPLATE_CELLS).enumerate() {
-            let e = (mean[c].abs() - self.rough_mean).max(std[c] - self.rough_std);
-            *d = if at.known[c] { e.clamp(-CLEARANCE_CLIP, CLEARANCE_CLIP) } else { 0.0 };
+            *d = self.rough_at(mean[c], std[c], at.known[c]);
         }
+    }
+
+    /// The roughness excess of one cell: the larger of |mean| and spread over their limits.
+    #[inline(always)]
+    fn rough_at(&self, mean: f32, std: f32, known: bool) -> f32 {
+        let e = (mean.abs() - self.rough_mean).max(std - self.rough_std);
+        if known {
+            e.clamp(-CLEARANCE_CLIP, CLEARANCE_CLIP)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// One template's clearance planes cell by cell (for a choice that looks at a few cells
+/// only): the per-template preparation once, then [`CellPlanes::at`] per cell, equal to
+/// [`ClearanceTable::planes`] there bit for bit. Allocation-free.
+pub struct CellPlanes<'a> {
+    table: &'a ClearanceTable,
+    kind: LegKind,
+    features: &'a [f32; INPUT_CHANNELS * TEMPLATE_CELLS],
+    g: [i16; TEMPLATE_SIZE * COLUMN_STRIDE],
+    at: CellLevels,
+    avx2: bool,
+}
+
+impl<'a> CellPlanes<'a> {
+    // Inlined: in a caller compiled for AVX2 the preparation vectorises and the stencils' calls disappear.
+    #[inline(always)]
+    pub fn new(table: &'a ClearanceTable, kind: LegKind, features: &'a [f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2 = false;
+        CellPlanes { table, kind, features, g: fixed_columns(features), at: level_of(features), avx2 }
+    }
+
+    /// The four planes' values at cell `c` (left-leg frame, `row * 15 + col`; 0 beyond).
+    #[inline(always)]
+    pub fn at(&self, c: usize) -> [f32; CLEARANCE_PLANES] {
+        let (t, at) = (self.table, &self.at);
+        if c >= TEMPLATE_CELLS || !at.known[c] {
+            return [0.0; CLEARANCE_PLANES];
+        }
+        let stencil = |plane: usize| -> f32 {
+            let o = plane * TEMPLATE_CELLS + c;
+            #[cfg(target_arch = "x86_64")]
+            if self.avx2 {
+                // SAFETY: the CPU has AVX2 (detected in `new`).
+                return unsafe { hmax_epi16(t.stencil_max_avx2(self.kind, o, at, &self.g)) } as f32 * UNFIXED;
+            }
+            t.stencil_max_portable(self.kind, o, at, &self.g) as f32 * UNFIXED
+        };
+        let reach = t.reach.get(self.kind as usize).map_or(0.0, |r| r.margin(self.features[c], c));
+        let (mean, std) = (self.features[2 * TEMPLATE_CELLS + c], self.features[3 * TEMPLATE_CELLS + c]);
+        [stencil(0).min(CLEARANCE_CLIP), stencil(1).min(CLEARANCE_CLIP), reach, t.rough_at(mean, std, true)]
     }
 }
 
@@ -425,6 +544,30 @@ unsafe fn hmax_epi16(v: std::arch::x86_64::__m256i) -> i16 {
     (_mm_extract_epi16::<0>(r) as u16 as i16) ^ 0x7fff
 }
 
+/// The largest lane of each of 8 vectors of 16 signed 16-bit lanes, as 32-bit lanes in
+/// order: halves, quarters, then pairs and single lanes folded together, 8 vectors at once.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn hmax8_epi16(a: &[std::arch::x86_64::__m256i; 8]) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    // 128-bit half j of m[k]: 8 partial maxima of a[2k + j].
+    let m: [__m256i; 4] = std::array::from_fn(|k| _mm256_max_epi16(_mm256_permute2x128_si256::<0x20>(a[2 * k], a[2 * k + 1]), _mm256_permute2x128_si256::<0x31>(a[2 * k], a[2 * k + 1])));
+    // 64-bit groups of n[j]: 4 partials each of a[4j], a[4j + 2] (low half), a[4j + 1], a[4j + 3] (high half).
+    let n: [__m256i; 2] = std::array::from_fn(|j| _mm256_max_epi16(_mm256_unpacklo_epi64(m[2 * j], m[2 * j + 1]), _mm256_unpackhi_epi64(m[2 * j], m[2 * j + 1])));
+    // Every lane of a group: the group's maximum (swap dwords, then words, within each group).
+    let t: [__m256i; 2] = std::array::from_fn(|j| {
+        let x = _mm256_max_epi16(n[j], _mm256_shuffle_epi32::<0b10_11_00_01>(n[j]));
+        _mm256_max_epi16(x, _mm256_shufflehi_epi16::<0b10_11_00_01>(_mm256_shufflelo_epi16::<0b10_11_00_01>(x)))
+    });
+    // Dwords [a0, a4, a2, a6 | a1, a5, a3, a7], each the maximum twice: sign-extend one copy, then reorder.
+    let v = _mm256_srai_epi32::<16>(_mm256_blend_epi32::<0b1010_1010>(t[0], t[1]));
+    _mm256_permutevar8x32_epi32(v, _mm256_setr_epi32(0, 4, 2, 6, 1, 5, 3, 7))
+}
+
 /// Where each cell's height lies on the level grid.
 struct CellLevels {
     /// The level pair (0..LEVELS - 1) and its half: `2 * pair + (fraction >= 0.5)`.
@@ -434,6 +577,7 @@ struct CellLevels {
     known: [bool; TEMPLATE_CELLS],
 }
 
+#[inline(always)]
 fn level_of(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> CellLevels {
     let (heights, known) = features.split_at(TEMPLATE_CELLS);
     let mut out = CellLevels { half_level: [0; TEMPLATE_CELLS], frac: [0; TEMPLATE_CELLS], known: [false; TEMPLATE_CELLS] };
@@ -444,9 +588,10 @@ fn level_of(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> CellLevels {
         // Comparisons, not clamp or f32::max: no NaN handling (features are finite), so the loop vectorises.
         let x = heights[c] * a + b;
         let x = if x < 0.0 { 0.0 } else if x > top { top } else { x };
-        let j = (x as usize).min(LEVELS - 2);
+        // 32-bit integers throughout: the loop vectorises.
+        let j = (x as i32).min(LEVELS as i32 - 2);
         let f = x - j as f32;
-        out.half_level[c] = (2 * j + (f >= 0.5) as usize) as u8;
+        out.half_level[c] = (2 * j + (f >= 0.5) as i32) as u8;
         out.frac[c] = ((f * 32768.0) as i32).min(i16::MAX as i32) as i16;
         out.known[c] = known[c] > 0.0;
     }
@@ -455,12 +600,19 @@ fn level_of(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> CellLevels {
 
 /// The known heights of the network input in fixed point by template column
 /// (`column * COLUMN_STRIDE + row`), [`FIXED_NONE`] for unknown cells and below the last row.
+#[inline(always)]
 fn fixed_columns(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> [i16; TEMPLATE_SIZE * COLUMN_STRIDE] {
-    let mut g = [FIXED_NONE; TEMPLATE_SIZE * COLUMN_STRIDE];
     let (heights, known) = features.split_at(TEMPLATE_CELLS);
-    for (c, (&h, &k)) in heights.iter().zip(known).enumerate() {
-        if k > 0.0 {
-            g[c % TEMPLATE_SIZE * COLUMN_STRIDE + c / TEMPLATE_SIZE] = fixed(h);
+    // Converted in template order (the loop vectorises), then transposed.
+    let mut q = [FIXED_NONE; TEMPLATE_CELLS];
+    for ((q, &h), &k) in q.iter_mut().zip(heights).zip(known) {
+        let v = fixed(h);
+        *q = if k > 0.0 { v } else { FIXED_NONE };
+    }
+    let mut g = [FIXED_NONE; TEMPLATE_SIZE * COLUMN_STRIDE];
+    for (col, g) in g.chunks_exact_mut(COLUMN_STRIDE).enumerate() {
+        for (row, v) in g.iter_mut().take(TEMPLATE_SIZE).enumerate() {
+            *v = q[row * TEMPLATE_SIZE + col];
         }
     }
     g
@@ -550,6 +702,25 @@ mod tests {
     }
 
     #[test]
+    fn the_planes_cell_by_cell_are_the_planes() {
+        let table = ClearanceTable::new(&heuristic());
+        for t in terrains() {
+            let mut f = [0.0; INPUT_CHANNELS * TEMPLATE_CELLS];
+            input_features(&t, &mut f);
+            let kind = LegKind::of(t.leg);
+            let mut want = [0.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
+            table.planes(kind, &f, &mut want);
+            let cells = CellPlanes::new(&table, kind, &f);
+            for c in 0..TEMPLATE_CELLS {
+                let got = cells.at(c);
+                for p in 0..CLEARANCE_PLANES {
+                    assert_eq!(got[p].to_bits(), want[p * TEMPLATE_CELLS + c].to_bits(), "plane {p} cell {c}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn the_fixed_point_planes_are_the_f64_maxima() {
         // The definition, in f64 from the blocks: max over entries of height - contact height.
         let table = ClearanceTable::new(&heuristic());
@@ -574,6 +745,27 @@ mod tests {
                 let want = if at.known[c] { worst.min(CLEARANCE_CLIP as f64) } else { 0.0 };
                 // Heights and rounding to 0.1 mm (1e-3 scaled): a few units at most.
                 assert!((got[o] as f64 - want).abs() <= 2.5e-3, "{o}: {} vs {want}", got[o]);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_transposing_reduction_gives_each_vectors_maximum() {
+        use std::arch::x86_64::*;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        for k in 0..20i32 {
+            let x: [[i16; 16]; 8] = std::array::from_fn(|i| std::array::from_fn(|j| ((((i * 16 + j) as i32 * 7919 + k * 104_729) % 65_536) - 32_768) as i16));
+            let mut got = [0i32; 8];
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe {
+                let v: [__m256i; 8] = std::array::from_fn(|i| _mm256_loadu_si256(x[i].as_ptr() as *const __m256i));
+                _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, hmax8_epi16(&v));
+            }
+            for i in 0..8 {
+                assert_eq!(got[i], *x[i].iter().max().unwrap() as i32, "vector {i}");
             }
         }
     }

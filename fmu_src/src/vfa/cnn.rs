@@ -80,6 +80,8 @@ use safetensors::tensor::{Dtype, SafeTensors};
 use std::path::Path;
 use std::sync::Arc;
 
+mod pointwise;
+
 /// The value of the weights file's `format` metadata entry.
 pub const FORMAT: &str = "hyq-vfa-cnn/1";
 /// Input planes: height, known mask, and the mean and standard deviation of the height
@@ -582,6 +584,8 @@ pub struct Cnn {
     metadata: Vec<(String, String)>,
     /// The clearance planes' stencils (an arch with `g`: set by [`Cnn::set_clearance`]).
     clearance: Option<Arc<ClearanceTable>>,
+    /// The layers again for the cell-by-cell choice, when the network is pointwise.
+    pointwise: Option<pointwise::Pointwise>,
 }
 
 /// Scores are logits clamped to +- this: the choice only asks which side of the
@@ -751,7 +755,7 @@ impl Cnn {
             cells
         };
         let maxplus = if arch.maxplus > 0 { Some(MaxPlus::from_tensors(arch.maxplus, arch.tying, &get)?) } else { None };
-        Ok(Cnn {
+        let mut net = Cnn {
             arch: arch.clone(),
             layers,
             maxplus,
@@ -762,7 +766,10 @@ impl Cnn {
             disk: Vec::new(),
             metadata,
             clearance: None,
-        })
+            pointwise: None,
+        };
+        net.pointwise = pointwise::Pointwise::of(&net);
+        Ok(net)
     }
 
     /// The stencils of the clearance planes: built from the heuristics the network was
@@ -849,8 +856,18 @@ impl Cnn {
     }
 
     /// The foothold the network picks: the cell predicted safe nearest the nominal one;
-    /// None when it predicts no safe cell. Allocation-free.
+    /// None when it predicts no safe cell. Allocation-free. A pointwise network (every
+    /// layer 1 x 1) looks at the cells the choice needs only (`cnn/pointwise.rs`), with the
+    /// same result as [`Cnn::best_of_all`].
     pub fn best(&self, t: &Template, scratch: &mut CnnScratch) -> Option<Cell> {
+        match self.choose_pointwise(t) {
+            Some(choice) => choice,
+            None => self.best_of_all(t, scratch),
+        }
+    }
+
+    /// [`Cnn::best`] from the scores of all 225 cells.
+    pub fn best_of_all(&self, t: &Template, scratch: &mut CnnScratch) -> Option<Cell> {
         let mut s = [0.0; TEMPLATE_CELLS];
         self.scores(t, scratch, &mut s);
         self.select(t.leg, &s)
@@ -1570,6 +1587,42 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_cell_by_cell_choice_is_the_full_passs() {
+        let table = Arc::new(ClearanceTable::new(&crate::vfa::heuristics::tests::heuristic()));
+        let (mut chosen, mut none) = (0, 0);
+        for (k, arch) in ["g,4k1,6k1,c", "g,8k1,c", "5k1,3k1", "g,16k1,16k1,c"].into_iter().enumerate() {
+            let mut net = random_net(arch, 11 + k as u64);
+            net.set_clearance(table.clone());
+            assert!(net.pointwise.is_some(), "{arch}");
+            let mut scratch = CnnScratch::new();
+            for (margin, threshold) in [(0.0, -0.5), (1.5, -1.0), (2.0, -3.0), (3.0, -40.0), (1.0, 0.5), (2.0, 1.5), (0.0, 3.0), (1.5, 8.0)] {
+                net.set_margin(margin).unwrap();
+                net.set_threshold(threshold).unwrap();
+                for leg in Leg::ALL {
+                    for seed in 0..6 {
+                        let t = bumpy(leg, seed);
+                        let want = net.best_of_all(&t, &mut scratch);
+                        assert_eq!(net.best(&t, &mut scratch), want, "{arch} margin {margin} threshold {threshold} {leg:?} seed {seed}");
+                        let mut s = [0.0; TEMPLATE_CELLS];
+                        net.scores_portable(&t, &mut scratch, &mut s);
+                        assert_eq!(net.choose::<false>(&t), Some(net.select(t.leg, &s)), "{arch} portable");
+                        (chosen, none) = (chosen + want.is_some() as usize, none + want.is_none() as usize);
+                    }
+                }
+            }
+        }
+        // Both outcomes occur.
+        assert!(chosen > 0 && none > 0, "{chosen} chosen, {none} none");
+    }
+
+    #[test]
+    fn a_network_with_a_wider_kernel_or_a_branch_is_not_pointwise() {
+        for arch in ["4,c", "4k1,m2,4k1,c", "g,4k1,4k3,c"] {
+            assert!(random_net(arch, 2).pointwise.is_none(), "{arch}");
         }
     }
 

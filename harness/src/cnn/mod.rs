@@ -351,6 +351,9 @@ pub struct Agreement {
     pub same_choice_pct: f64,
     /// Templates where the plain argmax of the 225 logits is the same, %.
     pub same_argmax_pct: f64,
+    /// Templates where the FMU's own choice (`Cnn::best`: cell by cell for a pointwise
+    /// network) is the choice from all its logits, %.
+    pub best_same_pct: f64,
 }
 
 #[derive(Serialize, Debug, Clone)]
@@ -382,7 +385,7 @@ pub fn evaluate_set(name: &str, net: &Net, cnn: &Cnn, set: &TemplateSet) -> Resu
     let templates: Vec<&Template> = set.templates.iter().collect();
     let reference = candle_scores(net, &templates, &Device::Cpu, true)?;
     let mut scratch = CnnScratch::new();
-    let (mut max_diff, mut same_choice, mut same_argmax) = (0.0f64, 0usize, 0usize);
+    let (mut max_diff, mut same_choice, mut same_argmax, mut best_same) = (0.0f64, 0usize, 0usize, 0usize);
     let mut picked: Vec<Option<Cell>> = Vec::with_capacity(set.len());
     for (t, r) in templates.iter().zip(&reference) {
         let mut s = [0.0f32; TEMPLATE_CELLS];
@@ -393,13 +396,16 @@ pub fn evaluate_set(name: &str, net: &Net, cnn: &Cnn, set: &TemplateSet) -> Resu
         let choice = cnn.select(t.leg, &s);
         same_choice += (choice == cnn.select(t.leg, r)) as usize;
         same_argmax += (argmax(&s) == argmax(r)) as usize;
-        picked.push(choice);
+        // What the FMU does: the choice it reports is this one.
+        let best = cnn.best(t, &mut scratch);
+        best_same += (best == choice) as usize;
+        picked.push(best);
     }
     let pct = |k: usize| 100.0 * k as f64 / set.len().max(1) as f64;
     Ok(SetEvaluation {
         name: name.to_string(),
         report: metrics::report(set, &picked)?,
-        fmu_vs_candle: Agreement { max_abs_diff: max_diff, same_choice_pct: pct(same_choice), same_argmax_pct: pct(same_argmax) },
+        fmu_vs_candle: Agreement { max_abs_diff: max_diff, same_choice_pct: pct(same_choice), same_argmax_pct: pct(same_argmax), best_same_pct: pct(best_same) },
     })
 }
 
@@ -413,8 +419,8 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
             s.report.print_table(&s.name);
             let g = &s.fmu_vs_candle;
             println!(
-                "  FMU forward vs candle: max |diff| {:.2e}, same choice {:.3} %, same argmax {:.3} %",
-                g.max_abs_diff, g.same_choice_pct, g.same_argmax_pct
+                "  FMU forward vs candle: max |diff| {:.2e}, same choice {:.3} %, same argmax {:.3} %; FMU choice (Cnn::best) = choice from all its logits on {:.3} %",
+                g.max_abs_diff, g.same_choice_pct, g.same_argmax_pct, g.best_same_pct
             );
         }
     }
