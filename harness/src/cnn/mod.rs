@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 /// the max-plus pruning of the previous shipped model (16k1,m8,16k1,c), for archs with a branch.
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
-pub const DEFAULT_ARCH: &str = "g,16k1,16k1,c";
+pub const DEFAULT_ARCH: &str = "g,8k1,8k1,c";
 pub const DEFAULT_EPOCHS: usize = 60;
 pub const DEFAULT_LIVE: usize = 32;
 pub const DEFAULT_TUNE: usize = 0;
