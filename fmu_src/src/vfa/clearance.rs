@@ -492,9 +492,60 @@ impl<'a> CellPlanes<'a> {
             }
             t.stencil_max_portable(self.kind, o, at, &self.g) as f32 * UNFIXED
         };
+        let [reach, rough] = self.reach_and_roughness(c);
+        [stencil(0).min(CLEARANCE_CLIP), stencil(1).min(CLEARANCE_CLIP), reach, rough]
+    }
+
+    /// The last two planes at a known cell `c`.
+    #[inline(always)]
+    fn reach_and_roughness(&self, c: usize) -> [f32; 2] {
+        let t = self.table;
         let reach = t.reach.get(self.kind as usize).map_or(0.0, |r| r.margin(self.features[c], c));
         let (mean, std) = (self.features[2 * TEMPLATE_CELLS + c], self.features[3 * TEMPLATE_CELLS + c]);
-        [stencil(0).min(CLEARANCE_CLIP), stencil(1).min(CLEARANCE_CLIP), reach, t.rough_at(mean, std, true)]
+        [reach, t.rough_at(mean, std, true)]
+    }
+
+    /// [`Self::at`] for 8 cells at once (one transposing reduction per plane on the AVX2 path).
+    #[inline(always)]
+    pub fn at8(&self, cells: &[usize; 8]) -> [[f32; CLEARANCE_PLANES]; 8] {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: the CPU has AVX2 (detected in `new`).
+            return unsafe { self.at8_avx2(cells) };
+        }
+        cells.map(|c| self.at(c))
+    }
+
+    /// # Safety
+    /// The CPU has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn at8_avx2(&self, cells: &[usize; 8]) -> [[f32; CLEARANCE_PLANES]; 8] {
+        use std::arch::x86_64::*;
+        let (t, at) = (self.table, &self.at);
+        let mut out = [[0.0f32; CLEARANCE_PLANES]; 8];
+        for plane in 0..STENCIL_PLANES {
+            let mut acc = [_mm256_setzero_si256(); 8];
+            for (a, &c) in acc.iter_mut().zip(cells) {
+                *a = t.stencil_max_avx2(self.kind, plane * TEMPLATE_CELLS + c.min(TEMPLATE_CELLS - 1), at, &self.g);
+            }
+            // As `at`: the maximum scaled, then clipped above.
+            let v = _mm256_min_ps(_mm256_mul_ps(_mm256_cvtepi32_ps(hmax8_epi16(&acc)), _mm256_set1_ps(UNFIXED)), _mm256_set1_ps(CLEARANCE_CLIP));
+            let mut lanes = [0.0f32; 8];
+            _mm256_storeu_ps(lanes.as_mut_ptr(), v);
+            for (o, &x) in out.iter_mut().zip(&lanes) {
+                o[plane] = x;
+            }
+        }
+        for (o, &c) in out.iter_mut().zip(cells) {
+            if c >= TEMPLATE_CELLS || !at.known[c] {
+                *o = [0.0; CLEARANCE_PLANES];
+            } else {
+                [o[2], o[3]] = self.reach_and_roughness(c);
+            }
+        }
+        out
     }
 }
 
@@ -716,6 +767,10 @@ mod tests {
                 for p in 0..CLEARANCE_PLANES {
                     assert_eq!(got[p].to_bits(), want[p * TEMPLATE_CELLS + c].to_bits(), "plane {p} cell {c}");
                 }
+            }
+            for first in (0..TEMPLATE_CELLS).step_by(5) {
+                let ids: [usize; 8] = std::array::from_fn(|k| (first + 3 * k) % TEMPLATE_CELLS);
+                assert_eq!(cells.at8(&ids), ids.map(|c| cells.at(c)), "cells {ids:?}");
             }
         }
     }

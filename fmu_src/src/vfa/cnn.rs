@@ -385,18 +385,24 @@ pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CE
     let (mut hp, mut kp) = ([[0.0f32; W]; N + 2], [[0.0f32; W]; N + 2]);
     let mirror = !t.leg.is_left();
     for row in 0..N {
-        // Mirror the whole row first: a per-cell mirrored index does not vectorise.
-        let mut heights = t.heights[row];
+        // Mirror the whole row first: a per-cell mirrored index does not vectorise. Then
+        // whole rows of 16 lanes (the 16th unknown, the ring's right side) and plain copies:
+        // a 15-lane loop compiles to masked stores, which are slow on some CPUs.
+        let mut heights = [f32::NAN; LANES];
+        heights[..N].copy_from_slice(&t.heights[row]);
         if mirror {
-            heights.reverse();
+            heights[..N].reverse();
         }
-        for (col, &h) in heights.iter().enumerate() {
-            let i = row * N + col;
-            let known = h.is_finite();
-            out[i] = if known { h.clamp(-HEIGHT_CLIP, HEIGHT_CLIP) * HEIGHT_SCALE } else { 0.0 };
-            out[TEMPLATE_CELLS + i] = known as u8 as f32;
-            (hp[row + 1][col + 1], kp[row + 1][col + 1]) = (out[i], out[TEMPLATE_CELLS + i]);
+        let (mut h, mut k) = ([0.0f32; LANES], [0.0f32; LANES]);
+        for ((h, k), &v) in h.iter_mut().zip(k.iter_mut()).zip(&heights) {
+            let known = v.is_finite();
+            *h = if known { v.clamp(-HEIGHT_CLIP, HEIGHT_CLIP) * HEIGHT_SCALE } else { 0.0 };
+            *k = known as u8 as f32;
         }
+        hp[row + 1][1..LANES + 1].copy_from_slice(&h);
+        kp[row + 1][1..LANES + 1].copy_from_slice(&k);
+        out[row * N..(row + 1) * N].copy_from_slice(&h[..N]);
+        out[TEMPLATE_CELLS + row * N..TEMPLATE_CELLS + (row + 1) * N].copy_from_slice(&k[..N]);
     }
     let (_, stats) = out.split_at_mut(2 * TEMPLATE_CELLS);
     let (mean, std) = stats.split_at_mut(TEMPLATE_CELLS);
@@ -416,13 +422,17 @@ pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CE
                 }
             }
         }
-        for x in 0..N {
+        // Whole rows of 16 lanes, then plain copies (as above).
+        let (mut m16, mut s16) = ([0.0f32; LANES], [0.0f32; LANES]);
+        for x in 0..LANES {
             // Nothing counts for an unknown cell.
             let n = n[x] * kp[row + 1][x + 1];
             let m = if n > 0.0 { sum[x] / n } else { 0.0 };
-            mean[row * N + x] = m;
-            std[row * N + x] = if n > 0.0 { (sum2[x] / n - m * m).max(0.0).sqrt() } else { 0.0 };
+            m16[x] = m;
+            s16[x] = if n > 0.0 { (sum2[x] / n - m * m).max(0.0).sqrt() } else { 0.0 };
         }
+        mean[row * N..(row + 1) * N].copy_from_slice(&m16[..N]);
+        std[row * N..(row + 1) * N].copy_from_slice(&s16[..N]);
     }
 }
 
@@ -586,6 +596,8 @@ pub struct Cnn {
     clearance: Option<Arc<ClearanceTable>>,
     /// The layers again for the cell-by-cell choice, when the network is pointwise.
     pointwise: Option<pointwise::Pointwise>,
+    /// Every cell's margin disk, for the cell-by-cell choice.
+    disks: pointwise::Disks,
 }
 
 /// Scores are logits clamped to +- this: the choice only asks which side of the
@@ -767,6 +779,7 @@ impl Cnn {
             metadata,
             clearance: None,
             pointwise: None,
+            disks: pointwise::Disks::new(&[(0, 0)]),
         };
         net.pointwise = pointwise::Pointwise::of(&net);
         Ok(net)
@@ -791,6 +804,9 @@ impl Cnn {
         }
         self.margin = cells;
         self.disk = margin_disk(cells);
+        // Nearest first (a min does not care): the cell-by-cell choice meets failures sooner.
+        self.disk.sort_by_key(|&(dr, dc)| dr * dr + dc * dc);
+        self.disks = pointwise::Disks::new(&self.disk);
         Ok(())
     }
 

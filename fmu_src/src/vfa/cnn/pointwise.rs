@@ -1,10 +1,11 @@
 //! The foothold choice of a pointwise network, cell by cell. When every layer is 1 x 1 (and
 //! there is no max-plus branch), a cell's "passes" logit depends on that cell's inputs
 //! only, so the choice need not score all 225 cells: candidates are tried in order of
-//! preference, and each needs the cells of its margin disk, computed once and kept. On
-//! open ground the first candidate wins after a few dozen cells. The result is the full
-//! pass's choice exactly: every cell's value is computed with the same operations in the
-//! same order (fused or not as the full pass on that CPU), and the planes by
+//! preference, and each needs the cells of its margin disk, computed 8 at a time, nearest
+//! first, and kept; a failing cell rules out at once every candidate whose disk holds it.
+//! On open ground the first candidate wins after 13 cells (the 2-cell disk). The result is
+//! the full pass's choice exactly: every cell's value is computed with the same operations
+//! in the same order (fused or not as the full pass on that CPU), and the planes by
 //! [`CellPlanes`].
 
 use super::{canonical_cell, input_features, Cnn, LegKind, CRITERIA, INPUT_CHANNELS, MAX_CHANNELS, N, SCORE_LIMIT};
@@ -167,7 +168,59 @@ fn head(x: &Lanes, criteria: bool) -> [f32; GROUP] {
     })
 }
 
+/// Per cell of the template its margin disk's cells within the template (in the disk's
+/// order: nearest first), and the same as a bit set: the choice's bookkeeping without
+/// bounds arithmetic.
+#[derive(Clone, Debug)]
+pub(super) struct Disks {
+    /// Cell c's disk is `cells[start[c]..start[c + 1]]`.
+    start: Vec<usize>,
+    cells: Vec<u8>,
+    masks: Vec<Mask>,
+}
+
+/// A set of template cells, one bit each.
+type Mask = [u64; 4];
+
+impl Disks {
+    pub(super) fn new(disk: &[(i32, i32)]) -> Disks {
+        let (mut start, mut cells, mut masks) = (vec![0], Vec::new(), Vec::new());
+        for c in Cell::all() {
+            let mut mask = [0u64; 4];
+            for &(dr, dc) in disk {
+                let (r, col) = (c.row as i32 + dr, c.col as i32 + dc);
+                if (0..N as i32).contains(&r) && (0..N as i32).contains(&col) {
+                    let i = r as usize * N + col as usize;
+                    cells.push(i as u8);
+                    mask[i / 64] |= 1 << (i % 64);
+                }
+            }
+            start.push(cells.len());
+            masks.push(mask);
+        }
+        Disks { start, cells, masks }
+    }
+
+    /// Cell c's disk (empty for a cell beyond the template).
+    #[inline(always)]
+    fn of(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
+        let (a, b) = (self.start.get(c).copied().unwrap_or(0), self.start.get(c + 1).copied().unwrap_or(0));
+        self.cells.get(a..b).unwrap_or(&[]).iter().map(|&i| i as usize)
+    }
+
+    #[inline(always)]
+    fn mask(&self, c: usize) -> Mask {
+        self.masks.get(c).copied().unwrap_or([0; 4])
+    }
+}
+
+#[inline(always)]
+fn has(m: &Mask, c: usize) -> bool {
+    (m[(c / 64) % 4] >> (c % 64)) & 1 == 1
+}
+
 /// Cells evaluated together.
+/// (8: [`CellPlanes::at8`] reduces 8 stencils at once.)
 const GROUP: usize = 8;
 /// Per cell of a group, its channels.
 type Lanes = [[Chunk; CHUNKS]; GROUP];
@@ -199,60 +252,63 @@ impl Cnn {
         let kind = LegKind::of(t.leg);
         let planes = table.map(|table| CellPlanes::new(table, kind, &features));
         let (mut done, mut passes) = ([false; TEMPLATE_CELLS], [0.0f32; TEMPLATE_CELLS]);
-        // No margin set: the cell alone.
-        let disk = if self.disk.is_empty() { &[(0, 0)][..] } else { &self.disk[..] };
         // With the threshold inside the clamp, a candidate passes exactly when every cell of
         // its disk does; a failing cell then rules out every candidate around it at once.
         let (thr, exact) = (self.threshold, (-SCORE_LIMIT..SCORE_LIMIT).contains(&self.threshold));
-        let mut blocked = [false; TEMPLATE_CELLS];
-        let mut todo = [0usize; TEMPLATE_CELLS];
+        let mut blocked: Mask = [0; 4];
+        let mut todo = [0usize; GROUP];
         let side = !t.leg.is_left() as usize;
         // The disk's cells within the template (cells beyond it do not count).
-        let around = |centre: Cell| {
-            disk.iter().filter_map(move |&(dr, dc)| {
-                let (r, c) = (centre.row as i32 + dr, centre.col as i32 + dc);
-                ((0..N as i32).contains(&r) && (0..N as i32).contains(&c)).then_some(r as usize * N + c as usize)
-            })
-        };
+        let around = |centre: Cell| self.disks.of(centre.index());
         let order = &self.order[side];
         for (k, &cell) in order.iter().enumerate() {
             let centre = canonical_cell(t.leg, cell);
-            if exact && blocked[centre.index()] {
+            if exact && has(&blocked, centre.index()) {
                 continue;
             }
-            // The disk's cells not computed yet; a short last group is filled with the next
-            // candidates' (needed if this one fails, and otherwise lanes that cost nothing).
-            let (mut m, mut queued) = (0, [false; TEMPLATE_CELLS]);
-            for c in around(centre) {
-                if !done[c] && m < todo.len() {
-                    (todo[m], queued[c], m) = (c, true, m + 1);
+            // The disk's cells not computed yet, nearest first, a group at a time until the
+            // candidate fails or its disk is complete. A short group is filled with the next
+            // candidates' cells (their centres first: likely needed, and otherwise lanes
+            // that cost nothing).
+            loop {
+                let (mut m, mut queued): (usize, Mask) = (0, [0; 4]);
+                for c in around(centre) {
+                    if !done[c] && m < GROUP {
+                        (todo[m], m) = (c, m + 1);
+                        queued[(c / 64) % 4] |= 1 << (c % 64);
+                    }
                 }
-            }
-            if m % GROUP != 0 {
+                if m == 0 {
+                    break;
+                }
                 'fill: for next in order[k + 1..].iter().map(|&c| canonical_cell(t.leg, c)) {
-                    if exact && blocked[next.index()] {
+                    if m == GROUP {
+                        break;
+                    }
+                    if exact && has(&blocked, next.index()) {
                         continue;
                     }
                     for c in around(next) {
-                        if !done[c] && !queued[c] && m < todo.len() {
-                            (todo[m], queued[c], m) = (c, true, m + 1);
-                            if m % GROUP == 0 {
+                        if !done[c] && !has(&queued, c) {
+                            (todo[m], m) = (c, m + 1);
+                            queued[(c / 64) % 4] |= 1 << (c % 64);
+                            if m == GROUP {
                                 break 'fill;
                             }
                         }
                     }
                 }
-            }
-            for group in todo[..m].chunks(GROUP) {
-                let ids: [usize; GROUP] = std::array::from_fn(|k| group[k.min(group.len() - 1)]);
+                let group = &todo[..m];
+                let ids: [usize; GROUP] = std::array::from_fn(|k| group[k.min(m - 1)]);
                 let mut input: Lanes = [[[0.0; W]; CHUNKS]; GROUP];
-                for (row, &c) in input.iter_mut().zip(&ids) {
+                let cell_planes = planes.as_ref().map(|p| p.at8(&ids));
+                for (lane, (row, &c)) in input.iter_mut().zip(&ids).enumerate() {
                     // Channels 0..4 the features, 4..8 the planes: the first chunk.
                     for (ch, v) in row[0].iter_mut().take(INPUT_CHANNELS).enumerate() {
                         *v = features[ch * TEMPLATE_CELLS + c];
                     }
-                    if let Some(planes) = &planes {
-                        row[0][INPUT_CHANNELS..INPUT_CHANNELS + CLEARANCE_PLANES].copy_from_slice(&planes.at(c));
+                    if let Some(cp) = &cell_planes {
+                        row[0][INPUT_CHANNELS..INPUT_CHANNELS + CLEARANCE_PLANES].copy_from_slice(&cp[lane]);
                     }
                 }
                 let out = p.passes::<FMA>(kind, &ids, &input, self.arch.criteria);
@@ -260,11 +316,17 @@ impl Cnn {
                     (done[c], passes[c]) = (true, v);
                     if exact && v <= thr {
                         // The disk is symmetric: the candidates whose disk holds c are the cells of c's.
-                        for b in around(Cell { row: c / N, col: c % N }) {
-                            blocked[b] = true;
+                        for (b, m) in blocked.iter_mut().zip(self.disks.mask(c)) {
+                            *b |= m;
                         }
                     }
                 }
+                if exact && has(&blocked, centre.index()) {
+                    break;
+                }
+            }
+            if exact && has(&blocked, centre.index()) {
+                continue;
             }
             let least = around(centre).fold(f32::INFINITY, |m, c| if passes[c] < m { passes[c] } else { m });
             if least.clamp(-SCORE_LIMIT, SCORE_LIMIT) > thr {
