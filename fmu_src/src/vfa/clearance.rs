@@ -43,7 +43,7 @@ pub const CLEARANCE_CLIP: f32 = 2.0;
 const WINDOW: usize = 8;
 /// Lanes per block: two windows, one 256-bit vector.
 const BLOCK: usize = 2 * WINDOW;
-/// The heights by template column ([`fixed_columns`]): its 15 rows, then nothing up to the
+/// The heights by template column ([`prepare`]): its 15 rows, then nothing up to the
 /// stride, so that a window starting on any row reads inside.
 const COLUMN_STRIDE: usize = TEMPLATE_SIZE + WINDOW + 1;
 /// The window of padding: column 0 below its last row, where nothing is.
@@ -67,7 +67,7 @@ const FIXED_NONE: i16 = i16::MIN;
 /// [`CLEARANCE_CLIP`] in fixed point.
 const FIXED_CLIP: i16 = (CLEARANCE_CLIP * FIXED) as i16;
 
-/// Two windows of a stencil: where each starts in [`fixed_columns`] (column * stride + row)
+/// Two windows of a stencil: where each starts in [`prepare`]'s heights (column * stride + row)
 /// and, per lane, the contact height `base + slope * fraction` (fixed point, fraction in Q15;
 /// [`FIXED_ABSENT`] where the window's row is not in the stencil).
 #[repr(C)]
@@ -340,7 +340,7 @@ impl ClearanceTable {
 
     /// [`Self::planes`] without SIMD (the reference of the vector paths, bit for bit).
     pub fn planes_portable(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
-        let (g, at) = (fixed_columns(features), level_of(features));
+        let (g, at) = prepare(features, false);
         self.reach_plane(kind, features, &at, out);
         for (o, v) in out.iter_mut().take(STENCIL_PLANES * TEMPLATE_CELLS).enumerate() {
             *v = self.stencil_max_portable(kind, o, &at, &g) as f32 * UNFIXED;
@@ -368,7 +368,7 @@ impl ClearanceTable {
     #[target_feature(enable = "avx2")]
     unsafe fn planes_avx2(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
         use std::arch::x86_64::*;
-        let (g, at) = (fixed_columns(features), level_of(features));
+        let (g, at) = prepare(features, true);
         self.reach_plane(kind, features, &at, out);
         // Eight stencils at a time, so that one transposing reduction gives their maxima.
         let (n, unfix) = (STENCIL_PLANES * TEMPLATE_CELLS, _mm256_set1_ps(UNFIXED));
@@ -473,7 +473,8 @@ impl<'a> CellPlanes<'a> {
         let avx2 = std::arch::is_x86_feature_detected!("avx2");
         #[cfg(not(target_arch = "x86_64"))]
         let avx2 = false;
-        CellPlanes { table, kind, features, g: fixed_columns(features), at: level_of(features), avx2 }
+        let (g, at) = prepare(features, avx2);
+        CellPlanes { table, kind, features, g, at, avx2 }
     }
 
     /// The four planes' values at cell `c` (left-leg frame, `row * 15 + col`; 0 beyond).
@@ -628,38 +629,57 @@ struct CellLevels {
     known: [bool; TEMPLATE_CELLS],
 }
 
+/// Scaled height to level: `h * LEVEL_A + LEVEL_B` is `(h / HEIGHT_SCALE - LEVEL_MIN) / LEVEL_STEP`.
+const LEVEL_A: f32 = (1.0 / (HEIGHT_SCALE as f64 * LEVEL_STEP)) as f32;
+const LEVEL_B: f32 = (-LEVEL_MIN / LEVEL_STEP) as f32;
+const LEVEL_TOP: f32 = (LEVELS - 1) as f32;
+
+/// One cell's half level, fraction (Q15) and whether it is known, from its scaled height
+/// and known mask (the reference of [`prepare_avx2`]).
 #[inline(always)]
-fn level_of(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> CellLevels {
-    let (heights, known) = features.split_at(TEMPLATE_CELLS);
-    let mut out = CellLevels { half_level: [0; TEMPLATE_CELLS], frac: [0; TEMPLATE_CELLS], known: [false; TEMPLATE_CELLS] };
-    // Scaled height to level: (h / HEIGHT_SCALE - LEVEL_MIN) / LEVEL_STEP.
-    let (a, b) = ((1.0 / (HEIGHT_SCALE as f64 * LEVEL_STEP)) as f32, (-LEVEL_MIN / LEVEL_STEP) as f32);
-    let top = (LEVELS - 1) as f32;
-    for c in 0..TEMPLATE_CELLS {
-        // Comparisons, not clamp or f32::max: no NaN handling (features are finite), so the loop vectorises.
-        let x = heights[c] * a + b;
-        let x = if x < 0.0 { 0.0 } else if x > top { top } else { x };
-        // 32-bit integers throughout: the loop vectorises.
-        let j = (x as i32).min(LEVELS as i32 - 2);
-        let f = x - j as f32;
-        out.half_level[c] = (2 * j + (f >= 0.5) as i32) as u8;
-        out.frac[c] = ((f * 32768.0) as i32).min(i16::MAX as i32) as i16;
-        out.known[c] = known[c] > 0.0;
-    }
-    out
+fn level_at(h: f32, known: f32) -> (u8, i16, bool) {
+    // Comparisons, not clamp or f32::max: no NaN handling (features are finite).
+    let x = h * LEVEL_A + LEVEL_B;
+    let x = if x < 0.0 { 0.0 } else if x > LEVEL_TOP { LEVEL_TOP } else { x };
+    let j = (x as i32).min(LEVELS as i32 - 2);
+    let f = x - j as f32;
+    ((2 * j + (f >= 0.5) as i32) as u8, ((f * 32768.0) as i32).min(i16::MAX as i32) as i16, known > 0.0)
 }
 
-/// The known heights of the network input in fixed point by template column
-/// (`column * COLUMN_STRIDE + row`), [`FIXED_NONE`] for unknown cells and below the last row.
+/// One cell's height in fixed point, [`FIXED_NONE`] where unknown.
 #[inline(always)]
-fn fixed_columns(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> [i16; TEMPLATE_SIZE * COLUMN_STRIDE] {
-    let (heights, known) = features.split_at(TEMPLATE_CELLS);
-    // Converted in template order (the loop vectorises), then transposed.
-    let mut q = [FIXED_NONE; TEMPLATE_CELLS];
-    for ((q, &h), &k) in q.iter_mut().zip(heights).zip(known) {
-        let v = fixed(h);
-        *q = if k > 0.0 { v } else { FIXED_NONE };
+fn fixed_at(h: f32, known: f32) -> i16 {
+    if known > 0.0 {
+        fixed(h)
+    } else {
+        FIXED_NONE
     }
+}
+
+/// The per-template preparation: the known heights in fixed point by template column
+/// (`column * COLUMN_STRIDE + row`, [`FIXED_NONE`] for unknown cells and below the last
+/// row), and where each cell's height lies on the level grid.
+#[inline(always)]
+fn prepare(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], avx2: bool) -> ([i16; TEMPLATE_SIZE * COLUMN_STRIDE], CellLevels) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the caller has detected AVX2.
+        return unsafe { prepare_avx2(features) };
+    }
+    let _ = avx2;
+    let (heights, known) = features.split_at(TEMPLATE_CELLS);
+    let mut at = CellLevels { half_level: [0; TEMPLATE_CELLS], frac: [0; TEMPLATE_CELLS], known: [false; TEMPLATE_CELLS] };
+    let mut q = [FIXED_NONE; TEMPLATE_CELLS];
+    for c in 0..TEMPLATE_CELLS {
+        (at.half_level[c], at.frac[c], at.known[c]) = level_at(heights[c], known[c]);
+        q[c] = fixed_at(heights[c], known[c]);
+    }
+    (by_column(&q), at)
+}
+
+/// Heights in template order to [`prepare`]'s column order.
+#[inline(always)]
+fn by_column(q: &[i16; TEMPLATE_CELLS]) -> [i16; TEMPLATE_SIZE * COLUMN_STRIDE] {
     let mut g = [FIXED_NONE; TEMPLATE_SIZE * COLUMN_STRIDE];
     for (col, g) in g.chunks_exact_mut(COLUMN_STRIDE).enumerate() {
         for (row, v) in g.iter_mut().take(TEMPLATE_SIZE).enumerate() {
@@ -667,6 +687,53 @@ fn fixed_columns(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> [i16; TEM
         }
     }
     g
+}
+
+/// [`prepare`] 8 cells at a time (the scalar conversions saturate, one instruction each
+/// here, with the same results for the finite, clamped features).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn prepare_avx2(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> ([i16; TEMPLATE_SIZE * COLUMN_STRIDE], CellLevels) {
+    use std::arch::x86_64::*;
+    let (heights, known) = features.split_at(TEMPLATE_CELLS);
+    let mut at = CellLevels { half_level: [0; TEMPLATE_CELLS], frac: [0; TEMPLATE_CELLS], known: [false; TEMPLATE_CELLS] };
+    let mut q = [FIXED_NONE; TEMPLATE_CELLS];
+    let zero = _mm256_setzero_ps();
+    let whole = TEMPLATE_CELLS / 8 * 8;
+    for c in (0..whole).step_by(8) {
+        let (h, k) = (_mm256_loadu_ps(heights.as_ptr().add(c)), _mm256_loadu_ps(known.as_ptr().add(c)));
+        // As `level_at`: the max and min give its comparisons' results on finite values.
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_add_ps(_mm256_mul_ps(h, _mm256_set1_ps(LEVEL_A)), _mm256_set1_ps(LEVEL_B)), zero), _mm256_set1_ps(LEVEL_TOP));
+        let j = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(LEVELS as i32 - 2));
+        let f = _mm256_sub_ps(x, _mm256_cvtepi32_ps(j));
+        let upper = _mm256_and_si256(_mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(f, _mm256_set1_ps(0.5))), _mm256_set1_epi32(1));
+        let half = _mm256_add_epi32(_mm256_add_epi32(j, j), upper);
+        let frac = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(f, _mm256_set1_ps(32768.0))), _mm256_set1_epi32(i16::MAX as i32));
+        // As `fixed`: half away from zero, then truncation (|heights| <= 10 scaled fit 16 bits).
+        let xf = _mm256_mul_ps(h, _mm256_set1_ps(FIXED));
+        let away = _mm256_blendv_ps(_mm256_set1_ps(-0.5), _mm256_set1_ps(0.5), _mm256_cmp_ps::<_CMP_GE_OQ>(xf, zero));
+        let fx = _mm256_cvttps_epi32(_mm256_add_ps(xf, away));
+        let is_known = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(k, zero));
+        let fx = _mm256_blendv_epi8(_mm256_set1_epi32(FIXED_NONE as i32), fx, is_known);
+        let (mut hv, mut fv, mut xv) = ([0i32; 8], [0i32; 8], [0i32; 8]);
+        _mm256_storeu_si256(hv.as_mut_ptr() as *mut __m256i, half);
+        _mm256_storeu_si256(fv.as_mut_ptr() as *mut __m256i, frac);
+        _mm256_storeu_si256(xv.as_mut_ptr() as *mut __m256i, fx);
+        let bits = _mm256_movemask_ps(_mm256_castsi256_ps(is_known));
+        for l in 0..8 {
+            (at.half_level[c + l], at.frac[c + l], at.known[c + l]) = (hv[l] as u8, fv[l] as i16, (bits >> l) & 1 == 1);
+            q[c + l] = xv[l].clamp(i16::MIN as i32, i16::MAX as i32) as i16;
+        }
+    }
+    for c in whole..TEMPLATE_CELLS {
+        (at.half_level[c], at.frac[c], at.known[c]) = level_at(heights[c], known[c]);
+        q[c] = fixed_at(heights[c], known[c]);
+    }
+    (by_column(&q), at)
 }
 
 #[cfg(test)]
@@ -775,6 +842,34 @@ mod tests {
         }
     }
 
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vector_preparation_is_the_scalar_one() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        // Heights on and between levels and half levels, at the clip and beyond the grid, -0.0, unknown cells.
+        let mut f = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
+        for c in 0..TEMPLATE_CELLS {
+            let level = LEVEL_MIN as f32 + LEVEL_STEP as f32 * (c % 70) as f32 * 0.25;
+            f[c] = match c % 9 {
+                0 => -10.0,
+                1 => 10.0,
+                2 => -0.0,
+                3 => 0.00049 * (c as f32 - 112.0),
+                _ => level * HEIGHT_SCALE + (c % 4) as f32 * 1e-4,
+            };
+            f[TEMPLATE_CELLS + c] = if c % 11 == 5 { 0.0 } else { 1.0 };
+        }
+        let (g, at) = prepare(&f, false);
+        // SAFETY: the CPU has AVX2 (checked above).
+        let (gv, atv) = unsafe { prepare_avx2(&f) };
+        assert_eq!(g, gv);
+        assert_eq!(at.half_level, atv.half_level);
+        assert_eq!(at.frac, atv.frac);
+        assert_eq!(at.known, atv.known);
+    }
+
     #[test]
     fn the_fixed_point_planes_are_the_f64_maxima() {
         // The definition, in f64 from the blocks: max over entries of height - contact height.
@@ -785,7 +880,7 @@ mod tests {
             let kind = LegKind::of(t.leg);
             let mut got = [0.0; CLEARANCE_PLANES * TEMPLATE_CELLS];
             table.planes(kind, &f, &mut got);
-            let at = level_of(&f);
+            let (_, at) = prepare(&f, false);
             for o in 0..STENCIL_PLANES * TEMPLATE_CELLS {
                 let c = o % TEMPLATE_CELLS;
                 let (blocks, q) = table.stencil(kind, o / TEMPLATE_CELLS, c, &at);
