@@ -18,7 +18,7 @@
 //! cell's height) in 16-bit fixed point (0.1 mm), as windows of 8 consecutive rows of one
 //! template column: the swing and the shin run forward, so a stencil is a few short column
 //! runs, and each window's heights are one plain load, no gather. Built once (allocates;
-//! about 0.25 s and 10 MB); [`ClearanceTable::planes`] allocates nothing and cannot panic.
+//! about 0.25 s and 7 MB); [`ClearanceTable::planes`] allocates nothing and cannot panic.
 
 use super::cnn::{LegKind, HEIGHT_SCALE, INPUT_CHANNELS};
 use super::heuristics::Heuristic;

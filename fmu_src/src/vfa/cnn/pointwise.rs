@@ -192,7 +192,7 @@ impl Disks {
                 if (0..N as i32).contains(&r) && (0..N as i32).contains(&col) {
                     let i = r as usize * N + col as usize;
                     cells.push(i as u8);
-                    mask[i / 64] |= 1 << (i % 64);
+                    put(&mut mask, i);
                 }
             }
             start.push(cells.len());
@@ -217,6 +217,11 @@ impl Disks {
 #[inline(always)]
 fn has(m: &Mask, c: usize) -> bool {
     (m[(c / 64) % 4] >> (c % 64)) & 1 == 1
+}
+
+#[inline(always)]
+fn put(m: &mut Mask, c: usize) {
+    m[(c / 64) % 4] |= 1 << (c % 64);
 }
 
 /// Cells evaluated together.
@@ -275,7 +280,7 @@ impl Cnn {
                 for c in around(centre) {
                     if !done[c] && m < GROUP {
                         (todo[m], m) = (c, m + 1);
-                        queued[(c / 64) % 4] |= 1 << (c % 64);
+                        put(&mut queued, c);
                     }
                 }
                 if m == 0 {
@@ -291,7 +296,7 @@ impl Cnn {
                     for c in around(next) {
                         if !done[c] && !has(&queued, c) {
                             (todo[m], m) = (c, m + 1);
-                            queued[(c / 64) % 4] |= 1 << (c % 64);
+                            put(&mut queued, c);
                             if m == GROUP {
                                 break 'fill;
                             }
