@@ -179,3 +179,23 @@ fn bad_inputs_are_errors() {
     assert!(format!("{err:#}").contains("not a safetensors"), "{err:#}");
     assert!(data::build(&data::Recipe { artificial: 0, seed: 1, collected: vec![] }, dir.path()).is_err());
 }
+
+/// The shipped network's cell-by-cell choice (`Cnn::best`) is the full pass's on templates
+/// of every terrain type: its bookkeeping (which cells it computes, when it stops) is only
+/// exercised in full by trained weights on real terrain.
+#[test]
+fn the_shipped_networks_choice_is_its_full_passs() {
+    use hyq::templates::generate::{Generator, GeneratorConfig};
+    let cnn = hyq::cnn::model::load_cnn(&hyq::package::repository_root().join(cnn::WEIGHTS)).unwrap();
+    let g = Generator::new(1, GeneratorConfig::default()).unwrap();
+    let mut scratch = CnnScratch::new();
+    let (mut chosen, n) = (0, 3000);
+    for i in 0..n {
+        let t = g.template(i).unwrap().template;
+        let best = cnn.best(&t, &mut scratch);
+        assert_eq!(best, cnn.best_of_all(&t, &mut scratch), "template {i}");
+        chosen += best.is_some() as usize;
+    }
+    // Both outcomes occur.
+    assert!(chosen > 0 && chosen < n as usize, "{chosen} of {n} chosen");
+}

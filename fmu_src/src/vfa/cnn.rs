@@ -766,6 +766,7 @@ impl Cnn {
             cells.sort_by_key(|&c| preference(leg, c));
             cells
         };
+        let order = [ordered(Leg::LF), ordered(Leg::RF)];
         let maxplus = if arch.maxplus > 0 { Some(MaxPlus::from_tensors(arch.maxplus, arch.tying, &get)?) } else { None };
         let mut net = Cnn {
             arch: arch.clone(),
@@ -773,13 +774,13 @@ impl Cnn {
             maxplus,
             bias_map,
             threshold,
-            order: [ordered(Leg::LF), ordered(Leg::RF)],
+            order,
             margin: 0.0,
             disk: Vec::new(),
             metadata,
             clearance: None,
             pointwise: None,
-            disks: pointwise::Disks::new(&[(0, 0)]),
+            disks: pointwise::Disks::new(&[(0, 0)], &order),
         };
         net.pointwise = pointwise::Pointwise::of(&net);
         Ok(net)
@@ -804,9 +805,9 @@ impl Cnn {
         }
         self.margin = cells;
         self.disk = margin_disk(cells);
-        // Nearest first (a min does not care): the cell-by-cell choice meets failures sooner.
+        // Nearest first (a min does not care).
         self.disk.sort_by_key(|&(dr, dc)| dr * dr + dc * dc);
-        self.disks = pointwise::Disks::new(&self.disk);
+        self.disks = pointwise::Disks::new(&self.disk, &self.order);
         Ok(())
     }
 
@@ -1582,6 +1583,31 @@ mod tests {
         t
     }
 
+    fn noise(leg: Leg, seed: u32) -> Template {
+        let mut t = Template::flat(leg);
+        let mut x = seed.wrapping_mul(2654435761) | 1;
+        for c in Cell::all() {
+            // xorshift: heights within +- 8 cm
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            t.heights[c.row][c.col] = (x % 1000) as f32 * 1.6e-4 - 0.08;
+        }
+        t
+    }
+
+    fn stairs(leg: Leg, seed: u32) -> Template {
+        let mut t = Template::flat(leg);
+        for c in Cell::all() {
+            let (f, l) = c.offset();
+            t.heights[c.row][c.col] = 0.06 * (f + 7).div_euclid(seed as i32 - 3) as f32 + 0.01 * (l % 3) as f32;
+            if (f * 5 + l * 3 + seed as i32) % 11 == 0 {
+                t.heights[c.row][c.col] = f32::NAN;
+            }
+        }
+        t
+    }
+
     #[test]
     fn forward_pass_matches_a_direct_convolution_on_every_path() {
         let table = Arc::new(ClearanceTable::new(&crate::vfa::heuristics::tests::heuristic()));
@@ -1619,13 +1645,21 @@ mod tests {
                 net.set_margin(margin).unwrap();
                 net.set_threshold(threshold).unwrap();
                 for leg in Leg::ALL {
-                    for seed in 0..6 {
-                        let t = bumpy(leg, seed);
+                    for seed in 0..24 {
+                        // Bumps; stairs with narrow treads and holes; noise: few safe cells,
+                        // scattered (the probes' case), in every order.
+                        let t = match seed {
+                            0..6 => bumpy(leg, seed),
+                            6..10 => stairs(leg, seed),
+                            _ => noise(leg, seed),
+                        };
                         let want = net.best_of_all(&t, &mut scratch);
                         assert_eq!(net.best(&t, &mut scratch), want, "{arch} margin {margin} threshold {threshold} {leg:?} seed {seed}");
                         let mut s = [0.0; TEMPLATE_CELLS];
                         net.scores_portable(&t, &mut scratch, &mut s);
-                        assert_eq!(net.choose::<false>(&t), Some(net.select(t.leg, &s)), "{arch} portable");
+                        // Outside the clamp (-40) the full pass answers.
+                        let inside = (-SCORE_LIMIT..SCORE_LIMIT).contains(&threshold);
+                        assert_eq!(net.choose::<false>(&t), inside.then(|| net.select(t.leg, &s)), "{arch} portable");
                         (chosen, none) = (chosen + want.is_some() as usize, none + want.is_none() as usize);
                     }
                 }

@@ -1,16 +1,20 @@
 //! The foothold choice of a pointwise network, cell by cell. When every layer is 1 x 1 (and
 //! there is no max-plus branch), a cell's "passes" logit depends on that cell's inputs
-//! only, so the choice need not score all 225 cells: candidates are tried in order of
-//! preference, and each needs the cells of its margin disk, computed 8 at a time, nearest
-//! first, and kept; a failing cell rules out at once every candidate whose disk holds it.
-//! On open ground the first candidate wins after 13 cells (the 2-cell disk). The result is
-//! the full pass's choice exactly: every cell's value is computed with the same operations
-//! in the same order (fused or not as the full pass on that CPU), and the planes by
-//! [`CellPlanes`].
+//! only, so the choice need not score all 225 cells. A candidate wins when every cell of
+//! its margin disk passes and every more preferred candidate has a failing cell in its
+//! disk; a failing cell rules out at once every candidate whose disk holds it. Cells are
+//! computed 8 at a time and kept, in an order that only changes the cost, never the result:
+//! on open ground the first candidate's disk (it wins after 13 cells, 2 groups); once a
+//! cell has failed, a few of the first open candidate's cells and one probe for each next
+//! candidate that no queued cell would rule out, so that a group of failures rules out as
+//! many candidates as it can (a template with no safe cell takes about 6 groups instead of
+//! 20). The result is the full pass's choice exactly: every cell's value is computed with
+//! the same operations in the same order (fused or not as the full pass on that CPU), and
+//! the planes by [`CellPlanes`].
 
 use super::{canonical_cell, input_features, Cnn, LegKind, CRITERIA, INPUT_CHANNELS, MAX_CHANNELS, N, SCORE_LIMIT};
 use crate::vfa::clearance::{CellPlanes, CLEARANCE_PLANES};
-use crate::vfa::template::{Cell, Template, TEMPLATE_CELLS};
+use crate::vfa::template::{Cell, Leg, Template, TEMPLATE_CELLS};
 
 /// Channels per chunk: outputs are updated 8 at a time (one 256-bit vector; a fixed width
 /// vectorises where a layer's own channel count would not).
@@ -168,49 +172,62 @@ fn head(x: &Lanes, criteria: bool) -> [f32; GROUP] {
     })
 }
 
-/// Per cell of the template its margin disk's cells within the template (in the disk's
-/// order: nearest first), and the same as a bit set: the choice's bookkeeping without
-/// bounds arithmetic.
+/// The margin disks in preference space: per side (left, right) the candidates by rank
+/// (0 the most preferred) and, per rank, its disk's cells within the template as a bit set
+/// of ranks. The choice's bookkeeping is then a few bit operations per group: the first
+/// candidate not ruled out is the lowest clear bit.
 #[derive(Clone, Debug)]
 pub(super) struct Disks {
-    /// Cell c's disk is `cells[start[c]..start[c + 1]]`.
-    start: Vec<usize>,
-    cells: Vec<u8>,
-    masks: Vec<Mask>,
+    sides: [Ranked; 2],
 }
 
-/// A set of template cells, one bit each.
+#[derive(Clone, Debug)]
+struct Ranked {
+    /// Rank to cell (left-leg frame, `row * 15 + col`).
+    cell: [u8; TEMPLATE_CELLS],
+    /// Rank to the ranks of its disk's cells.
+    disk: [Mask; TEMPLATE_CELLS],
+}
+
+/// A set of template cells by rank, one bit each.
 type Mask = [u64; 4];
+/// The bits beyond the last rank: set in the "done" and "ruled out" sets from the start.
+const BEYOND: Mask = beyond();
+
+const fn beyond() -> Mask {
+    let mut m = [0u64; 4];
+    let mut i = TEMPLATE_CELLS;
+    while i < 256 {
+        m[i / 64] |= 1 << (i % 64);
+        i += 1;
+    }
+    m
+}
 
 impl Disks {
-    pub(super) fn new(disk: &[(i32, i32)]) -> Disks {
-        let (mut start, mut cells, mut masks) = (vec![0], Vec::new(), Vec::new());
-        for c in Cell::all() {
-            let mut mask = [0u64; 4];
-            for &(dr, dc) in disk {
-                let (r, col) = (c.row as i32 + dr, c.col as i32 + dc);
-                if (0..N as i32).contains(&r) && (0..N as i32).contains(&col) {
-                    let i = r as usize * N + col as usize;
-                    cells.push(i as u8);
-                    put(&mut mask, i);
-                }
+    /// `order`: per side every cell (template frame) in order of preference.
+    pub(super) fn new(disk: &[(i32, i32)], order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Disks {
+        let sides = [0, 1].map(|side| {
+            let leg = if side == 0 { Leg::LF } else { Leg::RF };
+            let cell: [u8; TEMPLATE_CELLS] = std::array::from_fn(|r| canonical_cell(leg, order[side][r]).index() as u8);
+            let mut rank = [0usize; TEMPLATE_CELLS];
+            for (r, &c) in cell.iter().enumerate() {
+                rank[c as usize] = r;
             }
-            start.push(cells.len());
-            masks.push(mask);
-        }
-        Disks { start, cells, masks }
-    }
-
-    /// Cell c's disk (empty for a cell beyond the template).
-    #[inline(always)]
-    fn of(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
-        let (a, b) = (self.start.get(c).copied().unwrap_or(0), self.start.get(c + 1).copied().unwrap_or(0));
-        self.cells.get(a..b).unwrap_or(&[]).iter().map(|&i| i as usize)
-    }
-
-    #[inline(always)]
-    fn mask(&self, c: usize) -> Mask {
-        self.masks.get(c).copied().unwrap_or([0; 4])
+            let disk = std::array::from_fn(|r| {
+                let (row, col) = (cell[r] as i32 / N as i32, cell[r] as i32 % N as i32);
+                let mut mask = [0u64; 4];
+                for &(dr, dc) in disk {
+                    let (r, c) = (row + dr, col + dc);
+                    if (0..N as i32).contains(&r) && (0..N as i32).contains(&c) {
+                        put(&mut mask, rank[r as usize * N + c as usize]);
+                    }
+                }
+                mask
+            });
+            Ranked { cell, disk }
+        });
+        Disks { sides }
     }
 }
 
@@ -222,6 +239,39 @@ fn has(m: &Mask, c: usize) -> bool {
 #[inline(always)]
 fn put(m: &mut Mask, c: usize) {
     m[(c / 64) % 4] |= 1 << (c % 64);
+}
+
+#[inline(always)]
+fn or(a: &Mask, b: &Mask) -> Mask {
+    std::array::from_fn(|w| a[w] | b[w])
+}
+
+#[inline(always)]
+fn and_not(a: &Mask, b: &Mask) -> Mask {
+    std::array::from_fn(|w| a[w] & !b[w])
+}
+
+/// The lowest clear bit at or above `from`.
+#[inline(always)]
+fn first_clear(m: &Mask, from: usize) -> Option<usize> {
+    (from / 64..4).find_map(|w| {
+        let free = !m[w] & if w == from / 64 { !0u64 << (from % 64) } else { !0 };
+        (free != 0).then(|| w * 64 + free.trailing_zeros() as usize)
+    })
+}
+
+#[inline(always)]
+fn count(m: &Mask) -> usize {
+    m.iter().map(|w| w.count_ones() as usize).sum()
+}
+
+/// Takes the lowest set bit out of `m`.
+#[inline(always)]
+fn pop(m: &mut Mask) -> Option<usize> {
+    let w = m.iter().position(|&w| w != 0)?;
+    let b = m[w].trailing_zeros() as usize;
+    m[w] &= m[w] - 1;
+    Some(w * 64 + b)
 }
 
 /// Cells evaluated together.
@@ -252,92 +302,97 @@ impl Cnn {
     pub(super) fn choose<const FMA: bool>(&self, t: &Template) -> Option<Option<Cell>> {
         let p = self.pointwise.as_ref()?;
         let table = if self.arch.clearance { Some(self.clearance.as_deref()?) } else { None };
+        // With the threshold inside the clamp, a candidate passes exactly when every cell of
+        // its disk does, and a failing cell rules out every candidate around it at once
+        // (outside it the answer is plain, and the full pass gives it).
+        let thr = self.threshold;
+        if !(-SCORE_LIMIT..SCORE_LIMIT).contains(&thr) {
+            return None;
+        }
         let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut features);
         let kind = LegKind::of(t.leg);
         let planes = table.map(|table| CellPlanes::new(table, kind, &features));
-        let (mut done, mut passes) = ([false; TEMPLATE_CELLS], [0.0f32; TEMPLATE_CELLS]);
-        // With the threshold inside the clamp, a candidate passes exactly when every cell of
-        // its disk does; a failing cell then rules out every candidate around it at once.
-        let (thr, exact) = (self.threshold, (-SCORE_LIMIT..SCORE_LIMIT).contains(&self.threshold));
-        let mut blocked: Mask = [0; 4];
-        let mut todo = [0usize; GROUP];
         let side = !t.leg.is_left() as usize;
-        // The disk's cells within the template (cells beyond it do not count).
-        let around = |centre: Cell| self.disks.of(centre.index());
-        let order = &self.order[side];
-        for (k, &cell) in order.iter().enumerate() {
-            let centre = canonical_cell(t.leg, cell);
-            if exact && has(&blocked, centre.index()) {
-                continue;
+        let ranked = &self.disks.sides[side];
+        // By rank: computed, and ruled out (a cell of its disk fails).
+        let (mut done, mut out) = (BEYOND, BEYOND);
+        let mut todo = [0usize; GROUP];
+        loop {
+            let Some(k) = first_clear(&out, 0) else { return Some(None) };
+            let mut need = and_not(&ranked.disk[k % TEMPLATE_CELLS], &done);
+            if need == [0; 4] {
+                // Every cell of its disk computed, none failing.
+                return self.order[side].get(k).copied().map(Some);
             }
-            // The disk's cells not computed yet, nearest first, a group at a time until the
-            // candidate fails or its disk is complete. A short group is filled with the next
-            // candidates' cells (their centres first: likely needed, and otherwise lanes
-            // that cost nothing).
-            loop {
-                let (mut m, mut queued): (usize, Mask) = (0, [0; 4]);
-                for c in around(centre) {
-                    if !done[c] && m < GROUP {
-                        (todo[m], m) = (c, m + 1);
-                        put(&mut queued, c);
-                    }
+            // A group of cells to compute. While nothing has failed (open ground), the
+            // candidate's cells still needed, most preferred first. After a failure, fewer of
+            // them (one more than its disk's cells that have passed: the more have, the
+            // likelier it wins), its centre first, and then a probe for each next candidate
+            // that no queued cell's failure would rule out, so that failures rule out as
+            // many candidates as they can. Lanes left take the candidate's other cells, then
+            // the most preferred cells of candidates not ruled out (likely needed, and
+            // otherwise lanes that cost nothing).
+            let (mut m, mut queued, mut shadow) = (0, [0u64; 4], out);
+            let mut enqueue = |c: usize, m: &mut usize, queued: &mut Mask, shadow: &mut Mask| {
+                if let Some(slot) = todo.get_mut(*m) {
+                    *slot = c;
+                    *m += 1;
+                    put(queued, c);
+                    *shadow = or(shadow, &ranked.disk[c % TEMPLATE_CELLS]);
                 }
-                if m == 0 {
-                    break;
-                }
-                'fill: for next in order[k + 1..].iter().map(|&c| canonical_cell(t.leg, c)) {
-                    if m == GROUP {
-                        break;
-                    }
-                    if exact && has(&blocked, next.index()) {
-                        continue;
-                    }
-                    for c in around(next) {
-                        if !done[c] && !has(&queued, c) {
-                            (todo[m], m) = (c, m + 1);
-                            put(&mut queued, c);
-                            if m == GROUP {
-                                break 'fill;
-                            }
-                        }
-                    }
-                }
-                let group = &todo[..m];
-                let ids: [usize; GROUP] = std::array::from_fn(|k| group[k.min(m - 1)]);
-                let mut input: Lanes = [[[0.0; W]; CHUNKS]; GROUP];
-                let cell_planes = planes.as_ref().map(|p| p.at8(&ids));
-                for (lane, (row, &c)) in input.iter_mut().zip(&ids).enumerate() {
-                    // Channels 0..4 the features, 4..8 the planes: the first chunk.
-                    for (ch, v) in row[0].iter_mut().take(INPUT_CHANNELS).enumerate() {
-                        *v = features[ch * TEMPLATE_CELLS + c];
-                    }
-                    if let Some(cp) = &cell_planes {
-                        row[0][INPUT_CHANNELS..INPUT_CHANNELS + CLEARANCE_PLANES].copy_from_slice(&cp[lane]);
-                    }
-                }
-                let out = p.passes::<FMA>(kind, &ids, &input, self.arch.criteria);
-                for (&c, &v) in ids.iter().zip(&out) {
-                    (done[c], passes[c]) = (true, v);
-                    if exact && v <= thr {
-                        // The disk is symmetric: the candidates whose disk holds c are the cells of c's.
-                        for (b, m) in blocked.iter_mut().zip(self.disks.mask(c)) {
-                            *b |= m;
-                        }
-                    }
-                }
-                if exact && has(&blocked, centre.index()) {
-                    break;
+            };
+            let open_ground = out == BEYOND;
+            let own = if open_ground { GROUP } else { (1 + count(&and_not(&ranked.disk[k % TEMPLATE_CELLS], &need))).min(GROUP) };
+            if !open_ground && has(&need, k) {
+                need[k / 64 % 4] &= !(1 << (k % 64));
+                enqueue(k, &mut m, &mut queued, &mut shadow);
+            }
+            while m < own {
+                let Some(c) = pop(&mut need) else { break };
+                enqueue(c, &mut m, &mut queued, &mut shadow);
+            }
+            let mut from = k + 1;
+            while !open_ground && m < GROUP {
+                let Some(j) = first_clear(&shadow, from) else { break };
+                from = j + 1;
+                let mut open = and_not(&and_not(&ranked.disk[j % TEMPLATE_CELLS], &done), &queued);
+                match if has(&open, j) { Some(j) } else { pop(&mut open) } {
+                    Some(c) => enqueue(c, &mut m, &mut queued, &mut shadow),
+                    // Every cell of j's disk computed, none failing (it is clear of the
+                    // queued cells' disks): j wins unless a candidate before it does.
+                    None => break,
                 }
             }
-            if exact && has(&blocked, centre.index()) {
-                continue;
+            let mut spare = [need, and_not(&and_not(&[!0u64; 4], &or(&done, &queued)), &out)];
+            for set in spare.iter_mut() {
+                while m < GROUP {
+                    let Some(c) = pop(set) else { break };
+                    if !has(&queued, c) {
+                        enqueue(c, &mut m, &mut queued, &mut shadow);
+                    }
+                }
             }
-            let least = around(centre).fold(f32::INFINITY, |m, c| if passes[c] < m { passes[c] } else { m });
-            if least.clamp(-SCORE_LIMIT, SCORE_LIMIT) > thr {
-                return Some(Some(cell));
+            let ids: [usize; GROUP] = std::array::from_fn(|i| ranked.cell[todo[i.min(m - 1)] % TEMPLATE_CELLS] as usize);
+            let mut input: Lanes = [[[0.0; W]; CHUNKS]; GROUP];
+            let cell_planes = planes.as_ref().map(|p| p.at8(&ids));
+            for (lane, (row, &c)) in input.iter_mut().zip(&ids).enumerate() {
+                // Channels 0..4 the features, 4..8 the planes: the first chunk.
+                for (ch, v) in row[0].iter_mut().take(INPUT_CHANNELS).enumerate() {
+                    *v = features[ch * TEMPLATE_CELLS + c];
+                }
+                if let Some(cp) = &cell_planes {
+                    row[0][INPUT_CHANNELS..INPUT_CHANNELS + CLEARANCE_PLANES].copy_from_slice(&cp[lane]);
+                }
+            }
+            let passes = p.passes::<FMA>(kind, &ids, &input, self.arch.criteria);
+            done = or(&done, &queued);
+            for (&r, &v) in todo.iter().zip(&passes).take(m) {
+                if v <= thr {
+                    // The disk is symmetric: the candidates whose disk holds r are the cells of r's.
+                    out = or(&out, &ranked.disk[r % TEMPLATE_CELLS]);
+                }
             }
         }
-        Some(None)
     }
 }
