@@ -1636,7 +1636,7 @@ mod tests {
     fn the_cell_by_cell_choice_is_the_full_passs() {
         let table = Arc::new(ClearanceTable::new(&crate::vfa::heuristics::tests::heuristic()));
         let (mut chosen, mut none) = (0, 0);
-        for (k, arch) in ["g,4k1,6k1,c", "g,8k1,c", "5k1,3k1", "g,16k1,16k1,c"].into_iter().enumerate() {
+        for (k, arch) in ["g,4k1,6k1,c", "g,8k1,c", "5k1,3k1", "g,16k1,16k1,c", "g,24k1,c", "g,32k1,4k1,c"].into_iter().enumerate() {
             let mut net = random_net(arch, 11 + k as u64);
             net.set_clearance(table.clone());
             assert!(net.pointwise.is_some(), "{arch}");

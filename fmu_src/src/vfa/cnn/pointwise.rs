@@ -41,6 +41,8 @@ struct PointLayer {
 #[derive(Clone, Debug)]
 pub(super) struct Pointwise {
     layers: Vec<PointLayer>,
+    /// The most chunks of any layer's outputs: the width the pass is compiled for.
+    chunks: usize,
 }
 
 impl Pointwise {
@@ -62,20 +64,22 @@ impl Pointwise {
             };
             PointLayer { cin: l.cin, chunks, weight, bias }
         });
-        Some(Pointwise { layers: layers.collect() })
+        let layers: Vec<PointLayer> = layers.collect();
+        let chunks = layers.iter().map(|l| l.chunks).max().unwrap_or(1);
+        Some(Pointwise { layers, chunks })
     }
 
     /// The "passes" logits of [`GROUP`] cells at once (left-leg frame) from their layer-0
     /// inputs `[cell][channel]`. Each update runs over the output channels of one cell; the
     /// cells give independent chains. Each value's operations are the full pass's, in its order.
     #[inline(always)]
-    fn passes<const FMA: bool>(&self, kind: LegKind, cells: &[usize; GROUP], input: &Lanes, criteria: bool) -> [f32; GROUP] {
+    fn passes<const FMA: bool, const C: usize>(&self, kind: LegKind, cells: &[usize; GROUP], input: &Lanes<C>, criteria: bool) -> [f32; GROUP] {
         #[cfg(target_arch = "x86_64")]
         if FMA {
             // SAFETY: FMA is set only by the AVX2+FMA entry point.
             return unsafe { self.passes_fma(kind, cells, input, criteria) };
         }
-        self.passes_scalar::<FMA>(kind, cells, input, criteria)
+        self.passes_scalar::<FMA, C>(kind, cells, input, criteria)
     }
 
     /// [`Self::passes`] with AVX2 and FMA: a chunk is one register.
@@ -84,13 +88,13 @@ impl Pointwise {
     /// The CPU has AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn passes_fma(&self, kind: LegKind, cells: &[usize; GROUP], input: &Lanes, criteria: bool) -> [f32; GROUP] {
+    unsafe fn passes_fma<const C: usize>(&self, kind: LegKind, cells: &[usize; GROUP], input: &Lanes<C>, criteria: bool) -> [f32; GROUP] {
         use std::arch::x86_64::*;
         let mut x = *input;
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate() {
-            let n = l.chunks.min(CHUNKS);
-            let mut y = [[_mm256_setzero_ps(); CHUNKS]; GROUP];
+            let n = l.chunks.min(C);
+            let mut y = [[_mm256_setzero_ps(); C]; GROUP];
             for (row, &c) in y.iter_mut().zip(cells) {
                 let at = if i == 0 { (kind as usize * TEMPLATE_CELLS + c) * n } else { 0 };
                 if let Some(bias) = l.bias.get(at..at + n) {
@@ -99,7 +103,7 @@ impl Pointwise {
                     }
                 }
             }
-            for (ci, w) in l.weight.chunks_exact(n).enumerate().take(l.cin.min(MAX_CHANNELS)) {
+            for (ci, w) in l.weight.chunks_exact(n).enumerate().take(l.cin.min(C * W)) {
                 for (row, xr) in y.iter_mut().zip(&x) {
                     let xv = _mm256_set1_ps(xr[ci / W][ci % W]);
                     for (v, wc) in row.iter_mut().zip(w) {
@@ -119,19 +123,19 @@ impl Pointwise {
 
     /// [`Self::passes`] in plain Rust (fused multiply-adds as `f32::mul_add` where `FMA`).
     #[inline(always)]
-    fn passes_scalar<const FMA: bool>(&self, kind: LegKind, cells: &[usize; GROUP], input: &Lanes, criteria: bool) -> [f32; GROUP] {
-        let (mut a, mut b) = (*input, [[[0.0f32; W]; CHUNKS]; GROUP]);
+    fn passes_scalar<const FMA: bool, const C: usize>(&self, kind: LegKind, cells: &[usize; GROUP], input: &Lanes<C>, criteria: bool) -> [f32; GROUP] {
+        let (mut a, mut b) = (*input, [[[0.0f32; W]; C]; GROUP]);
         let (mut x, mut y) = (&mut a, &mut b);
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate() {
-            let n = l.chunks.min(CHUNKS);
+            let n = l.chunks.min(C);
             for (row, &c) in y.iter_mut().zip(cells) {
                 let at = if i == 0 { (kind as usize * TEMPLATE_CELLS + c) * n } else { 0 };
                 if let Some(bias) = l.bias.get(at..at + n) {
                     row[..n].copy_from_slice(bias);
                 }
             }
-            for (ci, w) in l.weight.chunks_exact(n).enumerate().take(l.cin.min(MAX_CHANNELS)) {
+            for (ci, w) in l.weight.chunks_exact(n).enumerate().take(l.cin.min(C * W)) {
                 for (row, xr) in y.iter_mut().zip(x.iter()) {
                     let xv = xr[ci / W][ci % W];
                     for (chunk, wc) in row.iter_mut().zip(w) {
@@ -158,7 +162,7 @@ impl Pointwise {
 /// The "passes" logit of each cell from the head's outputs: the logit itself, or for a
 /// criteria head minus the largest failure logit.
 #[inline(always)]
-fn head(x: &Lanes, criteria: bool) -> [f32; GROUP] {
+fn head<const C: usize>(x: &Lanes<C>, criteria: bool) -> [f32; GROUP] {
     x.map(|row| {
         let row = row[0];
         if !criteria {
@@ -277,8 +281,9 @@ fn pop(m: &mut Mask) -> Option<usize> {
 /// Cells evaluated together.
 /// (8: [`CellPlanes::at8`] reduces 8 stencils at once.)
 const GROUP: usize = 8;
-/// Per cell of a group, its channels.
-type Lanes = [[Chunk; CHUNKS]; GROUP];
+/// Per cell of a group, its channels: C chunks, as many as the network uses (a group's
+/// arrays are copied and cleared per layer; at the widest they would cost a quarter of the choice).
+type Lanes<const C: usize> = [[Chunk; C]; GROUP];
 
 impl Cnn {
     /// [`Cnn::best`] cell by cell; None when the network is not pointwise or lacks its table.
@@ -298,8 +303,18 @@ impl Cnn {
         self.choose::<true>(t)
     }
 
+    /// [`Self::choose_pointwise`] on one path (fused or not), compiled for the network's width.
     #[inline(always)]
     pub(super) fn choose<const FMA: bool>(&self, t: &Template) -> Option<Option<Cell>> {
+        match self.pointwise.as_ref()?.chunks {
+            1 => self.choose_with::<FMA, 1>(t),
+            2 => self.choose_with::<FMA, 2>(t),
+            _ => self.choose_with::<FMA, CHUNKS>(t),
+        }
+    }
+
+    #[inline(always)]
+    fn choose_with<const FMA: bool, const C: usize>(&self, t: &Template) -> Option<Option<Cell>> {
         let p = self.pointwise.as_ref()?;
         let table = if self.arch.clearance { Some(self.clearance.as_deref()?) } else { None };
         // With the threshold inside the clamp, a candidate passes exactly when every cell of
@@ -374,7 +389,7 @@ impl Cnn {
                 }
             }
             let ids: [usize; GROUP] = std::array::from_fn(|i| ranked.cell[todo[i.min(m - 1)] % TEMPLATE_CELLS] as usize);
-            let mut input: Lanes = [[[0.0; W]; CHUNKS]; GROUP];
+            let mut input: Lanes<C> = [[[0.0; W]; C]; GROUP];
             let cell_planes = planes.as_ref().map(|p| p.at8(&ids));
             for (lane, (row, &c)) in input.iter_mut().zip(&ids).enumerate() {
                 // Channels 0..4 the features, 4..8 the planes: the first chunk.
@@ -385,7 +400,7 @@ impl Cnn {
                     row[0][INPUT_CHANNELS..INPUT_CHANNELS + CLEARANCE_PLANES].copy_from_slice(&cp[lane]);
                 }
             }
-            let passes = p.passes::<FMA>(kind, &ids, &input, self.arch.criteria);
+            let passes = p.passes::<FMA, C>(kind, &ids, &input, self.arch.criteria);
             done = or(&done, &queued);
             for (&r, &v) in todo.iter().zip(&passes).take(m) {
                 if v <= thr {
