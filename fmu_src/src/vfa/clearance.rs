@@ -99,9 +99,10 @@ struct Stencil {
 /// The stencils of both leg kinds (left-leg frame, as the CNN sees every template).
 #[derive(Clone, Debug)]
 pub struct ClearanceTable {
-    /// [set][cell][half level] (see [`SETS`], [`HALF_LEVELS`]).
+    /// [set][half level][cell] (see [`SETS`], [`HALF_LEVELS`]).
     stencils: Vec<Stencil>,
-    /// Each stencil's entries, contiguous: one stream of memory per cell and plane.
+    /// Each stencil's entries, contiguous, level-major as the stencils: a template's cells
+    /// at one height (most of a group, on most terrain) read neighbouring memory.
     blocks: Vec<Block>,
     /// Per leg kind: where reachability changes along each cell's height.
     reach: Vec<ReachBounds>,
@@ -252,7 +253,33 @@ impl ClearanceTable {
                 }
             }
         }
+        t.level_major();
         t
+    }
+
+    /// Reorders the stencils (built cell by cell) and their blocks level-major: fewer cache
+    /// lines and pages per group of cells in a table larger than a core's caches.
+    fn level_major(&mut self) {
+        let mut stencils = vec![Stencil::default(); self.stencils.len()];
+        let mut blocks = Vec::with_capacity(self.blocks.len());
+        // A half stored once (the other points to it) is moved once.
+        let mut moved = std::collections::HashMap::new();
+        for set in 0..SETS {
+            for half_level in 0..HALF_LEVELS {
+                for c in 0..TEMPLATE_CELLS {
+                    let old = self.stencils.get((set * TEMPLATE_CELLS + c) * HALF_LEVELS + half_level).copied().unwrap_or_default();
+                    let first = *moved.entry((old.first, old.len)).or_insert_with(|| {
+                        let first = blocks.len() as u32;
+                        blocks.extend_from_slice(self.blocks.get(old.first as usize..(old.first + old.len) as usize).unwrap_or(&[]));
+                        first
+                    });
+                    if let Some(s) = stencils.get_mut((set * HALF_LEVELS + half_level) * TEMPLATE_CELLS + c) {
+                        *s = Stencil { first, len: old.len };
+                    }
+                }
+            }
+        }
+        (self.stencils, self.blocks) = (stencils, blocks);
     }
 
     /// The stencil of one half of a level pair: per column the contact height as the linear
@@ -416,7 +443,7 @@ impl ClearanceTable {
     /// (Q15) between its two levels.
     #[inline(always)]
     fn stencil(&self, kind: LegKind, plane: usize, c: usize, at: &CellLevels) -> (&[Block], i16) {
-        let i = (set_of(kind, plane) * TEMPLATE_CELLS + c) * HALF_LEVELS + at.half_level[c] as usize;
+        let i = (set_of(kind, plane) * HALF_LEVELS + at.half_level[c] as usize) * TEMPLATE_CELLS + c;
         let blocks = self.stencils.get(i).and_then(|s| self.blocks.get(s.first as usize..(s.first + s.len) as usize)).unwrap_or(&[]);
         (blocks, at.frac[c])
     }
