@@ -414,11 +414,13 @@ pub fn input_features(t: &Template, out: &mut [f32; INPUT_CHANNELS * TEMPLATE_CE
                     continue;
                 }
                 for x in 0..LANES {
-                    // An unknown neighbour (or none) adds exact zeros.
+                    // An unknown neighbour (or none) adds exact zeros. (d * (d * k) is (d * d) * k
+                    // to the bit: k is 0 or 1.)
                     let (k, d) = (kp[row + dr][x + dc], hp[row + dr][x + dc] - hp[row + 1][x + 1]);
+                    let dk = d * k;
                     n[x] += k;
-                    sum[x] += d * k;
-                    sum2[x] += d * d * k;
+                    sum[x] += dk;
+                    sum2[x] += d * dk;
                 }
             }
         }
