@@ -746,15 +746,18 @@ unsafe fn prepare_avx2(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> ([i
         let fx = _mm256_cvttps_epi32(_mm256_add_ps(xf, away));
         let is_known = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(k, zero));
         let fx = _mm256_blendv_epi8(_mm256_set1_epi32(FIXED_NONE as i32), fx, is_known);
-        let (mut hv, mut fv, mut xv) = ([0i32; 8], [0i32; 8], [0i32; 8]);
-        _mm256_storeu_si256(hv.as_mut_ptr() as *mut __m256i, half);
-        _mm256_storeu_si256(fv.as_mut_ptr() as *mut __m256i, frac);
-        _mm256_storeu_si256(xv.as_mut_ptr() as *mut __m256i, fx);
-        let bits = _mm256_movemask_ps(_mm256_castsi256_ps(is_known));
-        for l in 0..8 {
-            (at.half_level[c + l], at.frac[c + l], at.known[c + l]) = (hv[l] as u8, fv[l] as i16, (bits >> l) & 1 == 1);
-            q[c + l] = xv[l].clamp(i16::MIN as i32, i16::MAX as i32) as i16;
-        }
+        // Narrowed 8 at a time: a signed pack saturates as the scalar clamp (and the level,
+        // fraction and known flag are in range), a 64-bit permute puts the lanes in order.
+        let narrow16 = |v: __m256i| _mm256_castsi256_si128(_mm256_permute4x64_epi64::<0b1000>(_mm256_packs_epi32(v, v)));
+        let narrow8 = |v: __m256i| {
+            let w = narrow16(v);
+            _mm_packus_epi16(w, w)
+        };
+        _mm_storeu_si128(q.as_mut_ptr().add(c) as *mut __m128i, narrow16(fx));
+        _mm_storeu_si128(at.frac.as_mut_ptr().add(c) as *mut __m128i, narrow16(frac));
+        _mm_storel_epi64(at.half_level.as_mut_ptr().add(c) as *mut __m128i, narrow8(half));
+        // bool is one byte, 0 or 1.
+        _mm_storel_epi64(at.known.as_mut_ptr().add(c) as *mut __m128i, narrow8(_mm256_and_si256(is_known, _mm256_set1_epi32(1))));
     }
     for c in whole..TEMPLATE_CELLS {
         (at.half_level[c], at.frac[c], at.known[c]) = level_at(heights[c], known[c]);
