@@ -3,11 +3,7 @@
 # (8,000 training templates of the shipped dataset, 5 epochs, threshold 0.5), then every
 # row evaluated on the whole held-out half and timed by `hyq bench` (one core).
 # Needs the shipped dataset (models/cnn/README.md, "Provenance"); about 20 minutes.
-set -euo pipefail
-cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-hyq=./target/release/hyq
-data=target/cnn/ds_mix50
+source "$(dirname "$0")/cnn_table.sh"
 out=target/cnn/architectures
 mkdir -p "$out"
 small=(16,16d2,16d4,c 8,8d2,8d4,c 16k1,m8,16k1,c g,16k1,16k1,c g,16k1,m8,16k1,c)
@@ -28,11 +24,5 @@ echo "| arch | MACs | CNN median us | CNN p99 us | optimal % | safe % |"
 echo "|---|---|---|---|---|---|"
 for row in "${rows[@]}"; do
   name=${row%%|*}; w=${row#*|}; tag=$(basename "$(dirname "$w")")_$(basename "$w" .safetensors)
-  "$hyq" evaluate --weights "$w" --data "$data" --json > "$out/$tag.eval.json" 2> "$out/$tag.eval.log"
-  "$hyq" bench --weights "$w" --json 2> /dev/null | tail -1 > "$out/$tag.bench.json"
-  python3 - "$name" "$out/$tag.eval.json" "$out/$tag.bench.json" <<'PY'
-import json, sys
-name, e, b = sys.argv[1], json.load(open(sys.argv[2])), json.load(open(sys.argv[3]))
-print(f"| {name} | {b['cnn_macs']:,} | {b['cnn_us_median']:.1f} | {b['cnn_us_p99']:.1f} | {e['optimal_pct']:.1f} | {e['safe_pct']:.1f} |")
-PY
+  cnn_row "$name" "$w" "$tag" "$out" short
 done
