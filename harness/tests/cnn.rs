@@ -187,6 +187,8 @@ fn bad_inputs_are_errors() {
 fn the_shipped_networks_choice_is_its_full_passs() {
     use hyq::templates::generate::{Generator, GeneratorConfig};
     let cnn = hyq::cnn::model::load_cnn(&hyq::package::repository_root().join(cnn::WEIGHTS)).unwrap();
+    // Else `best` would be the full pass itself.
+    assert!(cnn.chooses_cell_by_cell());
     let g = Generator::new(1, GeneratorConfig::default()).unwrap();
     let mut scratch = CnnScratch::new();
     let (mut chosen, n) = (0, 3000);

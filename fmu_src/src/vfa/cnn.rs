@@ -807,8 +807,6 @@ impl Cnn {
         }
         self.margin = cells;
         self.disk = margin_disk(cells);
-        // Nearest first (a min does not care).
-        self.disk.sort_by_key(|&(dr, dc)| dr * dr + dc * dc);
         self.disks = pointwise::Disks::new(&self.disk, &self.order);
         Ok(())
     }
@@ -876,8 +874,8 @@ impl Cnn {
 
     /// The foothold the network picks: the cell predicted safe nearest the nominal one;
     /// None when it predicts no safe cell. Allocation-free. A pointwise network (every
-    /// layer 1 x 1) looks at the cells the choice needs only (`cnn/pointwise.rs`), with the
-    /// same result as [`Cnn::best_of_all`].
+    /// layer 1 x 1) looks at the cells the choice needs only (`cnn/pointwise.rs`,
+    /// [`Cnn::chooses_cell_by_cell`]), with the same result as [`Cnn::best_of_all`].
     pub fn best(&self, t: &Template, scratch: &mut CnnScratch) -> Option<Cell> {
         match self.choose_pointwise(t) {
             Some(choice) => choice,
@@ -1643,7 +1641,7 @@ mod tests {
             net.set_clearance(table.clone());
             assert!(net.pointwise.is_some(), "{arch}");
             let mut scratch = CnnScratch::new();
-            for (margin, threshold) in [(0.0, -0.5), (1.5, -1.0), (2.0, -3.0), (3.0, -40.0), (1.0, 0.5), (2.0, 1.5), (0.0, 3.0), (1.5, 8.0)] {
+            for (margin, threshold) in [(0.0, -0.5), (1.5, -1.0), (2.0, -3.0), (3.0, -40.0), (1.0, 0.5), (2.0, 1.5), (0.0, 3.0), (1.5, 8.0), (2.0, -16.0), (1.0, 16.0)] {
                 net.set_margin(margin).unwrap();
                 net.set_threshold(threshold).unwrap();
                 for leg in Leg::ALL {
@@ -1659,8 +1657,9 @@ mod tests {
                         assert_eq!(net.best(&t, &mut scratch), want, "{arch} margin {margin} threshold {threshold} {leg:?} seed {seed}");
                         let mut s = [0.0; TEMPLATE_CELLS];
                         net.scores_portable(&t, &mut scratch, &mut s);
-                        // Outside the clamp (-40) the full pass answers.
+                        // Outside the clamp (-40, 16) the full pass answers.
                         let inside = (-SCORE_LIMIT..SCORE_LIMIT).contains(&threshold);
+                        assert_eq!(net.chooses_cell_by_cell(), inside, "{arch} threshold {threshold}");
                         assert_eq!(net.choose::<false>(&t), inside.then(|| net.select(t.leg, &s)), "{arch} portable");
                         (chosen, none) = (chosen + want.is_some() as usize, none + want.is_none() as usize);
                     }

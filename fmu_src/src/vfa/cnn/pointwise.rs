@@ -4,13 +4,13 @@
 //! its margin disk passes and every more preferred candidate has a failing cell in its
 //! disk; a failing cell rules out at once every candidate whose disk holds it. Cells are
 //! computed 8 at a time and kept, in an order that only changes the cost, never the result:
-//! on open ground the first candidate's disk (it wins after 13 cells, 2 groups); once a
-//! cell has failed, a few of the first open candidate's cells and one probe for each next
-//! candidate that no queued cell would rule out, so that a group of failures rules out as
-//! many candidates as it can (a template with no safe cell takes about 6 groups instead of
-//! 20). The result is the full pass's choice exactly: every cell's value is computed with
-//! the same operations in the same order (fused or not as the full pass on that CPU), and
-//! the planes by [`CellPlanes`].
+//! on open ground the first candidate's disk (13 cells, 2 groups, with the shipped 2-cell
+//! margin); once a cell has failed, a few of the first open candidate's cells and one probe
+//! for each next candidate that no queued cell would rule out, so that a group of failures
+//! rules out as many candidates as it can (a template with no safe cell takes about 6
+//! groups instead of 20). The result is the full pass's choice exactly: every cell's value
+//! is computed with the same operations in the same order (fused or not as the full pass on
+//! that CPU), and the planes by [`CellPlanes`].
 
 use super::{canonical_cell, input_features, Cnn, LegKind, CRITERIA, INPUT_CHANNELS, MAX_CHANNELS, N, SCORE_LIMIT};
 use crate::vfa::clearance::{CellPlanes, CLEARANCE_PLANES};
@@ -286,7 +286,14 @@ const GROUP: usize = 8;
 type Lanes<const C: usize> = [[Chunk; C]; GROUP];
 
 impl Cnn {
-    /// [`Cnn::best`] cell by cell; None when the network is not pointwise or lacks its table.
+    /// Whether [`Cnn::best`] looks at the cells its choice needs only: the network is
+    /// pointwise, has its clearance table if it reads the planes, and its threshold lies
+    /// inside the scores' clamp (outside it the answer is plain, and the full pass gives it).
+    pub fn chooses_cell_by_cell(&self) -> bool {
+        self.pointwise.is_some() && (!self.arch.clearance || self.clearance.is_some()) && (-SCORE_LIMIT..SCORE_LIMIT).contains(&self.threshold)
+    }
+
+    /// [`Cnn::best`] cell by cell; None when it does not apply ([`Cnn::chooses_cell_by_cell`]).
     pub(super) fn choose_pointwise(&self, t: &Template) -> Option<Option<Cell>> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") || (std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
@@ -320,10 +327,10 @@ impl Cnn {
         // With the threshold inside the clamp, a candidate passes exactly when every cell of
         // its disk does, and a failing cell rules out every candidate around it at once
         // (outside it the answer is plain, and the full pass gives it).
-        let thr = self.threshold;
-        if !(-SCORE_LIMIT..SCORE_LIMIT).contains(&thr) {
+        if !self.chooses_cell_by_cell() {
             return None;
         }
+        let thr = self.threshold;
         let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut features);
         let kind = LegKind::of(t.leg);
