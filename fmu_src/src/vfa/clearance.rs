@@ -172,6 +172,12 @@ fn set_of(kind: LegKind, plane: usize) -> usize {
     }
 }
 
+/// Where a stencil is in [`ClearanceTable::stencils`]: level-major (see [`ClearanceTable::level_major`]).
+#[inline(always)]
+fn stencil_index(set: usize, half_level: usize, c: usize) -> usize {
+    (set * HALF_LEVELS + half_level) * TEMPLATE_CELLS + c
+}
+
 /// A scaled height in fixed point, saturated to 16 bits.
 fn fixed(v: f32) -> i16 {
     // Half away from zero, by hand: `f32::round` is a library call on x86-64.
@@ -273,7 +279,7 @@ impl ClearanceTable {
                         blocks.extend_from_slice(self.blocks.get(old.first as usize..(old.first + old.len) as usize).unwrap_or(&[]));
                         first
                     });
-                    if let Some(s) = stencils.get_mut((set * HALF_LEVELS + half_level) * TEMPLATE_CELLS + c) {
+                    if let Some(s) = stencils.get_mut(stencil_index(set, half_level, c)) {
                         *s = Stencil { first, len: old.len };
                     }
                 }
@@ -443,7 +449,7 @@ impl ClearanceTable {
     /// (Q15) between its two levels.
     #[inline(always)]
     fn stencil(&self, kind: LegKind, plane: usize, c: usize, at: &CellLevels) -> (&[Block], i16) {
-        let i = (set_of(kind, plane) * HALF_LEVELS + at.half_level[c] as usize) * TEMPLATE_CELLS + c;
+        let i = stencil_index(set_of(kind, plane), at.half_level[c] as usize, c);
         let blocks = self.stencils.get(i).and_then(|s| self.blocks.get(s.first as usize..(s.first + s.len) as usize)).unwrap_or(&[]);
         (blocks, at.frac[c])
     }
