@@ -1,0 +1,374 @@
+//! `hyq run`: closed-loop runs of the FMU against MuJoCo HyQ in a scene: one run
+//! (CSV log, plots, summary) or a batch over seeds in parallel (table, --json).
+
+use hyq_sim::closed_loop::{self, LoopConfig, Push, Sample, Trace};
+use fmi2_import::Fmu;
+use hyq_sim::plant::{scene_path, Plant};
+use hyq_plot as plot;
+use anyhow::Result;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::style::RGBColor;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Scene: flat, step, gap, or a path to an MJCF scene file.
+    #[arg(long, default_value = "flat")]
+    pub scene: String,
+    /// Simulated time, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Commanded forward velocity, m/s (any velocity command makes HyQ trot).
+    #[arg(long, default_value_t = 0.0)]
+    pub vx: f64,
+    /// Commanded lateral velocity, m/s.
+    #[arg(long, default_value_t = 0.0)]
+    pub vy: f64,
+    /// Commanded yaw rate, rad/s.
+    #[arg(long, default_value_t = 0.0)]
+    pub yaw_rate: f64,
+    /// Trot even at zero velocity command.
+    #[arg(long)]
+    pub trot: bool,
+    /// Push on the trunk: T,FX,FY,FZ,DURATION (s, N, N, N, s; world frame).
+    #[arg(long)]
+    pub push: Option<Push>,
+    /// Number of seeded runs (in parallel). Seed k perturbs the start pose
+    /// (x, y within 2 cm, yaw within 3 deg) and shifts the push start within one gait period.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// Seed of a single run, or the first seed of a batch. A seeded run perturbs its
+    /// start (see --seeds); without --seed a single run starts exactly at the keyframe.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// The FMU to run.
+    #[arg(long, default_value = crate::package::DEFAULT_FMU)]
+    pub fmu: PathBuf,
+    /// Output folder for CSV logs and plots.
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+    /// Metrics ignore the first SETTLE seconds (drop, start of the gait). Default: 1 s
+    /// standing, 2 s trotting.
+    #[arg(long)]
+    pub settle: Option<f64>,
+    /// Set an FMU parameter by name before initialisation: NAME=VALUE (repeatable).
+    #[arg(long = "set", value_parser = parse_parameter)]
+    pub parameters: Vec<(String, f64)>,
+}
+
+fn parse_parameter(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s.split_once('=').ok_or_else(|| format!("'{s}' is not NAME=VALUE"))?;
+    let v: f64 = value.parse().map_err(|e| format!("'{s}': {e}"))?;
+    Ok((name.to_string(), v))
+}
+
+impl RunArgs {
+    pub fn command(&self) -> [f64; 3] {
+        [self.vx, self.vy, self.yaw_rate]
+    }
+
+    pub fn trotting(&self) -> bool {
+        self.trot || self.command().iter().any(|c| *c != 0.0)
+    }
+
+    pub fn settle_time(&self) -> f64 {
+        self.settle.unwrap_or(if self.trotting() { 2.0 } else { 1.0 })
+    }
+}
+
+/// The summary of one run.
+#[derive(Serialize, Debug, Clone)]
+pub struct RunSummary {
+    pub scene: String,
+    pub seed: u64,
+    pub duration: f64,
+    pub simulated: f64,
+    pub fell: bool,
+    pub failure: Option<String>,
+    /// The trunk passed the far end of the scene's obstacles (None on flat ground).
+    pub crossed: Option<bool>,
+    pub trunk_height_target: f64,
+    pub trunk_height_min: f64,
+    pub trunk_height_mean: f64,
+    pub trunk_height_max: f64,
+    pub trunk_height_dev_max: f64,
+    pub roll_max_deg: f64,
+    pub pitch_max_deg: f64,
+    /// Mean forward and lateral velocity in the heading frame after settling, m/s.
+    pub speed_mean: f64,
+    pub lateral_speed_mean: f64,
+    pub realtime_factor: f64,
+}
+
+/// Aggregate of a batch (the --json object with --seeds > 1).
+#[derive(Serialize, Debug, Clone)]
+pub struct BatchSummary {
+    pub scene: String,
+    pub command: [f64; 3],
+    pub runs: usize,
+    pub falls: usize,
+    pub failures: usize,
+    pub crossed: Option<usize>,
+    pub speed_mean: f64,
+    /// Largest |mean speed - command| / command over the runs, % (at zero command: m/s drift x 100).
+    pub speed_error_max_pct: f64,
+    pub drift_max: f64,
+    pub trunk_height_dev_max: f64,
+    pub roll_max_deg: f64,
+    pub pitch_max_deg: f64,
+    pub realtime_factor_mean: f64,
+    pub seeds: Vec<u64>,
+}
+
+/// A fall: the trunk below 0.3 m over the terrain or tilted past 45 degrees.
+pub fn fallen(trace: &Trace) -> bool {
+    trace.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
+}
+
+pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<f64>) -> RunSummary {
+    let settle = args.settle_time();
+    let settled: Vec<&Sample> = trace.samples.iter().filter(|s| s.time >= settle).collect();
+    let n = settled.len().max(1) as f64;
+    let max_of = |g: &dyn Fn(&Sample) -> f64| settled.iter().map(|s| g(s)).fold(f64::NEG_INFINITY, f64::max);
+    let simulated = trace.samples.last().map(|s| s.time).unwrap_or(0.0);
+    let target = trace.trunk_height_target;
+    let fell = fallen(trace) || trace.failure.is_some();
+    RunSummary {
+        scene: args.scene.clone(),
+        seed,
+        duration: args.duration,
+        simulated,
+        fell,
+        failure: trace.failure.clone(),
+        crossed: obstacle_end.map(|end| !fell && trace.samples.iter().any(|s| s.position[0] > end)),
+        trunk_height_target: target,
+        trunk_height_min: -max_of(&|s| -s.trunk_height),
+        trunk_height_mean: settled.iter().map(|s| s.trunk_height).sum::<f64>() / n,
+        trunk_height_max: max_of(&|s| s.trunk_height),
+        trunk_height_dev_max: max_of(&|s| (s.trunk_height - target).abs()),
+        roll_max_deg: max_of(&|s| s.roll.abs()).to_degrees(),
+        pitch_max_deg: max_of(&|s| s.pitch.abs()).to_degrees(),
+        speed_mean: settled.iter().map(|s| s.velocity_h[0]).sum::<f64>() / n,
+        lateral_speed_mean: settled.iter().map(|s| s.velocity_h[1]).sum::<f64>() / n,
+        realtime_factor: simulated / trace.wall_seconds.max(1e-9),
+    }
+}
+
+/// One seeded run; `out` gets the CSV log and the plots when given.
+pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Result<RunSummary> {
+    let mut plant = Plant::load(&scene_path(&args.scene))?;
+    let mut push = args.push;
+    if args.seed.is_some() || args.seeds > 1 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        plant.perturb_start(rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), rng.gen_range(-3f64..3.0).to_radians());
+        if let Some(p) = push.as_mut() {
+            p.start += rng.gen_range(0.0..0.6);
+        }
+    }
+    let csv = out.map(|o| o.join("log.csv"));
+    let mut inst = fmu.instantiate(&format!("hyq-{seed}"), false)?;
+    let mut cfg = LoopConfig {
+        duration: args.duration,
+        push,
+        command: args.command(),
+        trot: args.trotting(),
+        stop_at: None,
+        parameters: &args.parameters,
+        csv: csv.as_deref(),
+        observer: None,
+    };
+    let trace = closed_loop::run(fmu, &mut inst, &mut plant, &mut cfg)?;
+    let summary = summarize(args, seed, &trace, plant.obstacle_end_x());
+    if let Some(o) = out {
+        // The terrain under the path, for the side view of the feet.
+        let x0 = trace.samples.iter().map(|s| s.position[0]).fold(f64::INFINITY, f64::min) - 0.5;
+        let x1 = trace.samples.iter().map(|s| s.position[0]).fold(f64::NEG_INFINITY, f64::max) + 0.5;
+        let profile: Vec<(f64, f64)> = (0..=((x1 - x0).max(0.0) / 0.005) as usize)
+            .map(|i| x0 + i as f64 * 0.005)
+            .map(|x| (x, plant.terrain_height_below([x, 0.0, 5.0]).unwrap_or(0.0)))
+            .collect();
+        // A plot that cannot be drawn loses the picture, not the trial.
+        if let Err(e) = plots(args, &trace, &profile, o) {
+            eprintln!("seed {seed}: plots not written: {e:#}");
+        }
+    }
+    Ok(summary)
+}
+
+/// One trial of a batch: whatever goes wrong (an error, even a panic) is that trial's
+/// failure row, never the end of the batch.
+pub fn trial(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> RunSummary {
+    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        if let Some(o) = out {
+            std::fs::create_dir_all(o)?;
+        }
+        run_one(args, fmu, seed, out)
+    }));
+    match attempt {
+        Ok(Ok(s)) => s,
+        Ok(Err(e)) => failed(args, seed, &format!("{e:#}")),
+        Err(_) => failed(args, seed, "the trial panicked"),
+    }
+}
+
+const BLUE: RGBColor = RGBColor(31, 119, 180);
+const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+
+fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> Result<()> {
+    let pts = |f: &dyn Fn(&Sample) -> (f64, f64)| trace.samples.iter().step_by(5).map(f).collect::<Vec<_>>();
+    plot::lines(
+        &out.join("trunk_height.png"),
+        &format!("Trunk height, scene {}", args.scene),
+        "time (s)",
+        "trunk height above terrain (m)",
+        &[plot::Series { name: "trunk height", points: pts(&|s| (s.time, s.trunk_height)), color: BLUE }],
+        Some((trace.trunk_height_target, "target")),
+    )?;
+    if args.trotting() {
+        plot::lines(
+            &out.join("speed.png"),
+            &format!("Forward speed, scene {}", args.scene),
+            "time (s)",
+            "forward speed, heading frame (m/s)",
+            &[plot::Series { name: "forward speed", points: pts(&|s| (s.time, s.velocity_h[0])), color: BLUE }],
+            Some((args.vx, "command")),
+        )?;
+        let mut feet: Vec<plot::Series> = hyq_robot::legs::LEGS
+            .iter()
+            .enumerate()
+            .map(|(l, name)| plot::Series { name, points: pts(&|s| (s.feet[l][0], s.feet[l][2])), color: COLORS[l] })
+            .collect();
+        feet.push(plot::Series { name: "terrain (y = 0)", points: terrain.to_vec(), color: RGBColor(0, 0, 0) });
+        plot::lines(&out.join("feet_side.png"), "Foot trajectories, side view", "x (m)", "z (m)", &feet, None)?;
+    }
+    Ok(())
+}
+
+pub fn run(args: RunArgs) -> Result<()> {
+    let fmu = Fmu::load(&args.fmu)?;
+    std::fs::create_dir_all(&args.out)?;
+    if args.seeds <= 1 {
+        let s = run_one(&args, &fmu, args.seed.unwrap_or(0), Some(&args.out))?;
+        if args.json {
+            println!("{}", serde_json::to_string(&s)?);
+        } else {
+            print_run(&args, &s);
+        }
+        return Ok(());
+    }
+    let first = args.seed.unwrap_or(0);
+    let seeds: Vec<u64> = (first..first + args.seeds).collect();
+    let bar = ProgressBar::new(seeds.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs, ETA {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_message(format!("hyq run {}", args.scene));
+    let results: Vec<RunSummary> = seeds
+        .par_iter()
+        .map(|&seed| {
+            let r = trial(&args, &fmu, seed, Some(&args.out.join(format!("seed{seed}"))));
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let b = aggregate(&args, &results);
+    let rows: Vec<String> = results.iter().map(|r| serde_json::to_string(r).unwrap_or_default()).collect();
+    std::fs::write(args.out.join("runs.jsonl"), rows.join("\n") + "\n")?;
+    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&b)?)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&b)?);
+    } else {
+        print_batch(&results, &b);
+        println!("rows: {}, summary: {}", args.out.join("runs.jsonl").display(), args.out.join("summary.json").display());
+    }
+    Ok(())
+}
+
+pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
+    RunSummary {
+        scene: args.scene.clone(),
+        seed,
+        duration: args.duration,
+        simulated: 0.0,
+        fell: true,
+        failure: Some(why.to_string()),
+        crossed: None,
+        trunk_height_target: f64::NAN,
+        trunk_height_min: f64::NAN,
+        trunk_height_mean: f64::NAN,
+        trunk_height_max: f64::NAN,
+        trunk_height_dev_max: f64::NAN,
+        roll_max_deg: f64::NAN,
+        pitch_max_deg: f64::NAN,
+        speed_mean: f64::NAN,
+        lateral_speed_mean: f64::NAN,
+        realtime_factor: 0.0,
+    }
+}
+
+pub fn aggregate(args: &RunArgs, r: &[RunSummary]) -> BatchSummary {
+    let ok: Vec<&RunSummary> = r.iter().filter(|x| x.failure.is_none()).collect();
+    // With no run to aggregate a statistic is unknown (NaN), not zero.
+    let empty = if ok.is_empty() { f64::NAN } else { 0.0 };
+    let max = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).fold(empty, f64::max);
+    let mean = |f: &dyn Fn(&RunSummary) -> f64| ok.iter().map(|x| f(x)).sum::<f64>() / ok.len() as f64;
+    let vx = args.vx;
+    BatchSummary {
+        scene: args.scene.clone(),
+        command: args.command(),
+        runs: r.len(),
+        falls: r.iter().filter(|x| x.fell).count(),
+        failures: r.iter().filter(|x| x.failure.is_some()).count(),
+        crossed: r.iter().any(|x| x.crossed.is_some()).then(|| r.iter().filter(|x| x.crossed == Some(true)).count()),
+        speed_mean: mean(&|x| x.speed_mean),
+        speed_error_max_pct: max(&|x| if vx != 0.0 { (x.speed_mean - vx).abs() / vx.abs() * 100.0 } else { x.speed_mean.abs() * 100.0 }),
+        drift_max: max(&|x| x.lateral_speed_mean.abs().max(if vx == 0.0 { x.speed_mean.abs() } else { 0.0 })),
+        trunk_height_dev_max: max(&|x| x.trunk_height_dev_max),
+        roll_max_deg: max(&|x| x.roll_max_deg),
+        pitch_max_deg: max(&|x| x.pitch_max_deg),
+        realtime_factor_mean: mean(&|x| x.realtime_factor),
+        seeds: r.iter().map(|x| x.seed).collect(),
+    }
+}
+
+fn print_run(args: &RunArgs, s: &RunSummary) {
+    println!("scene {}  duration {} s  seed {}  (metrics after {} s)", s.scene, s.duration, s.seed, args.settle_time());
+    println!("{:<28} {}", "fell", s.fell);
+    if let Some(f) = &s.failure {
+        println!("{:<28} {f}", "failure");
+    }
+    if let Some(c) = s.crossed {
+        println!("{:<28} {c}", "crossed");
+    }
+    println!("{:<28} {:.4} m", "trunk height target", s.trunk_height_target);
+    println!("{:<28} {:.4} / {:.4} / {:.4} m", "trunk height min/mean/max", s.trunk_height_min, s.trunk_height_mean, s.trunk_height_max);
+    println!("{:<28} {:.3} / {:.3} deg", "roll / pitch max", s.roll_max_deg, s.pitch_max_deg);
+    if args.trotting() {
+        println!("{:<28} {:.3} / {:.3} m/s", "speed forward / lateral", s.speed_mean, s.lateral_speed_mean);
+    }
+    println!("{:<28} {:.1}", "real-time factor", s.realtime_factor);
+    println!("{:<28} {}", "log and plots", args.out.display());
+}
+
+fn print_batch(r: &[RunSummary], b: &BatchSummary) {
+    println!("{:>5} {:>6} {:>8} {:>9} {:>9} {:>9} {:>8} {:>8}", "seed", "fell", "crossed", "speed", "lateral", "h dev", "roll", "pitch");
+    for x in r {
+        let crossed = x.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into());
+        println!(
+            "{:>5} {:>6} {:>8} {:>9.3} {:>9.3} {:>9.4} {:>8.2} {:>8.2}{}",
+            x.seed, x.fell, crossed, x.speed_mean, x.lateral_speed_mean, x.trunk_height_dev_max, x.roll_max_deg, x.pitch_max_deg,
+            x.failure.as_ref().map(|f| format!("  {f}")).unwrap_or_default()
+        );
+    }
+    println!(
+        "runs {}  falls {}  crossed {}  speed mean {:.3} m/s  speed error max {:.1} %  height dev max {:.4} m  roll max {:.2} deg  pitch max {:.2} deg",
+        b.runs, b.falls, b.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into()), b.speed_mean, b.speed_error_max_pct,
+        b.trunk_height_dev_max, b.roll_max_deg, b.pitch_max_deg
+    );
+}

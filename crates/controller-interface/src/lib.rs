@@ -1,0 +1,340 @@
+//! The controller FMU's interface, defined once: its variables, value references and
+//! resources.
+//!
+//! The layout constants in [`real`], [`integer`] and [`boolean`] are the value
+//! references; [`variables`] builds the full table (names, units, start values,
+//! descriptions) from them, and [`description`] is what `fmi2::xml` writes as
+//! modelDescription.xml. The FMU takes its value references and start values from here;
+//! importers find variables by name in the XML.
+
+use fmi2::{Causality, ModelDescription, Unit, VarType, Variability, Variable};
+use hyq_robot::legs::{joint_name, stand_angle, JOINTS, LEGS, N_JOINTS, N_LEGS};
+
+/// Model identifier: the shared library's name inside the .fmu.
+pub const MODEL_IDENTIFIER: &str = "hyq_vfa";
+pub const MODEL_NAME: &str = "hyq_vfa";
+/// The torque (communication) period the FMU is designed for, in s.
+pub const DEFAULT_STEP_SIZE: f64 = 0.001;
+/// The URDF the kinematics are read from, inside the FMU's resources/.
+pub const URDF_RESOURCE: &str = "hyq.urdf";
+/// The CNN's weights, inside the FMU's resources/ (optional: without them mode 1 is refused).
+pub const CNN_RESOURCE: &str = "cnn.safetensors";
+
+/// Value references of Real variables. Blocks are laid out one after another;
+/// a block of n variables occupies `start .. start + n`.
+pub mod real {
+    use super::{N_JOINTS, N_LEGS};
+    // Inputs: plant state.
+    /// base.position.{x,y,z}, world frame, m.
+    pub const BASE_POSITION: u32 = 0;
+    /// base.orientation.{w,x,y,z}: unit quaternion, world from base.
+    pub const BASE_ORIENTATION: u32 = BASE_POSITION + 3;
+    /// base.velocity.{x,y,z}: linear velocity, world frame, m/s.
+    pub const BASE_VELOCITY: u32 = BASE_ORIENTATION + 4;
+    /// base.angular_velocity.{x,y,z}: body frame, rad/s.
+    pub const BASE_ANGULAR_VELOCITY: u32 = BASE_VELOCITY + 3;
+    /// joint.<leg>_<joint>.position, rad.
+    pub const JOINT_POSITION: u32 = BASE_ANGULAR_VELOCITY + 3;
+    /// joint.<leg>_<joint>.velocity, rad/s.
+    pub const JOINT_VELOCITY: u32 = JOINT_POSITION + N_JOINTS as u32;
+    /// command.velocity.{x,y} (m/s, horizontal frame) and command.yaw_rate (rad/s).
+    pub const COMMAND: u32 = JOINT_VELOCITY + N_JOINTS as u32;
+    /// map.origin.{x,y}: world position of the centre of map cell [1,1], m; map.yaw, rad.
+    pub const MAP_ORIGIN: u32 = COMMAND + 3;
+    pub const MAP_YAW: u32 = MAP_ORIGIN + 2;
+    /// map.height[r,c]: terrain height (world z) of map cell r, c (1-based), m; NaN unknown.
+    pub const MAP_HEIGHT: u32 = MAP_YAW + 1;
+    // Parameters.
+    /// trunk_height: base height above the ground under the stance feet, m.
+    pub const TRUNK_HEIGHT: u32 = MAP_HEIGHT + super::MAP_CELLS as u32;
+    /// gains.kp.{HAA,HFE,KFE}, N.m/rad.
+    pub const KP: u32 = TRUNK_HEIGHT + 1;
+    /// gains.kd.{HAA,HFE,KFE}, N.m.s/rad.
+    pub const KD: u32 = KP + 3;
+    /// torque_limit: clip on every joint torque, N.m (never above the URDF's effort).
+    pub const TORQUE_LIMIT: u32 = KD + 3;
+    /// gait.period (s), gait.duty_factor (1), gait.step_height (m), gait.coupling (1/s).
+    pub const GAIT: u32 = TORQUE_LIMIT + 1;
+    /// swing.kp (N/m), swing.kd (N.s/m): Cartesian PD of swing feet.
+    pub const SWING_GAINS: u32 = GAIT + 4;
+    /// foothold.velocity_gain (s): k in p = p_nominal + v t_remaining + v T_stance / 2 + k (v - v_cmd).
+    pub const FOOTHOLD_GAIN: u32 = SWING_GAINS + 2;
+    // Outputs.
+    /// joint.<leg>_<joint>.torque, N.m.
+    pub const JOINT_TORQUE: u32 = FOOTHOLD_GAIN + 1;
+    /// estimate.trunk_height: the controller's own estimate, m.
+    pub const TRUNK_HEIGHT_ESTIMATE: u32 = JOINT_TORQUE + N_JOINTS as u32;
+    /// leg.<leg>.foot.{x,y,z}: measured foot centre in the horizontal frame, m.
+    pub const FOOT_POSITION: u32 = TRUNK_HEIGHT_ESTIMATE + 1;
+    /// leg.<leg>.phase: CPG phase in cycles (0 touchdown, duty factor lift-off).
+    pub const LEG_PHASE: u32 = FOOT_POSITION + 3 * N_LEGS as u32;
+    /// leg.<leg>.foothold.nominal.{x,y,z}: predicted foothold (foot centre), world frame, m.
+    pub const FOOTHOLD_NOMINAL: u32 = LEG_PHASE + N_LEGS as u32;
+    /// leg.<leg>.foothold.corrected.{x,y,z}: the foothold the swing aims at, world frame, m.
+    pub const FOOTHOLD_CORRECTED: u32 = FOOTHOLD_NOMINAL + 3 * N_LEGS as u32;
+    /// leg.<leg>.correction.{x,y}: corrected minus nominal foothold, horizontal frame, m.
+    pub const CORRECTION: u32 = FOOTHOLD_CORRECTED + 3 * N_LEGS as u32;
+    /// correction.evaluation_time: time spent evaluating templates in the last doStep, s.
+    pub const EVALUATION_TIME: u32 = CORRECTION + 2 * N_LEGS as u32;
+    pub const COUNT: u32 = EVALUATION_TIME + 1;
+}
+
+/// Value references of Integer variables.
+pub mod integer {
+    /// correction.mode: 0 off (nominal footholds), 1 CNN, 2 heuristics (reference, slow).
+    pub const CORRECTION_MODE: u32 = 0;
+    pub const COUNT: u32 = CORRECTION_MODE + 1;
+}
+
+/// The elevation-map input: rows along the map's x axis, columns along its y axis.
+pub const MAP_ROWS: usize = 80;
+pub const MAP_COLS: usize = 64;
+pub const MAP_CELLS: usize = MAP_ROWS * MAP_COLS;
+/// Cell side of the map (and of the templates), m.
+pub const MAP_RESOLUTION: f64 = 0.02;
+
+/// Value references of Boolean variables.
+pub mod boolean {
+    use super::N_LEGS;
+    /// contact.<leg>: optional foot-contact input (true while the foot touches).
+    pub const CONTACT: u32 = 0;
+    /// command.trot: true to trot, false to stand (legs in swing land first).
+    pub const TROT: u32 = CONTACT + N_LEGS as u32;
+    /// leg.<leg>.stance: the controller treats the leg as a stance leg.
+    pub const STANCE: u32 = TROT + 1;
+    /// leg.<leg>.safe: the last template of this leg had a safe cell.
+    pub const SAFE: u32 = STANCE + N_LEGS as u32;
+    pub const COUNT: u32 = SAFE + N_LEGS as u32;
+}
+
+/// Units used by the variables, with their SI base-unit exponents (kg, m, s, rad).
+pub const UNITS: &[Unit] = &[
+    ("m", [0, 1, 0, 0]),
+    ("m/s", [0, 1, -1, 0]),
+    ("1/s", [0, 0, -1, 0]),
+    ("N/m", [1, 0, -2, 0]),
+    ("N.s/m", [1, 0, -1, 0]),
+    ("rad", [0, 0, 0, 1]),
+    ("rad/s", [0, 0, -1, 1]),
+    ("s", [0, 0, 1, 0]),
+    ("N.m", [1, 2, -2, 0]),
+    ("N.m/rad", [1, 2, -2, -1]),
+    ("N.m.s/rad", [1, 2, -1, -1]),
+];
+
+struct Table {
+    vars: Vec<Variable>,
+}
+
+impl Table {
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        var_type: VarType,
+        vr: u32,
+        name: String,
+        causality: Causality,
+        variability: Variability,
+        start: Option<f64>,
+        unit: Option<&'static str>,
+        description: String,
+    ) {
+        let next = self.vars.iter().filter(|v| v.var_type == var_type).count() as u32;
+        assert_eq!(vr, next, "layout constant out of order at {name}");
+        self.vars.push(Variable { name, var_type, vr, causality, variability, start, unit, description, accepts_nan: false });
+    }
+
+    fn real_input(&mut self, vr: u32, name: String, start: f64, unit: Option<&'static str>, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Input, Variability::Continuous, Some(start), unit, desc);
+    }
+
+    fn real_parameter(&mut self, vr: u32, name: String, start: f64, unit: &'static str, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Parameter, Variability::Fixed, Some(start), Some(unit), desc);
+    }
+
+    /// A parameter a master may change between steps.
+    fn real_tunable(&mut self, vr: u32, name: &str, start: f64, unit: Option<&'static str>, desc: &str) {
+        self.push(VarType::Real, vr, name.into(), Causality::Parameter, Variability::Tunable, Some(start), unit, desc.into());
+    }
+
+    fn real_output(&mut self, vr: u32, name: String, unit: Option<&'static str>, desc: String) {
+        self.push(VarType::Real, vr, name, Causality::Output, Variability::Continuous, None, unit, desc);
+    }
+}
+
+const XYZ: [&str; 3] = ["x", "y", "z"];
+
+/// The complete variable table, in value-reference order per type.
+pub fn variables() -> Vec<Variable> {
+    use real::*;
+    let mut t = Table { vars: Vec::new() };
+    for (i, a) in XYZ.iter().enumerate() {
+        t.real_input(BASE_POSITION + i as u32, format!("base.position.{a}"), if i == 2 { 0.6 } else { 0.0 },
+            Some("m"), format!("Trunk (base frame origin) position {a}, world frame"));
+    }
+    for (i, a) in ["w", "x", "y", "z"].iter().enumerate() {
+        t.real_input(BASE_ORIENTATION + i as u32, format!("base.orientation.{a}"), if i == 0 { 1.0 } else { 0.0 },
+            None, format!("Trunk orientation quaternion component {a} (world from base)"));
+    }
+    for (i, a) in XYZ.iter().enumerate() {
+        t.real_input(BASE_VELOCITY + i as u32, format!("base.velocity.{a}"), 0.0, Some("m/s"),
+            format!("Trunk linear velocity {a}, world frame"));
+    }
+    for (i, a) in XYZ.iter().enumerate() {
+        t.real_input(BASE_ANGULAR_VELOCITY + i as u32, format!("base.angular_velocity.{a}"), 0.0, Some("rad/s"),
+            format!("Trunk angular velocity {a}, base frame"));
+    }
+    for j in 0..N_JOINTS {
+        t.real_input(JOINT_POSITION + j as u32, format!("joint.{}.position", joint_name(j)), stand_angle(j),
+            Some("rad"), format!("Measured angle of joint {}", joint_name(j)));
+    }
+    for j in 0..N_JOINTS {
+        t.real_input(JOINT_VELOCITY + j as u32, format!("joint.{}.velocity", joint_name(j)), 0.0,
+            Some("rad/s"), format!("Measured velocity of joint {}", joint_name(j)));
+    }
+    t.real_input(COMMAND, "command.velocity.x".into(), 0.0, Some("m/s"),
+        "Commanded forward velocity, horizontal frame".into());
+    t.real_input(COMMAND + 1, "command.velocity.y".into(), 0.0, Some("m/s"),
+        "Commanded lateral velocity, horizontal frame".into());
+    t.real_input(COMMAND + 2, "command.yaw_rate".into(), 0.0, Some("rad/s"), "Commanded yaw rate".into());
+    t.real_input(MAP_ORIGIN, "map.origin.x".into(), 0.0, Some("m"), "World x of the centre of map cell [1,1]".into());
+    t.real_input(MAP_ORIGIN + 1, "map.origin.y".into(), 0.0, Some("m"), "World y of the centre of map cell [1,1]".into());
+    t.real_input(MAP_YAW, "map.yaw".into(), 0.0, Some("rad"),
+        "Rotation of the map's axes about world z (rows run along the map's x axis)".into());
+    for r in 0..MAP_ROWS {
+        for c in 0..MAP_COLS {
+            t.real_input(MAP_HEIGHT + (r * MAP_COLS + c) as u32, format!("map.height[{},{}]", r + 1, c + 1), f64::NAN,
+                Some("m"), format!("Terrain height (world z) of map cell row {} column {} (2 cm cells); NaN if never observed", r + 1, c + 1));
+            t.vars.last_mut().expect("just pushed").accepts_nan = true;
+        }
+    }
+    t.real_parameter(TRUNK_HEIGHT, "trunk_height".into(), 0.59, "m",
+        "Target height of the base frame origin above the ground under the stance feet \
+         (the nominal pose puts the foot centres 0.574 m below the base; feet have r = 0.02175 m)".into());
+    // HyQ's published simulation gains (FACTS.md).
+    for (k, kp) in [300.0, 300.0, 200.0].iter().enumerate() {
+        t.real_parameter(KP + k as u32, format!("gains.kp.{}", JOINTS[k]), *kp, "N.m/rad",
+            format!("Joint position gain of every {} joint", JOINTS[k]));
+    }
+    for (k, kd) in [10.0, 10.0, 6.0].iter().enumerate() {
+        t.real_parameter(KD + k as u32, format!("gains.kd.{}", JOINTS[k]), *kd, "N.m.s/rad",
+            format!("Joint velocity gain of every {} joint", JOINTS[k]));
+    }
+    t.real_parameter(TORQUE_LIMIT, "torque_limit".into(), 150.0, "N.m",
+        "Clip on every joint torque (the URDF's effort limit applies as well)".into());
+    t.real_tunable(GAIT, "gait.period", 0.6, Some("s"), "Trot cycle duration");
+    t.real_tunable(GAIT + 1, "gait.duty_factor", 0.6, None, "Share of the cycle each leg is in stance (0.55..0.9)");
+    t.real_tunable(GAIT + 2, "gait.step_height", 0.15, Some("m"), "Swing apex above the higher of lift-off and foothold");
+    t.real_tunable(GAIT + 3, "gait.coupling", 4.0, Some("1/s"), "CPG coupling strength towards the trot phase pattern");
+    t.real_tunable(SWING_GAINS, "swing.kp", 1500.0, Some("N/m"), "Cartesian stiffness of swing feet");
+    t.real_tunable(SWING_GAINS + 1, "swing.kd", 40.0, Some("N.s/m"), "Cartesian damping of swing feet");
+    t.real_tunable(FOOTHOLD_GAIN, "foothold.velocity_gain", 0.05, Some("s"),
+        "Foothold shift per velocity error, k in p = p_nominal + v t_remaining + v T_stance/2 + k (v - v_cmd)");
+    for j in 0..N_JOINTS {
+        t.real_output(JOINT_TORQUE + j as u32, format!("joint.{}.torque", joint_name(j)), Some("N.m"),
+            format!("Commanded torque of joint {}", joint_name(j)));
+    }
+    t.real_output(TRUNK_HEIGHT_ESTIMATE, "estimate.trunk_height".into(), Some("m"),
+        "Controller's estimate of the base height above the stance feet' ground".into());
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().enumerate() {
+            t.real_output(FOOT_POSITION + (3 * l + i) as u32, format!("leg.{leg}.foot.{a}"), Some("m"),
+                format!("Measured foot centre of {leg}, {a}, horizontal frame (at the trunk, yaw-aligned)"));
+        }
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.real_output(LEG_PHASE + l as u32, format!("leg.{leg}.phase"), None,
+            format!("CPG phase of {leg} in cycles: 0 at touchdown, gait.duty_factor at lift-off"));
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().enumerate() {
+            t.real_output(FOOTHOLD_NOMINAL + (3 * l + i) as u32, format!("leg.{leg}.foothold.nominal.{a}"), Some("m"),
+                format!("Nominal foothold of {leg} (foot centre at touchdown), {a}, world frame; the foot itself in stance"));
+        }
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().enumerate() {
+            t.real_output(FOOTHOLD_CORRECTED + (3 * l + i) as u32, format!("leg.{leg}.foothold.corrected.{a}"), Some("m"),
+                format!("Corrected foothold of {leg} (where the swing aims), {a}, world frame"));
+        }
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        for (i, a) in XYZ.iter().take(2).enumerate() {
+            t.real_output(CORRECTION + (2 * l + i) as u32, format!("leg.{leg}.correction.{a}"), Some("m"),
+                format!("Correction of {leg}'s foothold (corrected - nominal), {a}, horizontal frame"));
+        }
+    }
+    t.real_output(EVALUATION_TIME, "correction.evaluation_time".into(), Some("s"),
+        "Wall-clock time spent evaluating templates (CNN or heuristics) in the last doStep".into());
+    assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Real).count() as u32, real::COUNT);
+    t.push(VarType::Integer, integer::CORRECTION_MODE, "correction.mode".into(), Causality::Parameter, Variability::Tunable,
+        Some(1.0), None, "Foothold correction: 0 off (nominal footholds), 1 CNN, 2 heuristics (the reference, slower)".into());
+
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.push(VarType::Boolean, boolean::CONTACT + l as u32, format!("contact.{leg}"), Causality::Input,
+            Variability::Discrete, Some(1.0), None,
+            format!("Optional foot-contact flag of {leg} (true: touching); leave true if unknown"));
+    }
+    t.push(VarType::Boolean, boolean::TROT, "command.trot".into(), Causality::Input, Variability::Discrete, Some(0.0),
+        None, "True: trot at the commanded velocity; false: stand (swinging legs land first)".into());
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.push(VarType::Boolean, boolean::STANCE + l as u32, format!("leg.{leg}.stance"), Causality::Output,
+            Variability::Discrete, None, None, format!("True while {leg} is controlled as a stance leg"));
+    }
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.push(VarType::Boolean, boolean::SAFE + l as u32, format!("leg.{leg}.safe"), Causality::Output,
+            Variability::Discrete, None, None, format!("True if {leg}'s last evaluated template had a safe cell"));
+    }
+    assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Boolean).count() as u32, boolean::COUNT);
+    t.vars
+}
+
+/// The controller FMU's modelDescription, as data.
+pub fn description() -> ModelDescription {
+    ModelDescription {
+        model_name: MODEL_NAME,
+        model_identifier: MODEL_IDENTIFIER,
+        description: "HyQ trotting controller with vision-based foothold correction (RCF trot, templates evaluated by heuristics or a CNN)",
+        documentation: "Frames: world z up; base x forward, y left; joint order LF, RF, LH, RH, each HAA, HFE, KFE. \
+            Designed for 1 ms steps (the torque period).",
+        step_size: DEFAULT_STEP_SIZE,
+        stop_time: 10.0,
+        units: UNITS,
+        variables: variables(),
+    }
+}
+
+/// The GUID the FMU checks at fmi2Instantiate.
+pub fn guid() -> String {
+    fmi2::guid_of(&variables())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_is_dense_and_unique() {
+        description().check().unwrap();
+        let d = description();
+        assert_eq!(d.lookup(VarType::Real, real::JOINT_TORQUE + 4).unwrap().name, "joint.RF_HFE.torque");
+        assert_eq!(d.lookup(VarType::Real, real::TRUNK_HEIGHT).unwrap().name, "trunk_height");
+        assert_eq!(d.of_type(VarType::Real).len() as u32, real::COUNT);
+        assert_eq!(d.of_type(VarType::Integer).len() as u32, integer::COUNT);
+        assert_eq!(d.of_type(VarType::Boolean).len() as u32, boolean::COUNT);
+    }
+
+    #[test]
+    fn inputs_and_parameters_have_starts_outputs_do_not() {
+        for v in variables() {
+            assert_eq!(v.start.is_some(), v.causality != Causality::Output, "{}", v.name);
+        }
+    }
+
+    #[test]
+    fn only_map_heights_accept_nan() {
+        for v in variables() {
+            assert_eq!(v.accepts_nan, v.name.starts_with("map.height["), "{}", v.name);
+        }
+    }
+}

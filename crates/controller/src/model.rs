@@ -1,0 +1,260 @@
+//! The HyQ controller as an FMI model: reads the inputs, runs the controller,
+//! writes the outputs. The only file that knows both the variables and the legs.
+
+use fmi2_export::{Io, Model, Variables};
+use hyq_locomotion::gait::GaitParams;
+use hyq_robot::kinematics::Kinematics;
+use hyq_locomotion::controller::{Command, Locomotion, LocomotionParams, LocomotionState, NominalFootholds};
+use hyq_robot::state::RobotState;
+use hyq_locomotion::swing::SwingParams;
+use hyq_locomotion::trunk::TrunkGains;
+use hyq_foothold::clearance::ClearanceTable;
+use hyq_foothold::cnn::{Cnn, CnnScratch};
+use hyq_foothold::corrector::{CnnChooser, Correcting, CorrectorParams, CorrectorState, Mode};
+use hyq_foothold::heuristics::{Heuristic, HeuristicParams};
+use hyq_foothold::map::ElevationMap;
+use hyq_robot::legs::{N_JOINTS, N_LEGS};
+use hyq_vfa_interface::{boolean, integer, real, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
+use serde::{Deserialize, Serialize};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use std::path::Path;
+use std::sync::{Arc, Mutex, OnceLock};
+
+
+#[derive(Clone)]
+pub struct HyqModel {
+    kinematics: Arc<Kinematics>,
+    locomotion: Arc<Locomotion>,
+    /// Built at the end of initialisation, from the parameters then set.
+    heuristic: Option<Arc<Heuristic>>,
+    cnn: Option<Arc<Cnn>>,
+    cnn_scratch: CnnScratch,
+    state: ControllerState,
+}
+
+/// Everything dynamic, serialized with the FMU state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct ControllerState {
+    locomotion: LocomotionState,
+    corrector: CorrectorState,
+    time: f64,
+    /// What the heuristics were built from, so a restored state rebuilds the same ones.
+    heuristic: Option<HeuristicParams>,
+}
+
+/// The controller runs in slices of at most this long, whatever the communication step.
+const MAX_TICK: f64 = 0.001;
+
+/// The correction's timing: the paper's 4 ms command period, no new correction in the
+/// last 15 % of a swing.
+const CORRECTOR: fn(f64) -> CorrectorParams = |foot_radius| CorrectorParams { period: 0.004, last_progress: 0.85, foot_radius };
+
+fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
+    let i = vr as usize;
+    Vector3::new(io.real[i], io.real[i + 1], io.real[i + 2])
+}
+
+fn read_state(io: &Io) -> Result<RobotState, String> {
+    let o = real::BASE_ORIENTATION as usize;
+    let quat = Quaternion::new(io.real[o], io.real[o + 1], io.real[o + 2], io.real[o + 3]);
+    let norm = quat.norm();
+    if !(0.5..=1.5).contains(&norm) {
+        return Err(format!("base.orientation has norm {norm}, not a unit quaternion"));
+    }
+    Ok(RobotState {
+        position: vec3(io, real::BASE_POSITION),
+        orientation: UnitQuaternion::from_quaternion(quat),
+        velocity: vec3(io, real::BASE_VELOCITY),
+        angular_velocity: vec3(io, real::BASE_ANGULAR_VELOCITY),
+        q: std::array::from_fn(|j| io.real[real::JOINT_POSITION as usize + j]),
+        qd: std::array::from_fn(|j| io.real[real::JOINT_VELOCITY as usize + j]),
+        contact: std::array::from_fn(|l| io.boolean[boolean::CONTACT as usize + l]),
+    })
+}
+
+fn read_params(io: &Io) -> Result<LocomotionParams, String> {
+    let r = |vr: u32| io.real[vr as usize];
+    let duty_factor = r(real::GAIT + 1);
+    // Above 0.5: with a duty factor of exactly 0.5 a trot never has all four feet down,
+    // so it could never stop.
+    if !(0.55..=0.9).contains(&duty_factor) || r(real::GAIT) <= 0.0 {
+        return Err(format!("gait.period must be > 0 and gait.duty_factor in 0.55..0.9 (got {} s, {duty_factor})", r(real::GAIT)));
+    }
+    for (name, vr) in [("torque_limit", real::TORQUE_LIMIT), ("gait.step_height", real::GAIT + 2), ("swing.kp", real::SWING_GAINS), ("swing.kd", real::SWING_GAINS + 1)] {
+        if r(vr) < 0.0 {
+            return Err(format!("{name} must not be negative (got {})", r(vr)));
+        }
+    }
+    Ok(LocomotionParams {
+        trunk_height: r(real::TRUNK_HEIGHT),
+        kp: std::array::from_fn(|k| r(real::KP + k as u32)),
+        kd: std::array::from_fn(|k| r(real::KD + k as u32)),
+        torque_limit: r(real::TORQUE_LIMIT),
+        gait: GaitParams { period: r(real::GAIT), duty_factor, coupling: r(real::GAIT + 3) },
+        swing: SwingParams { step_height: r(real::GAIT + 2), lift_share: 0.35, horizontal_window: (0.15, 0.9), target_bandwidth: 60.0 },
+        swing_kp: r(real::SWING_GAINS),
+        swing_kd: r(real::SWING_GAINS + 1),
+        foothold_gain: r(real::FOOTHOLD_GAIN),
+        reach_depth: 0.25,
+        reach_speed: 1.0,
+        acceleration_limit: 1.0,
+        stumble_raise: 0.06,
+        stumble_raise_max: 0.12,
+        stumble_time_constant: 0.02,
+    })
+}
+
+fn read_command(io: &Io) -> Command {
+    let c = real::COMMAND as usize;
+    Command { velocity: [io.real[c], io.real[c + 1]], yaw_rate: io.real[c + 2], trot: io.boolean[boolean::TROT as usize] }
+}
+
+fn map(io: &Io) -> Result<ElevationMap<'_, f64>, String> {
+    let o = real::MAP_ORIGIN as usize;
+    let h = real::MAP_HEIGHT as usize;
+    ElevationMap::new([io.real[o], io.real[o + 1]], io.real[real::MAP_YAW as usize], MAP_RESOLUTION, MAP_ROWS, MAP_COLS, &io.real[h..h + MAP_ROWS * MAP_COLS])
+        .map_err(|e| e.to_string())
+}
+
+impl HyqModel {
+    fn compute(&mut self, io: &mut Io, dt: f64) -> Result<(), String> {
+        let s = read_state(io)?;
+        let p = read_params(io)?;
+        let cmd = read_command(io);
+        let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
+        let st = &mut self.state;
+        st.time += dt;
+        let (out, evaluation_seconds) = match (mode, self.heuristic.as_deref()) {
+            (Mode::Heuristic, Some(h)) => {
+                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io)?), chooser: h, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
+                let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
+                (out, c.evaluation_seconds)
+            }
+            (Mode::Cnn, _) => {
+                let Some(cnn) = self.cnn.as_deref() else {
+                    return Err(format!("correction.mode 1 (CNN): the FMU has no resources/{CNN_RESOURCE}"));
+                };
+                let chooser = CnnChooser { cnn, scratch: &mut self.cnn_scratch };
+                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io)?), chooser, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
+                let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
+                (out, c.evaluation_seconds)
+            }
+            (Mode::Heuristic, None) => return Err("correction.mode 2: the heuristics are built at the end of initialisation".into()),
+            (Mode::Off, _) => (self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut NominalFootholds), 0.0),
+        };
+        io.real[real::EVALUATION_TIME as usize] = evaluation_seconds;
+        for leg in 0..N_LEGS {
+            let i = real::FOOTHOLD_CORRECTED as usize + 3 * leg;
+            io.real[i..i + 3].copy_from_slice(out.target[leg].as_slice());
+            let c = real::CORRECTION as usize + 2 * leg;
+            let shift = UnitQuaternion::from_euler_angles(0.0, 0.0, -s.yaw()) * (out.target[leg] - out.foothold[leg]);
+            io.real[c] = shift.x;
+            io.real[c + 1] = shift.y;
+            io.boolean[boolean::SAFE as usize + leg] = mode == Mode::Off || st.corrector.legs[leg].safe;
+        }
+        if let Some(j) = out.torque.iter().position(|t| !t.is_finite()) {
+            return Err(format!("controller produced a non-finite torque on joint {}", hyq_robot::legs::joint_name(j)));
+        }
+        io.real[real::JOINT_TORQUE as usize..real::JOINT_TORQUE as usize + N_JOINTS].copy_from_slice(&out.torque);
+        io.real[real::TRUNK_HEIGHT_ESTIMATE as usize] = out.trunk_height;
+        for leg in 0..N_LEGS {
+            let i = real::FOOT_POSITION as usize + 3 * leg;
+            io.real[i..i + 3].copy_from_slice(out.feet[leg].as_slice());
+            let i = real::FOOTHOLD_NOMINAL as usize + 3 * leg;
+            io.real[i..i + 3].copy_from_slice(out.foothold[leg].as_slice());
+            io.real[real::LEG_PHASE as usize + leg] = out.phase[leg];
+            io.boolean[boolean::STANCE as usize + leg] = out.stance[leg];
+        }
+        Ok(())
+    }
+}
+
+/// The clearance stencils for a URDF, built once per process (a few tenths of a second
+/// and some 20 MB, kept until the process ends) and shared by every instance with the same
+/// robot. The network learned the labels of the default heuristics, so its stencils use them.
+fn shared_clearance(urdf: &Path, kinematics: &Kinematics) -> Result<Arc<ClearanceTable>, String> {
+    static TABLES: Mutex<Vec<(Vec<u8>, Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
+    let key = std::fs::read(urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?;
+    // A poisoned lock only means another instance failed while building: the list is still sound.
+    let mut tables = TABLES.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((_, t)) = tables.iter().find(|(k, _)| *k == key) {
+        return Ok(t.clone());
+    }
+    let table = Arc::new(ClearanceTable::new(&Heuristic::new(kinematics, HeuristicParams::default())?));
+    tables.push((key, table.clone()));
+    Ok(table)
+}
+
+impl Model for HyqModel {
+    fn variables() -> &'static Variables {
+        static TABLE: OnceLock<Variables> = OnceLock::new();
+        TABLE.get_or_init(|| Variables::new(&hyq_vfa_interface::description()))
+    }
+
+    fn instantiate(resources: &Path) -> Result<Self, String> {
+        let urdf = resources.join(URDF_RESOURCE);
+        if !urdf.is_file() {
+            return Err(format!("missing resource file {}", urdf.display()));
+        }
+        let kinematics = Kinematics::from_urdf_file(&urdf)?;
+        let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
+        let weights = resources.join(CNN_RESOURCE);
+        // Shipped but unreadable weights are an error; absent weights only disable mode 1.
+        let cnn = if weights.exists() {
+            let mut cnn = Cnn::load(&weights)?;
+            if cnn.arch().clearance {
+                cnn.set_clearance(shared_clearance(&urdf, &kinematics)?);
+            }
+            Some(Arc::new(cnn))
+        } else {
+            None
+        };
+        Ok(Self {
+            kinematics: Arc::new(kinematics),
+            locomotion: Arc::new(locomotion),
+            heuristic: None,
+            cnn,
+            cnn_scratch: CnnScratch::new(),
+            state: ControllerState::default(),
+        })
+    }
+
+    fn initialize(&mut self, io: &mut Io) -> Result<(), String> {
+        // The heuristics assume the gait the parameters now describe.
+        let params = HeuristicParams {
+            trunk_height: io.real[real::TRUNK_HEIGHT as usize],
+            step_height: io.real[(real::GAIT + 2) as usize],
+            ..HeuristicParams::default()
+        };
+        self.heuristic = Some(Arc::new(Heuristic::new(&self.kinematics, params)?));
+        self.state.heuristic = Some(params);
+        // Outputs at t0 without advancing the gait.
+        self.compute(io, 0.0)
+    }
+
+    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<(), String> {
+        // Long communication steps are cut into ticks the filters are stable with.
+        let n = (h / MAX_TICK).ceil().max(1.0) as usize;
+        let mut evaluation = 0.0;
+        for _ in 0..n {
+            self.compute(io, h / n as f64)?;
+            evaluation += io.real[real::EVALUATION_TIME as usize];
+        }
+        io.real[real::EVALUATION_TIME as usize] = evaluation;
+        Ok(())
+    }
+
+    fn save(&self) -> Vec<u8> {
+        postcard::to_allocvec(&self.state).unwrap_or_default()
+    }
+
+    fn restore(&self, bytes: &[u8]) -> Result<Self, String> {
+        let state: ControllerState = postcard::from_bytes(bytes).map_err(|e| format!("controller state does not decode: {e}"))?;
+        let heuristic = match state.heuristic {
+            Some(p) if Some(p) == self.state.heuristic => self.heuristic.clone(),
+            Some(p) => Some(Arc::new(Heuristic::new(&self.kinematics, p)?)),
+            None => None,
+        };
+        Ok(Self { state, heuristic, ..self.clone() })
+    }
+}

@@ -1,0 +1,280 @@
+//! One FMU instance: the FMI 2.0 Co-Simulation state machine around a [`Model`].
+
+use super::logger::{Category, Logger};
+use super::types::Fmi2Status;
+use super::{Io, Model};
+use fmi2::{Causality, VarType, Variability, Variable};
+use serde::{Deserialize, Serialize};
+
+/// States of the FMI 2.0 Co-Simulation state machine, as bits so that each
+/// function can name the states it is allowed in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum State {
+    Instantiated = 1,
+    InitializationMode = 2,
+    StepComplete = 4,
+    StepFailed = 8,
+    Terminated = 16,
+    Error = 32,
+}
+
+pub const ANY: u32 = 63;
+pub const GETTABLE: u32 = State::InitializationMode as u32
+    | State::StepComplete as u32
+    | State::StepFailed as u32
+    | State::Terminated as u32
+    | State::Error as u32;
+pub const SETTABLE: u32 = State::Instantiated as u32 | State::InitializationMode as u32 | State::StepComplete as u32;
+/// FMU-state functions are allowed in every state (FMI 2.0 table, Co-Simulation).
+pub const STATE_OPS: u32 = ANY;
+
+/// Bump when the serialized layout of the FMU state (or the model's state) changes.
+const STATE_VERSION: u32 = 2;
+
+/// An error already logged; the FMI function returns fmi2Error.
+#[derive(Debug)]
+pub struct Logged;
+
+pub type FmiResult<T = ()> = Result<T, Logged>;
+
+/// A snapshot for fmi2GetFMUstate / fmi2SetFMUstate.
+#[derive(Clone)]
+pub struct Snapshot<M> {
+    state: State,
+    time: f64,
+    io: Io,
+    model: M,
+}
+
+/// The serialized form: everything but the model travels through serde; the model
+/// serializes its own dynamic state.
+#[derive(Serialize, Deserialize)]
+struct Wire {
+    /// Layout version of this struct and of the model's state bytes.
+    version: u32,
+    guid: String,
+    state: State,
+    time: f64,
+    io: Io,
+    model: Vec<u8>,
+}
+
+pub struct Instance<M: Model> {
+    pub logger: Logger,
+    state: State,
+    time: f64,
+    stop_time: Option<f64>,
+    io: Io,
+    model: M,
+    initial: M,
+}
+
+impl<M: Model> Instance<M> {
+    pub fn new(logger: Logger, model: M) -> Self {
+        Self {
+            logger,
+            state: State::Instantiated,
+            time: 0.0,
+            stop_time: None,
+            io: M::variables().start_io(),
+            initial: model.clone(),
+            model,
+        }
+    }
+
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Refuse a call made in a state that does not allow it.
+    pub fn check(&mut self, function: &str, allowed: u32) -> FmiResult {
+        if self.state as u32 & allowed != 0 {
+            Ok(())
+        } else {
+            self.logger.error(&format!("{function} must not be called in state {:?}", self.state));
+            Err(Logged)
+        }
+    }
+
+    /// Log an error and move to the Error state (FMI 2.0: the instance may then only
+    /// be reset, freed, read, or restored from an FMU state).
+    pub fn fail(&mut self, message: &str) -> Logged {
+        self.logger.error(message);
+        self.state = State::Error;
+        Logged
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> FmiResult {
+        self.check("fmi2SetupExperiment", State::Instantiated as u32)?;
+        if !start.is_finite() || stop.is_some_and(|s| !s.is_finite() || s < start) {
+            self.logger.error(&format!("fmi2SetupExperiment: bad start {start} / stop {stop:?}"));
+            return Err(Logged);
+        }
+        self.time = start;
+        self.stop_time = stop;
+        Ok(())
+    }
+
+    pub fn enter_initialization(&mut self) -> FmiResult {
+        self.check("fmi2EnterInitializationMode", State::Instantiated as u32)?;
+        self.state = State::InitializationMode;
+        Ok(())
+    }
+
+    pub fn exit_initialization(&mut self) -> FmiResult {
+        self.check("fmi2ExitInitializationMode", State::InitializationMode as u32)?;
+        if let Err(e) = self.model.initialize(&mut self.io) {
+            return Err(self.fail(&format!("initialisation failed: {e}")));
+        }
+        self.state = State::StepComplete;
+        self.logger.event("initialised; stepping");
+        Ok(())
+    }
+
+    pub fn terminate(&mut self) -> FmiResult {
+        self.check("fmi2Terminate", State::StepComplete as u32 | State::StepFailed as u32)?;
+        self.state = State::Terminated;
+        Ok(())
+    }
+
+    pub fn reset(&mut self) {
+        self.model = self.initial.clone();
+        self.io = M::variables().start_io();
+        self.time = 0.0;
+        self.stop_time = None;
+        self.state = State::Instantiated;
+        self.logger.restore();
+        self.logger.event("reset");
+    }
+
+    fn variable(&self, function: &str, t: VarType, vr: u32) -> FmiResult<&'static Variable> {
+        match M::variables().of_type(t).get(vr as usize) {
+            Some(v) => Ok(v),
+            None => {
+                self.logger.error(&format!("{function}: no {t:?} variable has value reference {vr}"));
+                Err(Logged)
+            }
+        }
+    }
+
+    /// Check every value reference before touching any value, so a bad call changes nothing.
+    pub fn get<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], out: &mut [T], read: impl Fn(&Io, usize) -> T) -> FmiResult {
+        self.check(function, GETTABLE)?;
+        for &vr in vrs {
+            self.variable(function, t, vr)?;
+        }
+        if self.state == State::InitializationMode {
+            // Outputs are initial unknowns: computed from the inputs and parameters set so
+            // far, on a copy, so the model itself starts at fmi2ExitInitializationMode.
+            if let Err(e) = self.model.clone().initialize(&mut self.io) {
+                self.logger.error(&format!("{function}: outputs cannot be computed yet: {e}"));
+                return Err(Logged);
+            }
+        }
+        for (o, &vr) in out.iter_mut().zip(vrs) {
+            *o = read(&self.io, vr as usize);
+        }
+        Ok(())
+    }
+
+    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, &Variable) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
+        self.check(function, SETTABLE)?;
+        for (&vr, &value) in vrs.iter().zip(values) {
+            let v = self.variable(function, t, vr)?;
+            let allowed = match (v.causality, self.state) {
+                (Causality::Output, _) => false,
+                (Causality::Input, _) => true,
+                (Causality::Parameter, State::StepComplete) => v.variability == Variability::Tunable,
+                (Causality::Parameter, _) => true,
+            };
+            if !allowed {
+                let state = self.state;
+                return Err(self.fail(&format!("{function}: {} ({:?}, {:?}) cannot be set in state {state:?}", v.name, v.causality, v.variability)));
+            }
+            if !legal(value, v) {
+                let what = if v.accepts_nan { "finite or NaN (unknown)" } else { "finite" };
+                return Err(self.fail(&format!("{function}: {} must be {what}; the value was refused", v.name)));
+            }
+        }
+        for (&vr, &value) in vrs.iter().zip(values) {
+            write(&mut self.io, vr as usize, value);
+        }
+        Ok(())
+    }
+
+    /// Ok(true) when the step was taken with a warning.
+    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult<bool> {
+        self.check("fmi2DoStep", State::StepComplete as u32)?;
+        if !(h > 0.0 && h.is_finite() && t.is_finite()) {
+            self.logger.error(&format!("fmi2DoStep: communication step {h} from {t} is not a positive finite step"));
+            return Err(Logged);
+        }
+        let warned = (t - self.time).abs() > 1e-9 * (1.0 + self.time.abs());
+        if warned {
+            self.logger.log(Fmi2Status::Warning, Category::Warning,
+                &format!("fmi2DoStep: communication point {t} differs from the FMU time {}; continuing from {t}", self.time));
+        }
+        if let Err(e) = self.model.do_step(&mut self.io, t, h) {
+            return Err(self.fail(&format!("fmi2DoStep at t = {t}: {e}")));
+        }
+        self.time = t + h;
+        Ok(warned)
+    }
+
+    pub fn snapshot(&mut self) -> FmiResult<Snapshot<M>> {
+        self.check("fmi2GetFMUstate", STATE_OPS)?;
+        Ok(Snapshot { state: self.state, time: self.time, io: self.io.clone(), model: self.model.clone() })
+    }
+
+    pub fn restore(&mut self, s: &Snapshot<M>) -> FmiResult {
+        self.check("fmi2SetFMUstate", STATE_OPS)?;
+        self.state = s.state;
+        self.time = s.time;
+        self.io.clone_from(&s.io);
+        self.model = s.model.clone();
+        Ok(())
+    }
+
+    pub fn serialize(&self, s: &Snapshot<M>) -> FmiResult<Vec<u8>> {
+        let wire = Wire { version: STATE_VERSION, guid: M::variables().guid.clone(), state: s.state, time: s.time, io: s.io.clone(), model: s.model.save() };
+        postcard::to_allocvec(&wire).map_err(|e| {
+            self.logger.error(&format!("fmi2SerializeFMUstate: {e}"));
+            Logged
+        })
+    }
+
+    pub fn deserialize(&mut self, bytes: &[u8]) -> FmiResult<Snapshot<M>> {
+        self.check("fmi2DeSerializeFMUstate", STATE_OPS)?;
+        let wire: Wire = match postcard::from_bytes(bytes) {
+            Ok(w) => w,
+            Err(e) => {
+                self.logger.error(&format!("fmi2DeSerializeFMUstate: not a serialized state of this FMU ({e})"));
+                return Err(Logged);
+            }
+        };
+        if wire.version != STATE_VERSION {
+            self.logger.error(&format!("fmi2DeSerializeFMUstate: state layout version {}, this FMU reads {STATE_VERSION}", wire.version));
+            return Err(Logged);
+        }
+        if wire.guid != M::variables().guid {
+            self.logger.error(&format!("fmi2DeSerializeFMUstate: state is from another FMU (GUID {})", wire.guid));
+            return Err(Logged);
+        }
+        let v = M::variables();
+        if wire.io.real.len() != v.real.len() || wire.io.integer.len() != v.integer.len() || wire.io.boolean.len() != v.boolean.len() {
+            self.logger.error("fmi2DeSerializeFMUstate: state has the wrong number of variables");
+            return Err(Logged);
+        }
+        match self.model.restore(&wire.model) {
+            Ok(model) => Ok(Snapshot { state: wire.state, time: wire.time, io: wire.io, model }),
+            Err(e) => {
+                self.logger.error(&format!("fmi2DeSerializeFMUstate: {e}"));
+                Err(Logged)
+            }
+        }
+    }
+}

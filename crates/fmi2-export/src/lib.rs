@@ -1,0 +1,76 @@
+//! A generic FMI 2.0 Co-Simulation exporter: the C ABI, the state machine, logging,
+//! instances and FMU states. It knows variables (a [`fmi2::ModelDescription`]) but
+//! nothing about the model behind them; a model plugs in through [`Model`] and
+//! [`export_fmi2!`](crate::export_fmi2).
+
+pub mod exports;
+pub mod instance;
+pub mod logger;
+pub mod uri;
+
+pub use fmi2::types;
+use fmi2::{ModelDescription, VarType, Variable};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Values of every variable, indexed by value reference within each type.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Io {
+    pub real: Vec<f64>,
+    pub integer: Vec<i32>,
+    pub boolean: Vec<bool>,
+}
+
+/// The variable table split by type, each indexed by value reference.
+pub struct Variables {
+    pub guid: String,
+    pub real: Vec<Variable>,
+    pub integer: Vec<Variable>,
+    pub boolean: Vec<Variable>,
+}
+
+impl Variables {
+    /// The table of `d`, split by type; for a model's [`Model::variables`], built once.
+    pub fn new(d: &ModelDescription) -> Variables {
+        Variables {
+            guid: d.guid(),
+            real: d.of_type(VarType::Real),
+            integer: d.of_type(VarType::Integer),
+            boolean: d.of_type(VarType::Boolean),
+        }
+    }
+
+    pub fn of_type(&self, t: VarType) -> &[Variable] {
+        match t {
+            VarType::Real => &self.real,
+            VarType::Integer => &self.integer,
+            VarType::Boolean => &self.boolean,
+        }
+    }
+
+    /// Start values of every variable (calculated outputs start at zero).
+    pub fn start_io(&self) -> Io {
+        Io {
+            real: self.real.iter().map(|v| v.start.unwrap_or(0.0)).collect(),
+            integer: self.integer.iter().map(|v| v.start.unwrap_or(0.0) as i32).collect(),
+            boolean: self.boolean.iter().map(|v| v.start.unwrap_or(0.0) != 0.0).collect(),
+        }
+    }
+}
+
+/// What a model provides to the FMI layer.
+pub trait Model: Clone + Send + Sized + 'static {
+    /// The model's variables (one table per process: keep it in a `OnceLock`).
+    fn variables() -> &'static Variables;
+    /// Build the model from the FMU's unpacked resources/ folder.
+    fn instantiate(resources: &Path) -> Result<Self, String>;
+    /// Compute the outputs from the inputs and parameters at the end of initialisation.
+    fn initialize(&mut self, io: &mut Io) -> Result<(), String>;
+    /// Advance from `t` by `h` seconds: read inputs from `io`, write outputs to it.
+    /// Must not allocate.
+    fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<(), String>;
+    /// The model's own dynamic state, for fmi2SerializeFMUstate.
+    fn save(&self) -> Vec<u8>;
+    /// A copy of this model with the dynamic state from [`Model::save`].
+    fn restore(&self, bytes: &[u8]) -> Result<Self, String>;
+}

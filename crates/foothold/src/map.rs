@@ -1,0 +1,194 @@
+//! Elevation maps over borrowed data, and the extraction of templates from them.
+//!
+//! The map is a regular grid of heights in the world frame (z up). Its cell (i, j) has
+//! its centre at `origin + R(yaw) (i resolution, j resolution)`: rows run along the
+//! map's x axis, columns along its y axis, and `heights[i * cols + j]` holds the height.
+//! The FMU wraps its input array in an [`ElevationMap`] without copying it.
+
+use super::template::{Cell, Leg, Template, TEMPLATE_SIZE};
+use nalgebra::{Rotation2, Vector2};
+
+/// Why a map cannot be used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MapError {
+    /// `rows * cols` differs from the number of heights.
+    Size { rows: usize, cols: usize, heights: usize },
+    /// Resolution not finite and positive, or origin or yaw not finite.
+    Geometry,
+}
+
+impl std::fmt::Display for MapError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MapError::Size { rows, cols, heights } => {
+                write!(f, "elevation map of {rows} x {cols} cells needs {} heights, got {heights}", rows * cols)
+            }
+            MapError::Geometry => write!(f, "elevation map needs a finite positive resolution and a finite origin and yaw"),
+        }
+    }
+}
+
+impl std::error::Error for MapError {}
+
+/// A grid of heights (world z, m; NaN unknown) over data it borrows.
+#[derive(Clone, Copy, Debug)]
+pub struct ElevationMap<'a, T = f64> {
+    /// World (x, y) of the centre of cell (0, 0), m.
+    origin: Vector2<f64>,
+    /// Rotation of the map's axes about world z, rad.
+    yaw: f64,
+    /// Cell side, m.
+    resolution: f64,
+    rows: usize,
+    cols: usize,
+    heights: &'a [T],
+}
+
+impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
+    pub fn new(origin: [f64; 2], yaw: f64, resolution: f64, rows: usize, cols: usize, heights: &'a [T]) -> Result<Self, MapError> {
+        if rows.checked_mul(cols) != Some(heights.len()) {
+            return Err(MapError::Size { rows, cols, heights: heights.len() });
+        }
+        if !(resolution.is_finite() && resolution > 0.0 && yaw.is_finite() && origin.iter().all(|v| v.is_finite())) {
+            return Err(MapError::Geometry);
+        }
+        Ok(Self { origin: Vector2::from(origin), yaw, resolution, rows, cols, heights })
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Height at a world point (x, y) by bilinear interpolation between the four
+    /// surrounding cell centres, m. None when a cell that contributes is unknown or
+    /// outside the map: an unknown cell stays unknown rather than being guessed.
+    pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
+        // Weights this small are rounding noise of a point that lies on a grid line.
+        const NEGLIGIBLE: f64 = 1e-9;
+        let local = Rotation2::new(-self.yaw) * (Vector2::new(x, y) - self.origin) / self.resolution;
+        if !(local.x.is_finite() && local.y.is_finite()) {
+            return None;
+        }
+        let (i0, j0) = (local.x.floor(), local.y.floor());
+        let (ti, tj) = (local.x - i0, local.y - j0);
+        let mut sum = 0.0;
+        for (di, wi) in [(0.0, 1.0 - ti), (1.0, ti)] {
+            for (dj, wj) in [(0.0, 1.0 - tj), (1.0, tj)] {
+                let w = wi * wj;
+                if w <= NEGLIGIBLE {
+                    continue;
+                }
+                let (i, j) = (i0 + di, j0 + dj);
+                if i < 0.0 || j < 0.0 || i >= self.rows as f64 || j >= self.cols as f64 {
+                    return None;
+                }
+                let h: f64 = self.heights[i as usize * self.cols + j as usize].into();
+                if !h.is_finite() {
+                    return None;
+                }
+                sum += w * h;
+            }
+        }
+        Some(sum)
+    }
+}
+
+impl Template {
+    /// The template of `leg` around the nominal foothold `foothold` (world x, y), with
+    /// the horizontal frame at `yaw` (rad about world z) and heights measured from
+    /// `reference` (world z of the reference ground, see [`crate::template`]).
+    pub fn extract<T: Copy + Into<f64>>(map: &ElevationMap<T>, leg: Leg, foothold: [f64; 2], yaw: f64, reference: f64) -> Template {
+        let rotation = Rotation2::new(yaw);
+        let foothold = Vector2::from(foothold);
+        let mut heights = [[f32::NAN; TEMPLATE_SIZE]; TEMPLATE_SIZE];
+        for cell in Cell::all() {
+            let p = foothold + rotation * cell.position();
+            if let Some(h) = map.height_at(p.x, p.y) {
+                heights[cell.row][cell.col] = (h - reference) as f32;
+            }
+        }
+        Template { leg, heights }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::template::CELL_SIZE;
+
+    /// A map of `n x n` cells holding `f(x, y)` at each cell centre (world frame).
+    fn sampled(origin: [f64; 2], yaw: f64, res: f64, n: usize, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
+        let r = Rotation2::new(yaw);
+        let mut h = Vec::with_capacity(n * n);
+        for i in 0..n {
+            for j in 0..n {
+                let p = Vector2::from(origin) + r * Vector2::new(i as f64 * res, j as f64 * res);
+                h.push(f(p.x, p.y));
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn bilinear_is_exact_on_a_plane_at_any_yaw() {
+        let plane = |x: f64, y: f64| 0.3 + 0.2 * x - 0.15 * y;
+        let (origin, map_yaw) = ([-0.37, -0.41], 0.3);
+        let h = sampled(origin, map_yaw, 0.03, 40, plane);
+        let map = ElevationMap::new(origin, map_yaw, 0.03, 40, 40, &h).unwrap();
+        for yaw in [0.0, 0.7, -2.2, std::f64::consts::PI] {
+            let foothold = [0.21, 0.17];
+            let t = Template::extract(&map, Leg::RF, foothold, yaw, 0.1);
+            for cell in Cell::all() {
+                let p = Vector2::from(foothold) + Rotation2::new(yaw) * cell.position();
+                let got = t.height(cell).expect("inside the map");
+                assert!((got - (plane(p.x, p.y) - 0.1)).abs() < 1e-6, "yaw {yaw} {cell:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn yaw_rotates_the_template_with_the_trunk() {
+        // A step up for world x > 0.05; a trunk facing +y sees it on its right (-y).
+        let step = |x: f64, _y: f64| if x > 0.05 { 0.2 } else { 0.0 };
+        let h = sampled([-0.3, -0.3], 0.0, CELL_SIZE, 31, step);
+        let map = ElevationMap::new([-0.3, -0.3], 0.0, CELL_SIZE, 31, 31, &h).unwrap();
+        let facing_x = Template::extract(&map, Leg::LF, [0.0, 0.0], 0.0, 0.0);
+        let facing_y = Template::extract(&map, Leg::LF, [0.0, 0.0], std::f64::consts::FRAC_PI_2, 0.0);
+        assert_eq!(facing_x.heights[14][7], 0.2);
+        assert_eq!(facing_x.heights[0][7], 0.0);
+        assert_eq!(facing_y.heights[7][0], 0.2, "right of a trunk facing +y is +x");
+        assert_eq!(facing_y.heights[7][14], 0.0);
+        assert_eq!(facing_y.heights[14][7], 0.0);
+    }
+
+    #[test]
+    fn unknown_cells_stay_unknown() {
+        let mut h = vec![0.05f32; 31 * 31];
+        h[15 * 31 + 15] = f32::NAN;
+        let map = ElevationMap::new([-0.3, -0.3], 0.0, CELL_SIZE, 31, 31, &h[..]).unwrap();
+        // Aligned with the grid: only the unknown cell is unknown.
+        let t = Template::extract(&map, Leg::LH, [0.0, 0.0], 0.0, 0.0);
+        let unknown: Vec<Cell> = Cell::all().filter(|&c| t.height(c).is_none()).collect();
+        assert_eq!(unknown, vec![Cell::CENTRE]);
+        // Half a cell off: the four samples that lean on it are unknown.
+        let t = Template::extract(&map, Leg::LH, [0.01, 0.01], 0.0, 0.0);
+        assert_eq!(Cell::all().filter(|&c| t.height(c).is_none()).count(), 4);
+        // Past the map's edge: unknown, not extrapolated.
+        let t = Template::extract(&map, Leg::LH, [0.25, 0.0], 0.0, 0.0);
+        assert!(t.height(Cell::new(14, 7).unwrap()).is_none());
+        assert!((t.height(Cell::new(0, 7).unwrap()).unwrap() - 0.05).abs() < 1e-7);
+    }
+
+    #[test]
+    fn inconsistent_maps_are_refused() {
+        let h = [0.0; 6];
+        assert!(matches!(ElevationMap::new([0.0; 2], 0.0, 0.02, 2, 4, &h), Err(MapError::Size { .. })));
+        assert_eq!(ElevationMap::new([0.0; 2], 0.0, 0.0, 2, 3, &h).unwrap_err(), MapError::Geometry);
+        assert_eq!(ElevationMap::new([f64::NAN, 0.0], 0.0, 0.02, 2, 3, &h).unwrap_err(), MapError::Geometry);
+        assert!(ElevationMap::new([0.0; 2], 0.0, 0.02, usize::MAX, 2, &h).is_err());
+    }
+}

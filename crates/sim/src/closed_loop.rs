@@ -1,0 +1,272 @@
+//! The closed loop: plant state -> FMU inputs -> doStep -> torques -> plant, one
+//! physics step per FMU step, logged to CSV.
+
+use fmi2_import::{Fmu, Instance, ScalarType};
+use crate::perception::{Perception, MAP_PERIOD_STEPS};
+use hyq_foothold::map::ElevationMap;
+use crate::plant::{heading, roll_pitch, Plant, PlantState};
+use anyhow::{Context, Result};
+use hyq_robot::legs::{joint_name, LEGS, N_JOINTS};
+use std::io::Write;
+use std::path::Path;
+
+/// A force on the trunk: from `start` for `duration` seconds, world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Push {
+    pub start: f64,
+    pub force: [f64; 3],
+    pub duration: f64,
+}
+
+impl std::str::FromStr for Push {
+    type Err = String;
+    /// `T,FX,FY,FZ,DURATION`
+    fn from_str(s: &str) -> Result<Self, String> {
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().map_err(|e| format!("push '{s}': {e}")))
+            .collect::<Result<_, _>>()?;
+        if v.len() != 5 || v.iter().any(|x| !x.is_finite()) || v[4] <= 0.0 {
+            return Err(format!("push '{s}' must be T,FX,FY,FZ,DURATION with DURATION > 0"));
+        }
+        Ok(Push { start: v[0], force: [v[1], v[2], v[3]], duration: v[4] })
+    }
+}
+
+/// Value references of everything the loop exchanges, found by name.
+pub struct Io {
+    state: Vec<u32>,
+    contact: Vec<u32>,
+    torque: Vec<u32>,
+    command: Vec<u32>,
+    trot: u32,
+    pub trunk_height: u32,
+    diagnostics: Vec<u32>,
+    pub diagnostic_names: Vec<String>,
+}
+
+impl Io {
+    pub fn find(fmu: &Fmu) -> Result<Self> {
+        let d = &fmu.description;
+        let mut state: Vec<String> = Vec::new();
+        for a in ["x", "y", "z"] {
+            state.push(format!("base.position.{a}"));
+        }
+        for a in ["w", "x", "y", "z"] {
+            state.push(format!("base.orientation.{a}"));
+        }
+        for a in ["x", "y", "z"] {
+            state.push(format!("base.velocity.{a}"));
+        }
+        for a in ["x", "y", "z"] {
+            state.push(format!("base.angular_velocity.{a}"));
+        }
+        for j in 0..N_JOINTS {
+            state.push(format!("joint.{}.position", joint_name(j)));
+        }
+        for j in 0..N_JOINTS {
+            state.push(format!("joint.{}.velocity", joint_name(j)));
+        }
+        let contact: Vec<String> = LEGS.iter().map(|l| format!("contact.{l}")).collect();
+        let torque: Vec<String> = (0..N_JOINTS).map(|j| format!("joint.{}.torque", joint_name(j))).collect();
+        let command = ["command.velocity.x", "command.velocity.y", "command.yaw_rate"];
+        let diagnostic_names: Vec<String> = d
+            .variables
+            .iter()
+            .filter(|v| v.causality == "output" && v.scalar_type == ScalarType::Real && !v.name.starts_with("joint."))
+            .map(|v| v.name.clone())
+            .collect();
+        Ok(Self {
+            state: d.vrs(&state, ScalarType::Real)?,
+            contact: d.vrs(&contact, ScalarType::Boolean)?,
+            torque: d.vrs(&torque, ScalarType::Real)?,
+            command: d.vrs(&command, ScalarType::Real)?,
+            trot: d.vr("command.trot", ScalarType::Boolean)?,
+            trunk_height: d.vr("trunk_height", ScalarType::Real)?,
+            diagnostics: d.vrs(&diagnostic_names, ScalarType::Real)?,
+            diagnostic_names,
+        })
+    }
+}
+
+fn state_vector(s: &PlantState) -> [f64; 13 + 2 * N_JOINTS] {
+    let mut v = [0.0; 13 + 2 * N_JOINTS];
+    v[0..3].copy_from_slice(&s.position);
+    v[3..7].copy_from_slice(&s.orientation);
+    v[7..10].copy_from_slice(&s.velocity);
+    v[10..13].copy_from_slice(&s.angular_velocity);
+    v[13..25].copy_from_slice(&s.q);
+    v[25..37].copy_from_slice(&s.qd);
+    v
+}
+
+/// One sample of the run, for metrics and plots.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    pub time: f64,
+    pub position: [f64; 3],
+    /// Base height above the terrain directly below it.
+    pub trunk_height: f64,
+    pub roll: f64,
+    pub pitch: f64,
+    /// Forward and lateral velocity in the heading frame, m/s.
+    pub velocity_h: [f64; 2],
+    /// Foot centres, world frame.
+    pub feet: [[f64; 3]; 4],
+}
+
+pub struct Trace {
+    pub samples: Vec<Sample>,
+    /// The run ended early: the FMU or the plant failed (message).
+    pub failure: Option<String>,
+    pub wall_seconds: f64,
+    pub trunk_height_target: f64,
+}
+
+/// The FMU's Real outputs (other than torques) after a step, by name, and the map it has.
+pub struct Diagnostics<'a> {
+    pub names: &'a [String],
+    pub values: &'a [f64],
+    pub map: ElevationMap<'a, f64>,
+}
+
+impl Diagnostics<'_> {
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.names.iter().position(|n| n == name).map(|i| self.values[i])
+    }
+}
+
+/// Called after every FMU step with the plant state the step used.
+pub type Observer<'a> = &'a mut dyn FnMut(&PlantState, &Diagnostics);
+
+pub struct LoopConfig<'a> {
+    pub duration: f64,
+    pub push: Option<Push>,
+    pub command: [f64; 3],
+    /// Trot (true) or stand.
+    pub trot: bool,
+    /// From this time on: stand (command.trot false, zero velocity command).
+    pub stop_at: Option<f64>,
+    /// Parameters set by name before initialisation.
+    pub parameters: &'a [(String, f64)],
+    pub csv: Option<&'a Path>,
+    pub observer: Option<Observer<'a>>,
+}
+
+/// Set up `inst`, run the loop, and return the trace. An FMU error or a diverging
+/// plant ends the run with `failure` set; it is not an Err.
+pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig) -> Result<Trace> {
+    let io = Io::find(fmu)?;
+    let dt = plant.timestep();
+    inst.setup_experiment(0.0, Some(cfg.duration))?;
+    inst.enter_initialization_mode()?;
+    for (name, value) in cfg.parameters {
+        inst.set_parameter(name, *value)?;
+    }
+    let mut csv = match cfg.csv {
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot write {}", p.display()))?)),
+        None => None,
+    };
+    if let Some(w) = csv.as_mut() {
+        write_header(w, &io)?;
+    }
+    let mut perception = Perception::new(fmu, plant)?;
+    let mut s = plant.state();
+    inst.set_real(&io.state, &state_vector(&s))?;
+    inst.set_boolean(&io.contact, &s.contact)?;
+    inst.set_real(&io.command, &cfg.command)?;
+    inst.set_boolean(&[io.trot], &[cfg.trot])?;
+    inst.exit_initialization_mode()?;
+    let mut target = [0.0];
+    inst.get_real(&[io.trunk_height], &mut target)?;
+    let steps = (cfg.duration / dt).round() as usize;
+    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0] };
+    let mut tau = [0.0; N_JOINTS];
+    let mut diag = vec![0.0; io.diagnostics.len()];
+    let wall = std::time::Instant::now();
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        if let Some(p) = cfg.push {
+            let on = t >= p.start && t < p.start + p.duration;
+            plant.set_push(if on { p.force } else { [0.0; 3] });
+        }
+        if cfg.stop_at.is_some_and(|ts| (t - ts).abs() < dt / 2.0) {
+            inst.set_real(&io.command, &[0.0; 3]).and_then(|_| inst.set_boolean(&[io.trot], &[false]))?;
+        }
+        if k % MAP_PERIOD_STEPS == 0 {
+            if let Err(e) = perception.update(inst, &s) {
+                trace.failure = Some(e.to_string());
+                break;
+            }
+        }
+        let stepped = inst
+            .set_real(&io.state, &state_vector(&s))
+            .and_then(|_| inst.set_boolean(&io.contact, &s.contact))
+            .and_then(|_| inst.do_step(t, dt))
+            .and_then(|_| inst.get_real(&io.torque, &mut tau))
+            .and_then(|_| inst.get_real(&io.diagnostics, &mut diag));
+        if let Err(e) = stepped {
+            trace.failure = Some(e.to_string());
+            break;
+        }
+        plant.set_torques(&tau);
+        if let Some(obs) = cfg.observer.as_mut() {
+            obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag, map: perception.map() });
+        }
+        if let Some(w) = csv.as_mut() {
+            write_row(w, &s, &tau, &diag)?;
+        }
+        if let Err(e) = plant.step() {
+            trace.failure = Some(e.to_string());
+            break;
+        }
+        s = plant.state();
+        let (roll, pitch) = roll_pitch(&s.orientation);
+        let ground = plant.terrain_height_below(s.position).unwrap_or(0.0);
+        let yaw = heading(&s.orientation);
+        let (c, sn) = (yaw.cos(), yaw.sin());
+        let velocity_h = [c * s.velocity[0] + sn * s.velocity[1], -sn * s.velocity[0] + c * s.velocity[1]];
+        trace.samples.push(Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() });
+    }
+    trace.wall_seconds = wall.elapsed().as_secs_f64();
+    if let Some(mut w) = csv {
+        w.flush()?;
+    }
+    Ok(trace)
+}
+
+fn write_header(w: &mut impl Write, io: &Io) -> Result<()> {
+    let mut cols: Vec<String> = vec!["time".into()];
+    for n in ["x", "y", "z"] {
+        cols.push(format!("base_{n}"));
+    }
+    for n in ["qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz"] {
+        cols.push(format!("base_{n}"));
+    }
+    for kind in ["q", "qd", "tau"] {
+        for j in 0..N_JOINTS {
+            cols.push(format!("{kind}_{}", joint_name(j)));
+        }
+    }
+    for l in LEGS {
+        cols.push(format!("contact_{l}"));
+    }
+    cols.extend(io.diagnostic_names.iter().cloned());
+    writeln!(w, "{}", cols.join(","))?;
+    Ok(())
+}
+
+fn write_row(w: &mut impl Write, s: &PlantState, tau: &[f64; N_JOINTS], diag: &[f64]) -> Result<()> {
+    write!(w, "{:.4}", s.time)?;
+    for x in state_vector(s).iter().chain(tau) {
+        write!(w, ",{x:.6}")?;
+    }
+    for c in &s.contact {
+        write!(w, ",{}", *c as u8)?;
+    }
+    for x in diag {
+        write!(w, ",{x:.6}")?;
+    }
+    writeln!(w)?;
+    Ok(())
+}

@@ -1,0 +1,237 @@
+//! The MuJoCo model of HyQ in a scene: load, reset, read the state the FMU needs,
+//! apply joint torques and pushes, step.
+
+use anyhow::{anyhow, bail, Context, Result};
+use hyq_robot::legs::{joint_name, LEGS, N_JOINTS, N_LEGS};
+use mujoco_rs::mujoco_c::mj_ray;
+use mujoco_rs::wrappers::mj_model::MjtObjBase as mjtObj;
+use mujoco_rs::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The state an FMU input set is made of.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PlantState {
+    pub time: f64,
+    pub position: [f64; 3],
+    /// w, x, y, z (world from base).
+    pub orientation: [f64; 4],
+    /// World frame.
+    pub velocity: [f64; 3],
+    /// Base frame.
+    pub angular_velocity: [f64; 3],
+    pub q: [f64; N_JOINTS],
+    pub qd: [f64; N_JOINTS],
+    pub contact: [bool; N_LEGS],
+}
+
+pub struct Plant {
+    model: Arc<MjModel>,
+    data: MjData<Arc<MjModel>>,
+    trunk: usize,
+    foot_geoms: [i32; N_LEGS],
+    qpos_adr: [usize; N_JOINTS],
+    dof_adr: [usize; N_JOINTS],
+    actuators: [usize; N_JOINTS],
+    foot_sites: [usize; N_LEGS],
+}
+
+/// `flat`, `step`, `gap`, or a path to an MJCF scene.
+pub fn scene_path(scene: &str) -> PathBuf {
+    let p = Path::new(scene);
+    if p.extension().is_some_and(|e| e == "xml") {
+        p.to_path_buf()
+    } else {
+        crate::paths::root().join("models/hyq/scenes").join(format!("{scene}.xml"))
+    }
+}
+
+impl Plant {
+    pub fn load(scene: &Path) -> Result<Self> {
+        if !scene.is_file() {
+            bail!("no scene file {}", scene.display());
+        }
+        let mut model = MjModel::from_xml(scene).map_err(|e| anyhow!("MuJoCo cannot load {}: {e}", scene.display()))?;
+        // MuJoCo resets a diverging simulation to its initial state by default, which would
+        // make a blow-up look like a teleport; without the reset, the state turns
+        // non-finite and `step` reports it.
+        model.opt_mut().disableflags |= mujoco_rs::wrappers::mj_model::MjtDisableBit::mjDSBL_AUTORESET as i32;
+        let model = Arc::new(model);
+        let data = MjData::new(model.clone());
+        let id = |t: mjtObj, name: &str| model.name_to_id(t, name).ok_or_else(|| anyhow!("scene has no {t:?} named {name}"));
+        let trunk = id(mjtObj::mjOBJ_BODY, "trunk")?;
+        let mut foot_geoms = [0i32; N_LEGS];
+        for (l, leg) in LEGS.iter().enumerate() {
+            foot_geoms[l] = id(mjtObj::mjOBJ_GEOM, &format!("{leg}_foot"))? as i32;
+        }
+        let mut qpos_adr = [0; N_JOINTS];
+        let mut dof_adr = [0; N_JOINTS];
+        let mut actuators = [0; N_JOINTS];
+        for j in 0..N_JOINTS {
+            let jid = id(mjtObj::mjOBJ_JOINT, &joint_name(j))?;
+            qpos_adr[j] = model.jnt_qposadr()[jid] as usize;
+            dof_adr[j] = model.jnt_dofadr()[jid] as usize;
+            actuators[j] = id(mjtObj::mjOBJ_ACTUATOR, &joint_name(j))?;
+        }
+        let mut foot_sites = [0; N_LEGS];
+        for (l, leg) in LEGS.iter().enumerate() {
+            foot_sites[l] = id(mjtObj::mjOBJ_SITE, &format!("{leg}_foot"))?;
+        }
+        let mut plant = Self { model, data, trunk, foot_geoms, qpos_adr, dof_adr, actuators, foot_sites };
+        plant.reset()?;
+        Ok(plant)
+    }
+
+    pub fn model(&self) -> &MjModel {
+        &self.model
+    }
+
+    /// To the scene's first keyframe ("drop": nominal pose, trunk at 0.65 m).
+    pub fn reset(&mut self) -> Result<()> {
+        self.data.reset_keyframe(0).map_err(|e| anyhow!("cannot reset to the keyframe: {e}"))?;
+        self.data.forward();
+        Ok(())
+    }
+
+    pub fn timestep(&self) -> f64 {
+        self.model.opt().timestep
+    }
+
+    pub fn time(&self) -> f64 {
+        self.data.time()
+    }
+
+    /// Place the trunk (x, y) and its height before a run.
+    pub fn set_base_position(&mut self, position: [f64; 3]) {
+        self.data.qpos_mut()[..3].copy_from_slice(&position);
+        self.data.forward();
+    }
+
+    pub fn state(&self) -> PlantState {
+        let qpos = self.data.qpos();
+        let qvel = self.data.qvel();
+        let mut s = PlantState { time: self.data.time(), ..Default::default() };
+        s.position.copy_from_slice(&qpos[0..3]);
+        s.orientation.copy_from_slice(&qpos[3..7]);
+        // Free joint: linear velocity in the world frame, angular velocity in the body frame.
+        s.velocity.copy_from_slice(&qvel[0..3]);
+        s.angular_velocity.copy_from_slice(&qvel[3..6]);
+        for j in 0..N_JOINTS {
+            s.q[j] = qpos[self.qpos_adr[j]];
+            s.qd[j] = qvel[self.dof_adr[j]];
+        }
+        for c in self.data.contact() {
+            for (l, g) in self.foot_geoms.iter().enumerate() {
+                if c.geom[0] == *g || c.geom[1] == *g {
+                    s.contact[l] = true;
+                }
+            }
+        }
+        s
+    }
+
+    pub fn set_torques(&mut self, tau: &[f64; N_JOINTS]) {
+        let ctrl = self.data.ctrl_mut();
+        for j in 0..N_JOINTS {
+            ctrl[self.actuators[j]] = tau[j];
+        }
+    }
+
+    /// A force on the trunk's centre of mass, world frame, N (zero to release).
+    pub fn set_push(&mut self, force: [f64; 3]) {
+        let f = &mut self.data.xfrc_applied_mut()[self.trunk];
+        f[..3].copy_from_slice(&force);
+        f[3..].fill(0.0);
+    }
+
+    /// One physics step; an error if the state is no longer finite.
+    pub fn step(&mut self) -> Result<()> {
+        self.data.step();
+        if self.data.qpos().iter().chain(self.data.qvel()).any(|x| !x.is_finite()) {
+            bail!("the simulation diverged at t = {:.3} s", self.data.time());
+        }
+        Ok(())
+    }
+
+    /// Height of the terrain (static geoms of group 0) below a world point; None if nothing is below.
+    pub fn terrain_height_below(&self, point: [f64; 3]) -> Option<f64> {
+        let groups: [u8; 6] = [1, 0, 0, 0, 0, 0];
+        let down = [0.0, 0.0, -1.0];
+        let mut geom = -1;
+        let mut normal = [0.0; 3];
+        // SAFETY: model and data are valid; the arrays have the sizes MuJoCo expects.
+        let dist = unsafe {
+            mj_ray(self.model.ffi(), self.data.ffi(), &point, &down, groups.as_ptr(), true, -1, &mut geom, &mut normal)
+        };
+        (dist >= 0.0).then(|| point[2] - dist)
+    }
+
+    /// True when anything but a foot touches the terrain (trunk or legs on the ground).
+    pub fn body_contact(&self) -> bool {
+        let ngeom = self.model.ngeom() as i32;
+        self.data.contact().iter().any(|c| {
+            let robot = |g: i32| g >= 0 && g < ngeom && self.model.geom_bodyid()[g as usize] != 0;
+            let foot = |g: i32| self.foot_geoms.contains(&g);
+            (robot(c.geom[0]) && !foot(c.geom[0])) || (robot(c.geom[1]) && !foot(c.geom[1]))
+        })
+    }
+
+    /// Foot centres, world frame.
+    pub fn feet(&self) -> [[f64; 3]; N_LEGS] {
+        let xpos = self.data.site_xpos();
+        std::array::from_fn(|l| xpos[self.foot_sites[l]])
+    }
+
+    /// Far end (largest x) of the scene's obstacles: static boxes of the world body; None on flat ground.
+    pub fn obstacle_end_x(&self) -> Option<f64> {
+        let m = &self.model;
+        let box_type = mujoco_rs::wrappers::mj_model::MjtGeomBase::mjGEOM_BOX as i32;
+        (0..m.ngeom() as usize)
+            .filter(|&g| m.geom_bodyid()[g] == 0 && m.geom_type()[g] as i32 == box_type)
+            .map(|g| m.geom_pos()[g][0] + m.geom_size()[g][0])
+            .reduce(f64::max)
+    }
+
+    /// Offset the initial trunk pose (x, y in m, yaw in rad) before a run.
+    pub fn perturb_start(&mut self, dx: f64, dy: f64, yaw: f64) {
+        let qpos = self.data.qpos_mut();
+        qpos[0] += dx;
+        qpos[1] += dy;
+        let (c, s) = ((yaw / 2.0).cos(), (yaw / 2.0).sin());
+        qpos[3..7].copy_from_slice(&[c, 0.0, 0.0, s]);
+        self.data.forward();
+    }
+
+    pub fn total_mass(&self) -> f64 {
+        self.model.body_mass().iter().sum()
+    }
+
+    /// World position of a site by name.
+    pub fn site_position(&self, name: &str) -> Result<[f64; 3]> {
+        let id = self.model.name_to_id(mjtObj::mjOBJ_SITE, name).with_context(|| format!("no site {name}"))?;
+        Ok(self.data.site_xpos()[id])
+    }
+
+    /// Set the joint angles (trunk at the origin, identity orientation) and compute kinematics.
+    pub fn set_joint_angles(&mut self, q: &[f64; N_JOINTS]) {
+        let qpos = self.data.qpos_mut();
+        qpos[..7].copy_from_slice(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+        for j in 0..N_JOINTS {
+            qpos[self.qpos_adr[j]] = q[j];
+        }
+        self.data.kinematics();
+    }
+}
+
+/// Roll and pitch of a w,x,y,z quaternion, rad.
+pub fn roll_pitch(q: &[f64; 4]) -> (f64, f64) {
+    let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    let (r, p, _) = uq.euler_angles();
+    (r, p)
+}
+
+/// Heading (yaw) of a w,x,y,z quaternion, rad.
+pub fn heading(q: &[f64; 4]) -> f64 {
+    let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    uq.euler_angles().2
+}

@@ -1,0 +1,146 @@
+//! `hyq templates collect`: templates seen by HyQ while it trots over seeded random
+//! courses in MuJoCo. Every 40 ms, for every swinging leg, the template around the
+//! FMU's nominal foothold is cut from the same terrain the FMU's map comes from.
+
+use super::dataset::TemplateSet;
+use super::generate::Terrain;
+use super::{create_parent, progress_bar};
+use hyq_sim::closed_loop::{self, Diagnostics, LoopConfig};
+use hyq_sim::course;
+use fmi2_import::Fmu;
+use hyq_sim::plant::{Plant, PlantState};
+use anyhow::{bail, Result};
+use clap::Args;
+use hyq_foothold::{Leg, Template};
+use hyq_robot::legs::LEGS;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+#[derive(Args, Debug, Clone)]
+pub struct CollectArgs {
+    /// Templates to collect (runs continue until there are at least this many).
+    #[arg(long)]
+    pub count: usize,
+    /// Seed: course k of this collection is random course seed * 1000 + k (printed).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output template set (safetensors).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Simulated time per course, s.
+    #[arg(long, default_value_t = 25.0)]
+    pub duration: f64,
+    /// Forward velocity, m/s.
+    #[arg(long, default_value_t = 0.5)]
+    pub vx: f64,
+    /// Foothold correction while collecting (0 off, 1 CNN, 2 heuristics): corrected
+    /// runs get further over the obstacles.
+    #[arg(long, default_value_t = 2)]
+    pub correction: i32,
+    /// Sampling interval during a swing, s.
+    #[arg(long, default_value_t = 0.04)]
+    pub every: f64,
+    #[arg(long, default_value = hyq_sim::paths::CONTROLLER_FMU)]
+    pub fmu: PathBuf,
+}
+
+/// One course: every template seen, with its terrain kind.
+fn collect_course(a: &CollectArgs, fmu: &Fmu, course_seed: u64, dir: &std::path::Path) -> Result<Vec<(Template, u8)>> {
+    let course = course::random(course_seed);
+    let scene = course.write(dir, &format!("course{course_seed}"))?;
+    let mut plant = Plant::load(&scene)?;
+    let foot_radius = super::kinematics()?.foot_radius;
+    // A leg swings while its phase is past the duty factor (the FMU's, as described).
+    let duty_factor: f64 = fmu.description.variable("gait.duty_factor")?.start.as_deref().unwrap_or("0.6").parse()?;
+    let mut inst = fmu.instantiate(&format!("collect-{course_seed}"), false)?;
+    let mut found: Vec<(Template, u8)> = Vec::new();
+    let mut next = 0.0;
+    let mut fallen = false;
+    let mut observe = |s: &PlantState, d: &Diagnostics| {
+        // After a fall the gait goes on, but what it sees is no longer a trot's view.
+        let (roll, pitch) = hyq_sim::plant::roll_pitch(&s.orientation);
+        fallen |= s.position[2] < 0.3 || roll.abs() > 0.8 || pitch.abs() > 0.8;
+        if fallen || s.time < next {
+            return;
+        }
+        next = s.time + a.every;
+        let yaw = hyq_sim::plant::heading(&s.orientation);
+        for (l, name) in LEGS.iter().enumerate() {
+            let phase = d.get(&format!("leg.{name}.phase")).unwrap_or(0.0);
+            let (Some(x), Some(y), Some(z)) = (
+                d.get(&format!("leg.{name}.foothold.nominal.x")),
+                d.get(&format!("leg.{name}.foothold.nominal.y")),
+                d.get(&format!("leg.{name}.foothold.nominal.z")),
+            ) else {
+                continue;
+            };
+            if phase < duty_factor {
+                continue;
+            }
+            let Some(leg) = Leg::from_index(l) else { continue };
+            // In swing the nominal foothold's z is the lift-off foot centre; the template
+            // comes from the very map the FMU was sent.
+            let t = Template::extract(&d.map, leg, [x, y], yaw, z - foot_radius);
+            let kind = Terrain::from_name(course.kind_at(x)).unwrap_or(Terrain::Flat);
+            found.push((t, kind.id()));
+        }
+    };
+    let mut cfg = LoopConfig {
+        duration: a.duration,
+        push: None,
+        command: [a.vx, 0.0, 0.0],
+        trot: true,
+        stop_at: None,
+        parameters: &[("correction.mode".to_string(), a.correction as f64)],
+        csv: None,
+        observer: Some(&mut observe),
+    };
+    // A run that falls still gave the templates it saw until then.
+    closed_loop::run(fmu, &mut inst, &mut plant, &mut cfg)?;
+    drop(cfg);
+    Ok(found)
+}
+
+pub fn collect_cmd(a: &CollectArgs) -> Result<TemplateSet> {
+    if a.count == 0 {
+        bail!("--count must be at least 1");
+    }
+    let fmu = Fmu::load(&a.fmu)?;
+    let dir = tempfile::tempdir()?;
+    println!("collecting {} templates in simulation, seed {} (courses {}000..)", a.count, a.seed, a.seed);
+    let bar = progress_bar(a.count as u64, "collecting");
+    let mut all: Vec<(Template, u8)> = Vec::new();
+    let mut k = 0u64;
+    while all.len() < a.count {
+        // Two courses at a time, one per core.
+        let batch: Vec<u64> = (k..k + 2).map(|i| a.seed * 1000 + i).collect();
+        k += 2;
+        let results: Vec<Result<Vec<(Template, u8)>>> = batch.par_iter().map(|&s| collect_course(a, &fmu, s, dir.path())).collect();
+        for (r, s) in results.into_iter().zip(&batch) {
+            // A course that cannot run is skipped, not the end of the collection.
+            match r {
+                Ok(found) => all.extend(found),
+                Err(e) => eprintln!("course {s} skipped: {e:#}"),
+            }
+        }
+        bar.set_position(all.len().min(a.count) as u64);
+        if k > 2000 {
+            bail!("collected only {} templates in {k} courses", all.len());
+        }
+    }
+    bar.finish_and_clear();
+    all.truncate(a.count);
+    let (templates, terrain): (Vec<Template>, Vec<u8>) = all.into_iter().unzip();
+    let metadata = BTreeMap::from([
+        ("seed".to_string(), a.seed.to_string()),
+        ("courses".to_string(), k.to_string()),
+        ("terrain_names".to_string(), Terrain::ALL.map(Terrain::name).join(",")),
+        ("source".to_string(), format!("hyq templates collect (MuJoCo trot at {} m/s, correction mode {})", a.vx, a.correction)),
+    ]);
+    let set = TemplateSet::new(templates, Some(terrain), metadata);
+    create_parent(&a.out)?;
+    set.write(&a.out)?;
+    println!("wrote {} templates from {k} courses to {}", set.len(), a.out.display());
+    Ok(set)
+}

@@ -1,0 +1,267 @@
+//! `hyq templates`: generate, label and show terrain templates (issue 4).
+//!
+//! - [`generate`]: the seeded artificial terrain generator;
+//! - [`dataset`]: template sets as safetensors files;
+//! - [`label`]: the heuristics over a set, and the summary of their verdicts;
+//! - [`show`]: one evaluated template as a PNG.
+
+pub mod collect;
+pub mod dataset;
+pub mod generate;
+pub mod label;
+pub mod show;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use dataset::TemplateSet;
+use generate::{Generator, GeneratorConfig, Mix, Terrain};
+use hyq_robot::kinematics::Kinematics;
+use hyq_foothold::{Heuristic, HeuristicParams};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Subcommand, Debug)]
+pub enum TemplatesCmd {
+    /// Generate artificial templates (bars, gaps, blocks, stairs, flat and rough ground) into a safetensors file.
+    Generate(GenerateArgs),
+    /// Evaluate every template of a file with the heuristics and store the labels in it.
+    Label(LabelArgs),
+    /// Draw one template with its evaluation and the leg at touchdown as a PNG.
+    Show(ShowArgs),
+    /// Collect templates while HyQ trots over seeded random courses in MuJoCo.
+    Collect(collect::CollectArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct GenerateArgs {
+    /// Number of templates.
+    #[arg(long)]
+    pub count: u64,
+    /// Seed of the random generator (printed; the same seed gives the same file).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output file (safetensors).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Relative weights of the terrain kinds: flat, rough, bar, gap, block, stairs.
+    #[arg(long, default_value_t = Mix::default())]
+    pub mix: Mix,
+    /// Tallest bar, block or riser, m.
+    #[arg(long, default_value_t = GeneratorConfig::default().max_height)]
+    pub max_height: f64,
+    /// Half-width of the uniform height noise of the simulated map, m.
+    #[arg(long, default_value_t = GeneratorConfig::default().noise)]
+    pub noise: f64,
+}
+
+#[derive(Args, Debug)]
+pub struct LabelArgs {
+    /// Template set to label (safetensors); the labels are written into it.
+    pub file: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the labelled set here instead of over FILE.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct ShowArgs {
+    /// Template set (safetensors).
+    pub file: PathBuf,
+    /// Which template, from 0.
+    #[arg(long)]
+    pub index: usize,
+    /// Output image (PNG).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(cmd: TemplatesCmd) -> Result<()> {
+    match cmd {
+        TemplatesCmd::Generate(a) => generate_cmd(&a).map(|_| ()),
+        TemplatesCmd::Label(a) => label_cmd(&a),
+        TemplatesCmd::Show(a) => show_cmd(&a),
+        TemplatesCmd::Collect(a) => collect::collect_cmd(&a).map(|_| ()),
+    }
+}
+
+/// HyQ's kinematics from the repository's URDF (the one the FMU ships).
+pub fn kinematics() -> Result<Kinematics> {
+    Kinematics::from_urdf_str(include_str!("../../../../models/hyq/hyq.urdf")).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The heuristics with their default parameters, as the labels are made.
+pub fn heuristic() -> Result<Heuristic> {
+    Heuristic::new(&kinematics()?, HeuristicParams::default()).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// A progress bar with an ETA on stderr (hidden when stderr is not a terminal).
+pub(crate) fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({per_sec}, ETA {eta})") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// A line of output above a progress bar (plain stdout when the bar is hidden, as in tests and pipes).
+pub(crate) fn say(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        println!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
+pub(crate) fn create_parent(path: &Path) -> Result<()> {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The set `hyq templates generate` writes, returned for tests and callers.
+pub fn generate_cmd(a: &GenerateArgs) -> Result<TemplateSet> {
+    if a.count == 0 {
+        bail!("--count must be at least 1");
+    }
+    let config = GeneratorConfig { mix: a.mix.clone(), max_height: a.max_height, noise: a.noise, ..Default::default() };
+    let generator = Generator::new(a.seed, config.clone()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    println!("generating {} templates, seed {}, mix {}", a.count, a.seed, config.mix);
+    let bar = progress_bar(a.count, "generating");
+    let mut templates = Vec::with_capacity(a.count as usize);
+    let mut terrain = Vec::with_capacity(a.count as usize);
+    for i in 0..a.count {
+        let g = generator.template(i).map_err(|e| anyhow::anyhow!("template {i}: {e}"))?;
+        templates.push(g.template);
+        terrain.push(g.terrain.id());
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let metadata = BTreeMap::from([
+        ("seed".to_string(), a.seed.to_string()),
+        ("mix".to_string(), config.mix.to_string()),
+        ("max_height".to_string(), config.max_height.to_string()),
+        ("noise".to_string(), config.noise.to_string()),
+        ("stride_length".to_string(), config.stride_length.to_string()),
+        ("terrain_names".to_string(), Terrain::ALL.map(Terrain::name).join(",")),
+        ("source".to_string(), "hyq templates generate".to_string()),
+    ]);
+    let set = TemplateSet::new(templates, Some(terrain), metadata);
+    create_parent(&a.out)?;
+    set.write(&a.out)?;
+    println!("wrote {}", a.out.display());
+    Ok(set)
+}
+
+fn label_cmd(a: &LabelArgs) -> Result<()> {
+    let mut set = TemplateSet::read(&a.file)?;
+    let heuristic = heuristic()?;
+    let evaluations = label::evaluate_all(&set, &heuristic);
+    label::attach(&mut set, &heuristic, &evaluations)?;
+    let out = a.out.as_ref().unwrap_or(&a.file);
+    create_parent(out)?;
+    set.write(out)?;
+    let summary = label::LabelSummary::of(&set, &evaluations);
+    if a.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        summary.print_table();
+        println!("labels written to {}", out.display());
+    }
+    Ok(())
+}
+
+fn show_cmd(a: &ShowArgs) -> Result<()> {
+    let set = TemplateSet::read(&a.file)?;
+    let Some(template) = set.templates.get(a.index) else {
+        bail!("--index {} is out of range: {} holds {} templates", a.index, a.file.display(), set.len());
+    };
+    let terrain = set.terrain_name(a.index).map(|t| format!(", terrain {t}")).unwrap_or_default();
+    let title = format!("{} #{}: leg {}{}", a.file.display(), a.index, template.leg.name(), terrain);
+    create_parent(&a.out)?;
+    let evaluation = show::draw(&a.out, &title, template, &heuristic()?)?;
+    match evaluation.optimal {
+        Some(c) => println!("optimal cell (row {}, col {}); image {}", c.row, c.col, a.out.display()),
+        None => println!("no safe cell; image {}", a.out.display()),
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn generate_args(dir: &Path, count: u64) -> GenerateArgs {
+        GenerateArgs { count, seed: 11, out: dir.join("sets/small.safetensors"), mix: Mix::default(), max_height: 0.25, noise: 0.002 }
+    }
+
+    #[test]
+    fn templates_generate_then_label_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let args = generate_args(dir.path(), 24);
+        let generated = generate_cmd(&args).unwrap();
+        let read = TemplateSet::read(&args.out).unwrap();
+        assert_eq!(read.len(), 24);
+        assert_eq!(read.metadata["seed"], "11");
+        assert!(read.labels.is_none());
+        for (a, b) in generated.templates.iter().zip(&read.templates) {
+            assert_eq!(a.leg, b.leg);
+            let bits = |t: &hyq_foothold::Template| t.heights.iter().flatten().map(|h| h.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(a), bits(b));
+        }
+        label_cmd(&LabelArgs { file: args.out.clone(), json: true, out: None }).unwrap();
+        let labelled = TemplateSet::read(&args.out).unwrap();
+        let labels = labelled.labels.as_ref().expect("labels written");
+        let h = heuristic().unwrap();
+        for (n, t) in labelled.templates.iter().enumerate() {
+            let e = h.evaluate(t);
+            assert_eq!(labels.label[n], e.label());
+            assert_eq!(labels.rejected_of(n), &e.rejected[..]);
+        }
+        assert!(labelled.metadata.contains_key("heuristic_params"));
+        // The same seed again gives the same file content.
+        let again = generate_cmd(&GenerateArgs { out: dir.path().join("again.safetensors"), ..generate_args(dir.path(), 24) }).unwrap();
+        assert!(again
+            .templates
+            .iter()
+            .zip(&generated.templates)
+            .all(|(a, b)| a.leg == b.leg
+                && a.heights.iter().flatten().zip(b.heights.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits())));
+    }
+
+    #[test]
+    fn templates_show_writes_a_png_and_refuses_bad_indices() {
+        let dir = tempfile::tempdir().unwrap();
+        let args = generate_args(dir.path(), 3);
+        generate_cmd(&args).unwrap();
+        let png = dir.path().join("shown/t.png");
+        show_cmd(&ShowArgs { file: args.out.clone(), index: 2, out: png.clone() }).unwrap();
+        let bytes = std::fs::read(&png).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        let err = show_cmd(&ShowArgs { file: args.out.clone(), index: 3, out: png }).unwrap_err();
+        assert!(err.to_string().contains("out of range"));
+    }
+
+    #[test]
+    fn templates_commands_refuse_missing_and_corrupt_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("missing.safetensors");
+        let err = label_cmd(&LabelArgs { file: missing.clone(), json: false, out: None }).unwrap_err();
+        assert!(format!("{err:#}").contains("cannot read template set"), "{err:#}");
+        let corrupt = dir.path().join("corrupt.safetensors");
+        std::fs::write(&corrupt, [0xffu8; 64]).unwrap();
+        let err = label_cmd(&LabelArgs { file: corrupt.clone(), json: false, out: None }).unwrap_err();
+        assert!(format!("{err:#}").contains("not a safetensors file"), "{err:#}");
+        let err = show_cmd(&ShowArgs { file: corrupt, index: 0, out: dir.path().join("x.png") }).unwrap_err();
+        assert!(format!("{err:#}").contains("not a valid template set"), "{err:#}");
+        assert!(generate_cmd(&GenerateArgs { count: 0, ..generate_args(dir.path(), 1) }).is_err());
+        assert!(generate_cmd(&GenerateArgs { max_height: -1.0, ..generate_args(dir.path(), 1) }).is_err());
+    }
+}
