@@ -4,7 +4,9 @@
 // without LD_LIBRARY_PATH. Shared by sim, training and cli (a link-arg reaches only the
 // package's own binaries and tests).
 fn main() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.mujoco");
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = manifest.ancestors().find(|d| d.join("Cargo.lock").is_file()).unwrap_or(manifest);
+    let dir = root.join(".mujoco");
     println!("cargo:rerun-if-changed={}", dir.join("libmujoco.so").display());
     println!("cargo:rerun-if-changed=build.rs");
     if !dir.join("libmujoco.so").exists() {

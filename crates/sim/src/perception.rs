@@ -7,7 +7,7 @@ use fmi2_import::{Fmu, Instance, ScalarType};
 use crate::plant::{heading, Plant, PlantState};
 use anyhow::Result;
 use hyq_foothold::map::ElevationMap;
-use hyq_vfa_interface::{MAP_COLS, MAP_RESOLUTION, MAP_ROWS};
+use model_description::controller::{MAP_COLS, MAP_RESOLUTION, MAP_ROWS};
 use nalgebra::{Rotation2, Vector2};
 
 /// The map is refreshed every 20 physics steps (50 Hz, an elevation-mapping rate). It

@@ -14,7 +14,7 @@ use hyq_foothold::corrector::{CnnChooser, Correcting, CorrectorParams, Corrector
 use hyq_foothold::heuristics::{Heuristic, HeuristicParams};
 use hyq_foothold::map::ElevationMap;
 use hyq_robot::legs::{N_JOINTS, N_LEGS};
-use hyq_vfa_interface::{boolean, integer, real, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
+use model_description::controller::{boolean, integer, real, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
 use serde::{Deserialize, Serialize};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
@@ -188,7 +188,7 @@ fn shared_clearance(urdf: &Path, kinematics: &Kinematics) -> Result<Arc<Clearanc
 impl Model for HyqModel {
     fn variables() -> &'static Variables {
         static TABLE: OnceLock<Variables> = OnceLock::new();
-        TABLE.get_or_init(|| Variables::new(&hyq_vfa_interface::description()))
+        TABLE.get_or_init(|| Variables::new(&model_description::controller::description()))
     }
 
     fn instantiate(resources: &Path) -> Result<Self, String> {

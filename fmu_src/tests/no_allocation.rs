@@ -5,7 +5,7 @@
 mod abi;
 
 use fmi2::types::Fmi2Status;
-use hyq_vfa_interface::real;
+use model_description::controller::real;
 use std::alloc::{GlobalAlloc, Layout, System};
 
 struct Counting;

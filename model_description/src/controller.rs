@@ -1,5 +1,4 @@
-//! The controller FMU's interface, defined once: its variables, value references and
-//! resources.
+//! `hyq_vfa.fmu`, the controller: its variables, value references and resources.
 //!
 //! The layout constants in [`real`], [`integer`] and [`boolean`] are the value
 //! references; [`variables`] builds the full table (names, units, start values,

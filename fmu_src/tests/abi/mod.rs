@@ -4,12 +4,12 @@
 
 use fmi2::types::*;
 use hyq_vfa::fmi2_symbols as fmi;
-use hyq_vfa_interface::{boolean, integer, real, MAP_CELLS, MAP_COLS, MAP_ROWS};
+use model_description::controller::{boolean, integer, real, MAP_CELLS, MAP_COLS, MAP_ROWS};
 use std::ffi::CString;
 
 /// The FMU's resources/ as packaged: the URDF and the CNN's weights, in a folder of `tag`.
 pub fn resources(tag: &str) -> std::path::PathBuf {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = std::env::temp_dir().join(format!("hyq-vfa-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::copy(root.join("models/hyq/hyq.urdf"), dir.join("hyq.urdf")).unwrap();
@@ -22,7 +22,7 @@ pub fn resources(tag: &str) -> std::path::PathBuf {
 pub fn instance(tag: &str, correction: Option<i32>) -> Fmi2Component {
     let dir = resources(tag);
     let uri = CString::new(format!("file://{}", dir.display())).unwrap();
-    let guid = CString::new(hyq_vfa_interface::guid()).unwrap();
+    let guid = CString::new(model_description::controller::guid()).unwrap();
     let name = CString::new(tag).unwrap();
     let callbacks = Box::leak(Box::new(Fmi2CallbackFunctions {
         logger: None,

@@ -23,8 +23,8 @@ pub const DEFAULT_FMU: &str = hyq_sim::paths::CONTROLLER_FMU;
 
 /// Files shipped in resources/ (source path in the repository, name inside the FMU).
 pub const RESOURCES: &[(&str, &str)] = &[
-    ("models/hyq/hyq.urdf", hyq_vfa_interface::URDF_RESOURCE),
-    ("models/cnn/cnn.safetensors", hyq_vfa_interface::CNN_RESOURCE),
+    ("models/hyq/hyq.urdf", model_description::controller::URDF_RESOURCE),
+    ("models/cnn/cnn.safetensors", model_description::controller::CNN_RESOURCE),
 ];
 
 pub fn run(args: PackageArgs) -> Result<()> {
@@ -46,7 +46,7 @@ pub fn build(lib: &Path, root: &Path, out: &Path) -> Result<()> {
     let mut zip = zip::ZipWriter::new(file);
     let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
     zip.start_file("modelDescription.xml", opts)?;
-    let description = hyq_vfa_interface::description();
+    let description = model_description::controller::description();
     zip.write_all(fmi2::xml(&description).as_bytes())?;
     zip.start_file(format!("binaries/linux64/{}.so", description.model_identifier), opts)?;
     zip.write_all(&so)?;
