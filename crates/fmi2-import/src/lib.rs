@@ -221,14 +221,7 @@ impl Fmu {
     pub fn instantiate_with(&self, name: &str, guid: &str, resource_uri: &str, logging_on: bool) -> Result<Instance<'_>> {
         let sink = Box::new(LogSink { messages: Mutex::new(Vec::new()), echo: logging_on });
         let callbacks = Box::new(Fmi2CallbackFunctions {
-            // SAFETY: on x86-64 System V a non-variadic function reads the fixed arguments of
-            // a variadic call exactly; we print the message without expanding its format.
-            logger: Some(unsafe {
-                std::mem::transmute::<
-                    unsafe extern "C" fn(Fmi2ComponentEnvironment, Fmi2String, c_int, Fmi2String, Fmi2String),
-                    unsafe extern "C" fn(Fmi2ComponentEnvironment, Fmi2String, Fmi2Status, Fmi2String, Fmi2String, ...),
-                >(log_message)
-            }),
+            logger: Some(fmi2_import_logger),
             allocate_memory: Some(calloc_cb),
             free_memory: Some(free_cb),
             step_finished: None,
@@ -291,12 +284,50 @@ fn status_of(s: c_int) -> Fmi2Status {
     }
 }
 
-unsafe extern "C" fn log_message(env: Fmi2ComponentEnvironment, name: Fmi2String, status: c_int, category: Fmi2String, message: Fmi2String) {
+extern "C" {
+    /// The variadic FMI 2.0 logger, in src/logger.c: it expands the message's printf format
+    /// with vsnprintf and passes the text to [`fmi2_import_log_sink`].
+    fn fmi2_import_logger(env: Fmi2ComponentEnvironment, instance: Fmi2String, status: Fmi2Status, category: Fmi2String, message: Fmi2String, ...);
+}
+
+/// How the C logger produced the text it passes (the enum in src/logger.c).
+const LOG_FORMATTED: c_int = 0;
+const LOG_TRUNCATED: c_int = 1;
+const LOG_UNFORMATTED: c_int = 2;
+
+/// Receives every message from the C logger, formatted: `message` holds `len` bytes (or is
+/// NULL when the FMU passed NULL), `env` is the instance's [`LogSink`]. The FMU doubles
+/// every '%' in its text, so the format expansion has already made them single again.
+#[no_mangle]
+unsafe extern "C" fn fmi2_import_log_sink(
+    env: Fmi2ComponentEnvironment,
+    instance: Fmi2String,
+    status: c_int,
+    category: Fmi2String,
+    message: *const c_char,
+    len: usize,
+    outcome: c_int,
+) {
+    // A panic must not unwind into C: a failed eprintln or anything else is dropped here.
     let _ = std::panic::catch_unwind(|| {
+        if env.is_null() {
+            return;
+        }
         let sink = &*(env as *const LogSink);
-        let m = LogMessage { status, category: text(category), message: text(message).replace("%%", "%") };
+        let mut text_of_message = if message.is_null() {
+            "<NULL>".to_string()
+        } else {
+            String::from_utf8_lossy(std::slice::from_raw_parts(message.cast::<u8>(), len)).into_owned()
+        };
+        match outcome {
+            LOG_FORMATTED => {}
+            LOG_TRUNCATED => text_of_message.push_str(" [truncated: no memory for the whole message]"),
+            LOG_UNFORMATTED => text_of_message.push_str(" [unformatted: vsnprintf rejected the format]"),
+            _ => text_of_message.push_str(" [unknown logger outcome]"),
+        }
+        let m = LogMessage { status, category: text(category), message: text_of_message };
         if sink.echo || status >= Fmi2Status::Warning as i32 {
-            eprintln!("[fmu {} {:?} {}] {}", text(name), status_of(status), m.category, m.message);
+            eprintln!("[fmu {} {:?} {}] {}", text(instance), status_of(status), m.category, m.message);
         }
         if let Ok(mut v) = sink.messages.lock() {
             v.push(m);
@@ -334,6 +365,20 @@ impl std::fmt::Display for FmiError {
 }
 
 impl std::error::Error for FmiError {}
+
+/// The FMU reads as many values as there are value references: a shorter buffer would be
+/// read or written past its end, so a mismatch is refused before the call.
+fn same_len(function: &'static str, vrs: usize, values: usize) -> Result<(), FmiError> {
+    if vrs == values {
+        Ok(())
+    } else {
+        Err(FmiError {
+            function,
+            status: Fmi2Status::Error,
+            log: format!("{vrs} value references but {values} values (the importer did not call the FMU)"),
+        })
+    }
+}
 
 /// One instance of the FMU; freed on drop.
 pub struct Instance<'a> {
@@ -399,25 +444,25 @@ impl<'a> Instance<'a> {
     }
 
     pub fn get_real(&self, vr: &[u32], out: &mut [f64]) -> Result<(), FmiError> {
-        assert_eq!(vr.len(), out.len());
+        same_len("fmi2GetReal", vr.len(), out.len())?;
         let s = unsafe { (self.fmu.api.get_real)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr()) };
         self.check("fmi2GetReal", s)
     }
 
     pub fn set_real(&mut self, vr: &[u32], values: &[f64]) -> Result<(), FmiError> {
-        assert_eq!(vr.len(), values.len());
+        same_len("fmi2SetReal", vr.len(), values.len())?;
         let s = unsafe { (self.fmu.api.set_real)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
         self.check("fmi2SetReal", s)
     }
 
     pub fn get_integer(&self, vr: &[u32], out: &mut [i32]) -> Result<(), FmiError> {
-        assert_eq!(vr.len(), out.len());
+        same_len("fmi2GetInteger", vr.len(), out.len())?;
         let s = unsafe { (self.fmu.api.get_integer)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr()) };
         self.check("fmi2GetInteger", s)
     }
 
     pub fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> Result<(), FmiError> {
-        assert_eq!(vr.len(), values.len());
+        same_len("fmi2SetInteger", vr.len(), values.len())?;
         let s = unsafe { (self.fmu.api.set_integer)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
         self.check("fmi2SetInteger", s)
     }
@@ -435,21 +480,19 @@ impl<'a> Instance<'a> {
     }
 
     pub fn get_boolean(&self, vr: &[u32], out: &mut [bool]) -> Result<(), FmiError> {
-        let mut raw = [0i32; 64];
-        assert!(vr.len() <= raw.len() && vr.len() == out.len());
+        same_len("fmi2GetBoolean", vr.len(), out.len())?;
+        // fmi2Boolean is an int in C, so the values go through an int buffer.
+        let mut raw = vec![FMI2_FALSE; vr.len()];
         let s = unsafe { (self.fmu.api.get_boolean)(self.c, vr.as_ptr(), vr.len(), raw.as_mut_ptr()) };
         for (o, r) in out.iter_mut().zip(raw) {
-            *o = r != 0;
+            *o = r != FMI2_FALSE;
         }
         self.check("fmi2GetBoolean", s)
     }
 
     pub fn set_boolean(&mut self, vr: &[u32], values: &[bool]) -> Result<(), FmiError> {
-        let mut raw = [0i32; 64];
-        assert!(vr.len() <= raw.len() && vr.len() == values.len());
-        for (r, v) in raw.iter_mut().zip(values) {
-            *r = *v as i32;
-        }
+        same_len("fmi2SetBoolean", vr.len(), values.len())?;
+        let raw: Vec<Fmi2Boolean> = values.iter().map(|&v| if v { FMI2_TRUE } else { FMI2_FALSE }).collect();
         let s = unsafe { (self.fmu.api.set_boolean)(self.c, vr.as_ptr(), vr.len(), raw.as_ptr()) };
         self.check("fmi2SetBoolean", s)
     }
@@ -499,3 +542,84 @@ impl Drop for Instance<'_> {
 
 // An instance is used from one thread at a time; the FMU keeps no shared state.
 unsafe impl Send for Instance<'_> {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shim exactly as an FMU sees it: through the FMI 2.0 callback type.
+    const LOGGER: Fmi2CallbackLogger = Some(fmi2_import_logger);
+
+    fn new_sink() -> LogSink {
+        LogSink { messages: Mutex::new(Vec::new()), echo: false }
+    }
+
+    fn env(sink: &LogSink) -> Fmi2ComponentEnvironment {
+        sink as *const LogSink as *mut c_void
+    }
+
+    fn only(sink: &LogSink) -> LogMessage {
+        let m = sink.messages.lock().unwrap();
+        assert_eq!(m.len(), 1, "{m:?}");
+        m[0].clone()
+    }
+
+    #[test]
+    fn logger_expands_the_format() {
+        let sink = new_sink();
+        let logger = LOGGER.unwrap();
+        unsafe {
+            logger(env(&sink), c"fmu".as_ptr(), Fmi2Status::Ok, c"logEvents".as_ptr(), c"%s is %d%% at %.2f".as_ptr(), c"load".as_ptr(), 42 as c_int, 0.25f64);
+        }
+        let m = only(&sink);
+        assert_eq!((m.status, m.category.as_str(), m.message.as_str()), (0, "logEvents", "load is 42% at 0.25"));
+    }
+
+    #[test]
+    fn logger_prints_the_fmus_doubled_percent_once() {
+        let sink = new_sink();
+        unsafe {
+            LOGGER.unwrap()(env(&sink), c"fmu".as_ptr(), Fmi2Status::Warning, c"logStatusWarning".as_ptr(), c"85 %% of the swing".as_ptr());
+        }
+        let m = only(&sink);
+        assert_eq!((m.status, m.message.as_str()), (1, "85 % of the swing"));
+    }
+
+    #[test]
+    fn logger_formats_messages_longer_than_its_stack_buffer() {
+        let sink = new_sink();
+        let long = "x".repeat(5000);
+        let arg = CString::new(long.clone()).unwrap();
+        unsafe {
+            LOGGER.unwrap()(env(&sink), c"fmu".as_ptr(), Fmi2Status::Ok, c"logEvents".as_ptr(), c"<%s|%0700d>".as_ptr(), arg.as_ptr(), 7 as c_int);
+        }
+        let want = format!("<{long}|{:0700}>", 7);
+        let m = only(&sink);
+        assert_eq!(m.message.len(), want.len());
+        assert_eq!(m.message, want);
+    }
+
+    #[test]
+    fn logger_takes_null_strings() {
+        let sink = new_sink();
+        let null = std::ptr::null::<c_char>();
+        unsafe {
+            LOGGER.unwrap()(env(&sink), null, Fmi2Status::Error, null, c"step %d failed".as_ptr(), 3 as c_int);
+            LOGGER.unwrap()(env(&sink), null, Fmi2Status::Ok, c"logEvents".as_ptr(), null);
+            // No environment: nowhere to keep the message, and nothing to crash on.
+            LOGGER.unwrap()(std::ptr::null_mut(), null, Fmi2Status::Ok, null, c"dropped".as_ptr());
+        }
+        let m = sink.messages.lock().unwrap().clone();
+        assert_eq!(m.len(), 2, "{m:?}");
+        assert_eq!((m[0].status, m[0].category.as_str(), m[0].message.as_str()), (3, "<NULL>", "step 3 failed"));
+        assert_eq!((m[1].category.as_str(), m[1].message.as_str()), ("logEvents", "<NULL>"));
+    }
+
+    #[test]
+    fn mismatched_lengths_are_an_error() {
+        let e = same_len("fmi2SetBoolean", 65, 64).unwrap_err();
+        assert_eq!((e.function, e.status), ("fmi2SetBoolean", Fmi2Status::Error));
+        assert!(e.log.contains("65 value references but 64 values"), "{}", e.log);
+        assert!(same_len("fmi2GetBoolean", 100, 100).is_ok());
+    }
+}
