@@ -27,8 +27,9 @@ pub struct DemoArgs {
     /// Scene.
     #[arg(long, default_value = "gap")]
     pub scene: String,
-    #[arg(long, default_value = crate::package::DEFAULT_FMU)]
-    pub fmu: PathBuf,
+    /// The FMU to run [default: $HYQ_FMU, else target/fmu/hyq_vfa.fmu under the root].
+    #[arg(long)]
+    pub fmu: Option<PathBuf>,
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
 }
@@ -43,7 +44,7 @@ fn modes(fmu: &Fmu) -> Vec<(&'static str, f64)> {
 }
 
 pub fn run(a: DemoArgs) -> Result<()> {
-    let fmu = Fmu::load(&a.fmu)?;
+    let fmu = Fmu::load(&crate::run::fmu_path(&a.fmu))?;
     std::fs::create_dir_all(&a.out)?;
     let modes = modes(&fmu);
     let jobs: Vec<(usize, u64)> = (0..modes.len()).flat_map(|m| (0..a.seeds).map(move |s| (m, s))).collect();

@@ -7,6 +7,10 @@ use hyq_training::{cnn, templates};
 #[derive(Parser, Debug)]
 #[command(name = "hyq", version, about = "HyQ foothold-correction FMU: closed-loop runs in MuJoCo, packaging, templates")]
 struct Cli {
+    /// The hyq-vfa checkout whose models/ and target/fmu/ to use [default: $HYQ_ROOT, else
+    /// the checkout above this executable, else the one it was built from].
+    #[arg(long, global = true)]
+    root: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -34,6 +38,12 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
+    if let Some(root) = &cli.root {
+        if let Err(e) = hyq_sim::paths::set_root(root) {
+            eprintln!("hyq: error: --root: {e}");
+            std::process::exit(2);
+        }
+    }
     let result = match cli.command {
         Command::Run(a) => run::run(a),
         Command::Demo(a) => demo::run(a),

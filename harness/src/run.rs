@@ -49,8 +49,9 @@ pub struct RunArgs {
     #[arg(long)]
     pub json: bool,
     /// The FMU to run.
-    #[arg(long, default_value = crate::package::DEFAULT_FMU)]
-    pub fmu: PathBuf,
+    /// The FMU to run [default: $HYQ_FMU, else target/fmu/hyq_vfa.fmu under the root].
+    #[arg(long)]
+    pub fmu: Option<PathBuf>,
     /// Output folder for CSV logs and plots.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
@@ -162,6 +163,11 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
 }
 
 /// One seeded run; `out` gets the CSV log and the plots when given.
+/// `--fmu`, or the packaged controller FMU.
+pub fn fmu_path(arg: &Option<PathBuf>) -> PathBuf {
+    arg.clone().unwrap_or_else(hyq_sim::paths::controller_fmu)
+}
+
 pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Result<RunSummary> {
     let mut plant = Plant::load(&scene_path(&args.scene))?;
     let mut push = args.push;
@@ -252,7 +258,7 @@ fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> R
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
-    let fmu = Fmu::load(&args.fmu)?;
+    let fmu = Fmu::load(&fmu_path(&args.fmu))?;
     std::fs::create_dir_all(&args.out)?;
     if args.seeds <= 1 {
         let s = run_one(&args, &fmu, args.seed.unwrap_or(0), Some(&args.out))?;
