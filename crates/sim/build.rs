@@ -4,7 +4,8 @@
 // without LD_LIBRARY_PATH. Shared by sim, training and cli (a link-arg reaches only the
 // package's own binaries and tests).
 fn main() {
-    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let manifest = std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let manifest = manifest.as_path();
     let root = manifest.ancestors().find(|d| d.join("Cargo.lock").is_file()).unwrap_or(manifest);
     let dir = root.join(".mujoco");
     println!("cargo:rerun-if-changed={}", dir.join("libmujoco.so").display());
