@@ -7,7 +7,6 @@ use hyq_robot::kinematics::Kinematics;
 use hyq_locomotion::controller::{Command, Locomotion, LocomotionParams, LocomotionState, NominalFootholds};
 use hyq_robot::state::RobotState;
 use hyq_locomotion::swing::SwingParams;
-use hyq_locomotion::trunk::TrunkGains;
 use hyq_foothold::clearance::ClearanceTable;
 use hyq_foothold::cnn::{Cnn, CnnScratch};
 use hyq_foothold::corrector::{CnnChooser, Correcting, CorrectorParams, CorrectorState, Mode};
@@ -19,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
 use std::sync::{Arc, Mutex, OnceLock};
+use crate::config;
 
 
 #[derive(Clone)]
@@ -42,12 +42,9 @@ struct ControllerState {
     heuristic: Option<HeuristicParams>,
 }
 
-/// The controller runs in slices of at most this long, whatever the communication step.
-const MAX_TICK: f64 = 0.001;
-
-/// The correction's timing: the paper's 4 ms command period, no new correction in the
-/// last 15 % of a swing.
-const CORRECTOR: fn(f64) -> CorrectorParams = |foot_radius| CorrectorParams { period: 0.004, last_progress: 0.85, foot_radius };
+/// The correction's timing (config.rs) for a robot's foot radius.
+const CORRECTOR: fn(f64) -> CorrectorParams =
+    |foot_radius| CorrectorParams { period: config::CORRECTION_PERIOD, last_progress: config::CORRECTION_LAST_PROGRESS, foot_radius };
 
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
     let i = vr as usize;
@@ -91,16 +88,21 @@ fn read_params(io: &Io) -> Result<LocomotionParams, String> {
         kd: std::array::from_fn(|k| r(real::KD + k as u32)),
         torque_limit: r(real::TORQUE_LIMIT),
         gait: GaitParams { period: r(real::GAIT), duty_factor, coupling: r(real::GAIT + 3) },
-        swing: SwingParams { step_height: r(real::GAIT + 2), lift_share: 0.35, horizontal_window: (0.15, 0.9), target_bandwidth: 60.0 },
+        swing: SwingParams {
+            step_height: r(real::GAIT + 2),
+            lift_share: config::LIFT_SHARE,
+            horizontal_window: config::HORIZONTAL_WINDOW,
+            target_bandwidth: config::TARGET_BANDWIDTH,
+        },
         swing_kp: r(real::SWING_GAINS),
         swing_kd: r(real::SWING_GAINS + 1),
         foothold_gain: r(real::FOOTHOLD_GAIN),
-        reach_depth: 0.25,
-        reach_speed: 1.0,
-        acceleration_limit: 1.0,
-        stumble_raise: 0.06,
-        stumble_raise_max: 0.12,
-        stumble_time_constant: 0.02,
+        reach_depth: config::REACH_DEPTH,
+        reach_speed: config::REACH_SPEED,
+        acceleration_limit: config::ACCELERATION_LIMIT,
+        stumble_raise: config::STUMBLE_RAISE,
+        stumble_raise_max: config::STUMBLE_RAISE_MAX,
+        stumble_time_constant: config::STUMBLE_TIME_CONSTANT,
     })
 }
 
@@ -197,7 +199,7 @@ impl Model for HyqModel {
             return Err(format!("missing resource file {}", urdf.display()));
         }
         let kinematics = Kinematics::from_urdf_file(&urdf)?;
-        let locomotion = Locomotion::new(&kinematics, TrunkGains::default());
+        let locomotion = Locomotion::new(&kinematics, config::TRUNK_GAINS);
         let weights = resources.join(CNN_RESOURCE);
         // Shipped but unreadable weights are an error; absent weights only disable mode 1.
         let cnn = if weights.exists() {
@@ -234,7 +236,7 @@ impl Model for HyqModel {
 
     fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<(), String> {
         // Long communication steps are cut into ticks the filters are stable with.
-        let n = (h / MAX_TICK).ceil().max(1.0) as usize;
+        let n = (h / config::MAX_TICK).ceil().max(1.0) as usize;
         let mut evaluation = 0.0;
         for _ in 0..n {
             self.compute(io, h / n as f64)?;

@@ -7,14 +7,14 @@ use hyq_robot::legs::N_LEGS;
 
 pub const GRAVITY: f64 = 9.81;
 
-/// Gains of the trunk controller (FACTS.md's measured recipe).
+/// Gains of the trunk controller, chosen by the caller (the FMU's, with their reasons, in
+/// hyq_vfa's config.rs).
 #[derive(Clone, Copy, Debug)]
 pub struct TrunkGains {
     /// Height PD, 1/s^2 and 1/s (acceleration per metre, per m/s).
     pub height_kp: f64,
     pub height_kd: f64,
-    /// Roll/pitch PD, 1/s^2 and 1/s, multiplied by the trunk inertia (FACTS.md's 300/30
-    /// raised to 600/50: halves the trot's roll, 3.0 to 1.8 deg at 0.5 m/s).
+    /// Roll/pitch PD, 1/s^2 and 1/s, multiplied by the trunk inertia.
     pub attitude_kp: f64,
     pub attitude_kd: f64,
     /// Horizontal velocity tracking, 1/s, and its integral, 1/s^2 (removes the lag that
@@ -34,30 +34,8 @@ pub struct TrunkGains {
     pub regularisation: f64,
     /// Smallest vertical force on a stance foot, N: keeps it loaded.
     pub min_normal_force: f64,
-    /// Friction coefficient the tangential forces are clipped to (below the plant's 0.9).
+    /// Friction coefficient the tangential forces are clipped to (below the ground's).
     pub friction: f64,
-}
-
-impl Default for TrunkGains {
-    fn default() -> Self {
-        Self {
-            height_kp: 200.0,
-            height_kd: 20.0,
-            attitude_kp: 600.0,
-            attitude_kd: 50.0,
-            velocity_gain: 3.0,
-            velocity_ki: 4.0,
-            velocity_integral_limit: 1.5,
-            support_kp: 20.0,
-            yaw_kp: 50.0,
-            yaw_rate_gain: 10.0,
-            force_weight: 1.0,
-            moment_weight: 10.0,
-            regularisation: 1e-3,
-            min_normal_force: 5.0,
-            friction: 0.6,
-        }
-    }
 }
 
 /// What the trunk should do, in the horizontal frame.
@@ -156,9 +134,16 @@ pub fn distribute(g: &TrunkGains, feet: &[Vector3<f64>; N_LEGS], stance: &[bool;
 mod tests {
     use super::*;
 
+    /// FACTS.md's distribution settings; the PD gains do not enter `distribute`.
+    const G: TrunkGains = TrunkGains {
+        height_kp: 0.0, height_kd: 0.0, attitude_kp: 0.0, attitude_kd: 0.0, velocity_gain: 0.0, velocity_ki: 0.0,
+        velocity_integral_limit: 0.0, support_kp: 0.0, yaw_kp: 0.0, yaw_rate_gain: 0.0,
+        force_weight: 1.0, moment_weight: 10.0, regularisation: 1e-3, min_normal_force: 5.0, friction: 0.6,
+    };
+
     #[test]
     fn four_feet_carry_the_weight_without_moment() {
-        let g = TrunkGains::default();
+        let g = G;
         let feet = [Vector3::new(0.37, 0.32, -0.57), Vector3::new(0.37, -0.32, -0.57), Vector3::new(-0.37, 0.32, -0.57), Vector3::new(-0.37, -0.32, -0.57)];
         let f = distribute(&g, &feet, &[true; 4], &Vector3::new(0.0, 0.0, 850.0), &Vector3::zeros());
         let total: Vector3<f64> = f.iter().sum();
@@ -170,7 +155,7 @@ mod tests {
 
     #[test]
     fn swing_feet_get_nothing_and_normal_forces_stay_positive() {
-        let g = TrunkGains::default();
+        let g = G;
         let feet = [Vector3::new(0.37, 0.32, -0.57), Vector3::new(0.37, -0.32, -0.57), Vector3::new(-0.37, 0.32, -0.57), Vector3::new(-0.37, -0.32, -0.57)];
         let stance = [true, false, false, true];
         let f = distribute(&g, &feet, &stance, &Vector3::new(0.0, 0.0, 850.0), &Vector3::new(0.0, -300.0, 0.0));
