@@ -1,4 +1,4 @@
-//! `hyq bench`: per-template timing of the foothold evaluators (issue 4, 5), on one core.
+//! `hyq bench`: per-template timing of the foothold evaluators, on one core.
 //!
 //! The templates are the generator's default mix (a realistic spread of flat ground and
 //! obstacles), or a template set given with --templates. Each template is evaluated once

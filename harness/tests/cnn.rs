@@ -14,20 +14,14 @@ fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
         artificial: None,
         collected: vec![],
         seed,
-        // The shipped kind of network in miniature (the clearance planes, convolutions, a
-        // criteria head) with a max-plus branch too (shared for an epoch, then locally connected).
-        arch: "g,4k1,l2,4k1,c".into(),
+        // The shipped kind of network in miniature: the clearance planes, 1 x 1 layers, a criteria head.
+        arch: "g,4k1,4k1,c".into(),
         epochs: 2,
         batch: 64,
         lr: 5e-3,
         threshold: Some(0.0),
         unsafe_weight: 3.0,
         limit: None,
-        live: 6,
-        tune: 1,
-        shared_epochs: 1,
-        // Past the epochs: pruned after the last one, then the fine-tuning.
-        prune_at: 3,
         out: Some(dir.join(out)),
         plot: None,
         json: false,
@@ -102,22 +96,13 @@ fn dataset_train_evaluate_end_to_end() {
     let offsets: Vec<f32> = serde_json::from_str(fmu_b.metadata("criterion_offsets").expect("offsets recorded")).unwrap();
     assert_eq!(offsets.len(), hyq_foothold::cnn::CRITERIA);
     assert!(offsets.iter().all(|o| (o * 4.0).fract() == 0.0 && o.abs() <= 10.0), "offsets {offsets:?} on the 0.25 grid");
-    assert_eq!(a.epochs.len(), 3, "two epochs and one of fine-tuning");
-    // Pruned at the start of epoch 2 instead: the same first epoch, then a different net
-    // whose branch keeps at most the live budget per row of cells.
-    let mut c = train_args(dir.path(), "c.safetensors", 3);
-    (c.prune_at, c.tune) = (2, 0);
-    let sc = cnn::train_run(&c).unwrap();
-    assert_eq!(sc.epochs.len(), 2);
-    assert_eq!(sc.epochs[0].loss, a.epochs[0].loss);
-    assert_ne!(sc.epochs[1].loss, a.epochs[1].loss);
-    let fmu_c = Cnn::load(&dir.path().join("c.safetensors")).unwrap();
-    assert!(fmu_c.macs() <= hyq_foothold::cnn::macs_with(fmu_c.arch(), 6), "{} MACs", fmu_c.macs());
+    assert_eq!(a.epochs.len(), 2);
+    assert_eq!(a.epochs.iter().map(|e| e.loss).collect::<Vec<_>>(), sb_run.epochs.iter().map(|e| e.loss).collect::<Vec<_>>());
     assert!(dir.path().join("a_training.png").exists() && dir.path().join("a_training_loss.png").exists());
     let (fa, fb) = (std::fs::read(dir.path().join("a.safetensors")).unwrap(), std::fs::read(dir.path().join("b.safetensors")).unwrap());
     let (sa, sb) = (safetensors::SafeTensors::deserialize(&fa).unwrap(), safetensors::SafeTensors::deserialize(&fb).unwrap());
-    // Three layers' weights and biases, the max-plus branch's four tensors.
-    assert_eq!(sa.len(), 10);
+    // Three layers' weights and biases.
+    assert_eq!(sa.len(), 6);
     let floats = |d: &[u8]| d.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect::<Vec<f32>>();
     for (name, t) in sa.tensors() {
         let other = sb.tensor(&name).unwrap();
@@ -171,13 +156,13 @@ fn bad_inputs_are_errors() {
     let mut a = train_args(dir.path(), "x.safetensors", 1);
     a.arch = "8k4".into();
     assert!(cnn::train_run(&a).is_err());
-    a.arch = "4,m40".into();
-    assert!(cnn::train_run(&a).is_err());
+    a.arch = "4k1,m8".into();
+    assert!(format!("{:#}", cnn::train_run(&a).unwrap_err()).contains("'m8'"));
     let corrupt = dir.path().join("corrupt.safetensors");
     std::fs::write(&corrupt, b"garbage").unwrap();
     let err = cnn::evaluate_run(&EvaluateArgs { weights: Some(corrupt), data: None, templates: vec![], threshold: None, json: true }).unwrap_err();
     assert!(format!("{err:#}").contains("not a safetensors"), "{err:#}");
-    assert!(data::build(&data::Recipe { artificial: 0, seed: 1, collected: vec![] }, dir.path()).is_err());
+    assert!(data::build(&data::Recipe::new(0, 1, vec![]), dir.path()).is_err());
 }
 
 /// The shipped network's cell-by-cell choice (`Cnn::best`) is the full pass's on templates

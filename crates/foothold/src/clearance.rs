@@ -10,7 +10,7 @@
 //! ([`contact_heights`]). So a cell's collision is `max_b [H(b) - T(cell, b, h)] > 0`, a
 //! max-plus of the heights whose stencil T depends on the cell and on its height. The table
 //! holds T per leg kind and cell for heights on a grid of [`LEVELS`] levels, from the
-//! nominal motion the heuristics assume (`vfa::nominal`); a cell's stencil is the linear
+//! nominal motion the heuristics assume (`nominal`); a cell's stencil is the linear
 //! interpolation between the two levels around its height. The planes hold that max, so
 //! a positive value is a collision (up to the interpolation).
 //!
@@ -18,9 +18,9 @@
 //! cell's height) in 16-bit fixed point (0.1 mm), as windows of 8 consecutive rows of one
 //! template column: the swing and the shin run forward, so a stencil is a few short column
 //! runs, and each window's heights are one plain load, no gather. Built once (allocates;
-//! about 0.25 s and 7 MB); [`ClearanceTable::planes`] allocates nothing and cannot panic.
+//! about 0.3 s and 7 MB); [`ClearanceTable::planes`] allocates nothing and cannot panic.
 
-use super::cnn::{LegKind, HEIGHT_SCALE, INPUT_CHANNELS};
+use super::features::{LegKind, HEIGHT_SCALE, INPUT_CHANNELS};
 use super::heuristics::Heuristic;
 use super::template::{contact_heights, Cell, Leg, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use nalgebra::Vector3;
@@ -360,7 +360,7 @@ impl ClearanceTable {
     }
 
     /// The clearance planes of a template from its network input (left-leg frame; see
-    /// `cnn::input_features`): `out[plane * 225 + cell]`, scaled heights clipped to
+    /// `features::input_features`): `out[plane * 225 + cell]`, scaled heights clipped to
     /// +- [`CLEARANCE_CLIP`], to 0.1 mm; 0 where the cell is unknown.
     pub fn planes(&self, kind: LegKind, features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS], out: &mut [f32; CLEARANCE_PLANES * TEMPLATE_CELLS]) {
         #[cfg(target_arch = "x86_64")]
@@ -775,9 +775,9 @@ unsafe fn prepare_avx2(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> ([i
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cnn::{canonical_cell, input_features};
-    use crate::heuristics::tests::heuristic;
-    use crate::{Criterion, Template};
+    use crate::features::{canonical_cell, input_features};
+    use crate::heuristics::{tests::heuristic, Criterion};
+    use crate::template::Template;
 
     /// Bars, blocks and a trench of several heights in front of and beside the centre, every leg.
     fn terrains() -> Vec<Template> {

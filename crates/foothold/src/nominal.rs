@@ -15,7 +15,7 @@
 //!   (the RCF extends the leg until touchdown).
 //! - **Touchdown**: the foot sphere rests on the cell's height at the cell's centre.
 
-use super::heuristics::HeuristicParams;
+use super::params::HeuristicParams;
 use super::template::{Cell, Leg};
 use hyq_robot::kinematics::Kinematics;
 use hyq_robot::legs::{stand_angle, N_LEGS};

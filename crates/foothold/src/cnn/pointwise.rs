@@ -1,20 +1,23 @@
-//! The foothold choice of a pointwise network, cell by cell. When every layer is 1 x 1 (and
-//! there is no max-plus branch), a cell's "passes" logit depends on that cell's inputs
-//! only, so the choice need not score all 225 cells. A candidate wins when every cell of
-//! its margin disk passes and every more preferred candidate has a failing cell in its
-//! disk; a failing cell rules out at once every candidate whose disk holds it. Cells are
-//! computed 8 at a time and kept, in an order that only changes the cost, never the result:
-//! on open ground the first candidate's disk (13 cells, 2 groups, with the shipped 2-cell
-//! margin); once a cell has failed, a few of the first open candidate's cells and one probe
-//! for each next candidate that no queued cell would rule out, so that a group of failures
-//! rules out as many candidates as it can (a template with no safe cell takes about 6
-//! groups instead of 20). The result is the full pass's choice exactly: every cell's value
-//! is computed with the same operations in the same order (fused or not as the full pass on
-//! that CPU), and the planes by [`CellPlanes`].
+//! The foothold choice cell by cell. Every layer is 1 x 1, so a cell's "passes" logit
+//! depends on that cell's inputs only, and the choice need not score all 225 cells. A
+//! candidate wins when every cell of its margin disk passes and every more preferred
+//! candidate has a failing cell in its disk; a failing cell rules out at once every
+//! candidate whose disk holds it. Cells are computed 8 at a time and kept, in an order that
+//! only changes the cost, never the result: on open ground the first candidate's disk (13
+//! cells, 2 groups, with the shipped 2-cell margin); once a cell has failed, a few of the
+//! first open candidate's cells and one probe for each next candidate that no queued cell
+//! would rule out, so that a group of failures rules out as many candidates as it can (a
+//! template with no safe cell takes about 6 groups instead of 20). The result is the full
+//! pass's choice exactly: every cell's value is computed with the same operations in the
+//! same order (fused or not as the full pass on that CPU), and the planes by
+//! [`CellPlanes`].
 
-use super::{canonical_cell, input_features, Cnn, LegKind, CRITERIA, INPUT_CHANNELS, MAX_CHANNELS, N, SCORE_LIMIT};
-use crate::clearance::{CellPlanes, CLEARANCE_PLANES};
-use crate::template::{Cell, Leg, Template, TEMPLATE_CELLS};
+use super::weights::{Weights, CRITERIA, MAX_CHANNELS};
+use crate::clearance::{CellPlanes, ClearanceTable, CLEARANCE_PLANES};
+use crate::features::{canonical_cell, input_features, LegKind, INPUT_CHANNELS};
+use crate::template::{Cell, Leg, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
+
+const N: usize = TEMPLATE_SIZE;
 
 /// Channels per chunk: outputs are updated 8 at a time (one 256-bit vector; a fixed width
 /// vectorises where a layer's own channel count would not).
@@ -37,28 +40,29 @@ struct PointLayer {
     bias: Vec<Chunk>,
 }
 
-/// A network's layers for the cell-by-cell pass.
+/// A network's layers for the cell-by-cell pass, and the margin disks it rules out
+/// candidates with.
 #[derive(Clone, Debug)]
 pub(super) struct Pointwise {
     layers: Vec<PointLayer>,
     /// The most chunks of any layer's outputs: the width the pass is compiled for.
     chunks: usize,
+    /// A criteria head (five failure logits) rather than one "passes" logit.
+    criteria: bool,
+    disks: Disks,
 }
 
 impl Pointwise {
-    /// The layers of `net` when it is pointwise (every kernel 1 x 1, no max-plus branch).
-    pub(super) fn of(net: &Cnn) -> Option<Pointwise> {
-        if net.maxplus.is_some() || net.layers.is_empty() || net.layers.iter().any(|l| l.kernel != 1 || l.cin > MAX_CHANNELS || l.cout > MAX_CHANNELS) {
-            return None;
-        }
-        let layers = net.layers.iter().enumerate().map(|(i, l)| {
+    /// The layers of `w` (at most [`MAX_CHANNELS`] channels each, checked on load); no margin yet.
+    pub(super) fn new(w: &Weights, criteria: bool, order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Pointwise {
+        let layers = w.layers.iter().enumerate().map(|(i, l)| {
             let chunks = l.cout.div_ceil(W);
             // Output channel co of chunk k, lane j: co = k * W + j (zero beyond cout).
             let chunk = |f: &dyn Fn(usize) -> f32| -> Vec<Chunk> { (0..chunks).map(|k| std::array::from_fn(|j| if k * W + j < l.cout { f(k * W + j) } else { 0.0 })).collect() };
             let weight = (0..l.cin).flat_map(|ci| chunk(&|co| l.weight[co * l.cin + ci])).collect();
             let bias = if i == 0 {
                 // [kind][co][cell] to [kind][cell][chunks]
-                (0..2 * TEMPLATE_CELLS).flat_map(|j| chunk(&|co| net.bias_map.get(((j / TEMPLATE_CELLS) * l.cout + co) * TEMPLATE_CELLS + j % TEMPLATE_CELLS).copied().unwrap_or(0.0))).collect()
+                (0..2 * TEMPLATE_CELLS).flat_map(|j| chunk(&|co| w.bias_map.get(((j / TEMPLATE_CELLS) * l.cout + co) * TEMPLATE_CELLS + j % TEMPLATE_CELLS).copied().unwrap_or(0.0))).collect()
             } else {
                 chunk(&|co| l.bias[co])
             };
@@ -66,7 +70,12 @@ impl Pointwise {
         });
         let layers: Vec<PointLayer> = layers.collect();
         let chunks = layers.iter().map(|l| l.chunks).max().unwrap_or(1);
-        Some(Pointwise { layers, chunks })
+        Pointwise { layers, chunks, criteria, disks: Disks::new(&[(0, 0)], order) }
+    }
+
+    /// The margin: `disk` the offsets within it, `order` per side every cell in order of preference.
+    pub(super) fn set_margin(&mut self, disk: &[(i32, i32)], order: &[[Cell; TEMPLATE_CELLS]; 2]) {
+        self.disks = Disks::new(disk, order);
     }
 
     /// The "passes" logits of [`GROUP`] cells at once (left-leg frame) from their layer-0
@@ -181,7 +190,7 @@ fn head<const C: usize>(x: &Lanes<C>, criteria: bool) -> [f32; GROUP] {
 /// of ranks. The choice's bookkeeping is then a few bit operations per group: the first
 /// candidate not ruled out is the lowest clear bit.
 #[derive(Clone, Debug)]
-pub(super) struct Disks {
+struct Disks {
     sides: [Ranked; 2],
 }
 
@@ -210,7 +219,7 @@ const fn beyond() -> Mask {
 
 impl Disks {
     /// `order`: per side every cell (template frame) in order of preference.
-    pub(super) fn new(disk: &[(i32, i32)], order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Disks {
+    fn new(disk: &[(i32, i32)], order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Disks {
         let sides = [0, 1].map(|side| {
             let leg = if side == 0 { Leg::LF } else { Leg::RF };
             let cell: [u8; TEMPLATE_CELLS] = std::array::from_fn(|r| canonical_cell(leg, order[side][r]).index() as u8);
@@ -285,52 +294,41 @@ const GROUP: usize = 8;
 /// arrays are copied and cleared per layer; at the widest they would cost a quarter of the choice).
 type Lanes<const C: usize> = [[Chunk; C]; GROUP];
 
-impl Cnn {
-    /// Whether [`Cnn::best`] looks at the cells its choice needs only: the network is
-    /// pointwise, has its clearance table if it reads the planes, and its threshold lies
-    /// inside the scores' clamp (outside it the answer is plain, and the full pass gives it).
-    pub fn chooses_cell_by_cell(&self) -> bool {
-        self.pointwise.is_some() && (!self.arch.clearance || self.clearance.is_some()) && (-SCORE_LIMIT..SCORE_LIMIT).contains(&self.threshold)
-    }
-
-    /// [`Cnn::best`] cell by cell; None when it does not apply ([`Cnn::chooses_cell_by_cell`]).
-    pub(super) fn choose_pointwise(&self, t: &Template) -> Option<Option<Cell>> {
+impl Pointwise {
+    /// The cell predicted safe nearest the nominal foothold, None when no cell is: the full
+    /// pass's choice, for a threshold inside the scores' clamp (outside it the answer is
+    /// plain, and the full pass gives it). `table`: the clearance planes' stencils, given
+    /// exactly when the network reads them; `order`: per side every cell in order of preference.
+    pub(super) fn choose(&self, t: &Template, table: Option<&ClearanceTable>, threshold: f32, order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Option<Cell> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") || (std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
             // SAFETY: the CPU has AVX2 and FMA (every AVX-512F CPU has both); the full
             // pass fuses its multiply-adds on these CPUs too.
-            return unsafe { self.choose_fma(t) };
+            return unsafe { self.choose_fma(t, table, threshold, order) };
         }
-        self.choose::<false>(t)
+        self.choose_on::<false>(t, table, threshold, order)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn choose_fma(&self, t: &Template) -> Option<Option<Cell>> {
-        self.choose::<true>(t)
+    unsafe fn choose_fma(&self, t: &Template, table: Option<&ClearanceTable>, threshold: f32, order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Option<Cell> {
+        self.choose_on::<true>(t, table, threshold, order)
     }
 
-    /// [`Self::choose_pointwise`] on one path (fused or not), compiled for the network's width.
+    /// [`Self::choose`] on one path (fused or not), compiled for the network's width.
     #[inline(always)]
-    pub(super) fn choose<const FMA: bool>(&self, t: &Template) -> Option<Option<Cell>> {
-        match self.pointwise.as_ref()?.chunks {
-            1 => self.choose_with::<FMA, 1>(t),
-            2 => self.choose_with::<FMA, 2>(t),
-            _ => self.choose_with::<FMA, CHUNKS>(t),
+    pub(super) fn choose_on<const FMA: bool>(&self, t: &Template, table: Option<&ClearanceTable>, threshold: f32, order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Option<Cell> {
+        match self.chunks {
+            1 => self.choose_with::<FMA, 1>(t, table, threshold, order),
+            2 => self.choose_with::<FMA, 2>(t, table, threshold, order),
+            _ => self.choose_with::<FMA, CHUNKS>(t, table, threshold, order),
         }
     }
 
     #[inline(always)]
-    fn choose_with<const FMA: bool, const C: usize>(&self, t: &Template) -> Option<Option<Cell>> {
-        let p = self.pointwise.as_ref()?;
-        let table = if self.arch.clearance { Some(self.clearance.as_deref()?) } else { None };
+    fn choose_with<const FMA: bool, const C: usize>(&self, t: &Template, table: Option<&ClearanceTable>, thr: f32, order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Option<Cell> {
         // With the threshold inside the clamp, a candidate passes exactly when every cell of
-        // its disk does, and a failing cell rules out every candidate around it at once
-        // (outside it the answer is plain, and the full pass gives it).
-        if !self.chooses_cell_by_cell() {
-            return None;
-        }
-        let thr = self.threshold;
+        // its disk does, and a failing cell rules out every candidate around it at once.
         let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut features);
         let kind = LegKind::of(t.leg);
@@ -341,11 +339,12 @@ impl Cnn {
         let (mut done, mut out) = (BEYOND, BEYOND);
         let mut todo = [0usize; GROUP];
         loop {
-            let Some(k) = first_clear(&out, 0) else { return Some(None) };
+            // Every candidate ruled out: no cell is safe.
+            let k = first_clear(&out, 0)?;
             let mut need = and_not(&ranked.disk[k % TEMPLATE_CELLS], &done);
             if need == [0; 4] {
                 // Every cell of its disk computed, none failing.
-                return self.order[side].get(k).copied().map(Some);
+                return order[side].get(k).copied();
             }
             // A group of cells to compute. While nothing has failed (open ground), the
             // candidate's cells still needed, most preferred first. After a failure, fewer of
@@ -407,7 +406,7 @@ impl Cnn {
                     row[0][INPUT_CHANNELS..INPUT_CHANNELS + CLEARANCE_PLANES].copy_from_slice(&cp[lane]);
                 }
             }
-            let passes = p.passes::<FMA, C>(kind, &ids, &input, self.arch.criteria);
+            let passes = self.passes::<FMA, C>(kind, &ids, &input, self.criteria);
             done = or(&done, &queued);
             for (&r, &v) in todo.iter().zip(&passes).take(m) {
                 if v <= thr {

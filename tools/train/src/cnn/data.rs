@@ -11,6 +11,7 @@
 //! The split keeps the merged order inside each half, so the sources stay contiguous:
 //! the metadata `sources` lists them as `name:start..end` ranges.
 
+use crate::templates::collect::{collect_cmd, CollectArgs, Collection};
 use crate::templates::dataset::TemplateSet;
 use crate::templates::generate::{Generator, GeneratorConfig, Terrain};
 use crate::templates::{heuristic, label, progress_bar};
@@ -33,6 +34,56 @@ pub struct Recipe {
     pub seed: u64,
     /// Template files merged in, as given.
     pub collected: Vec<PathBuf>,
+    /// How those of them that `hyq templates collect` wrote were made (their metadata
+    /// `collection`), so that a missing one is collected again. Recipes written before
+    /// this was recorded have none.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub collections: BTreeMap<PathBuf, Collection>,
+}
+
+/// The collected file of the shipped weights (models/cnn/cnn.safetensors), whose recipe
+/// predates recorded collections: models/cnn/README.md's provenance made it with
+/// `hyq templates collect --count 6000 --seed 2` and the other options at their defaults.
+const SHIPPED_COLLECTED: &str = "target/cnn/collected.safetensors";
+const SHIPPED_COLLECTION: (usize, u64) = (6000, 2);
+
+impl Recipe {
+    /// Artificial templates and collected files, none of them collected in simulation.
+    pub fn new(artificial: u64, seed: u64, collected: Vec<PathBuf>) -> Recipe {
+        Recipe { artificial, seed, collected, collections: BTreeMap::new() }
+    }
+
+    /// Whether both make the same dataset: the collections only say how to remake files.
+    pub fn same_data(&self, other: &Recipe) -> bool {
+        (self.artificial, self.seed, &self.collected) == (other.artificial, other.seed, &other.collected)
+    }
+
+    /// How the collected file `path` was made, when the recipe knows.
+    fn collection(&self, path: &Path) -> Option<Collection> {
+        if let Some(c) = self.collections.get(path) {
+            return Some(c.clone());
+        }
+        let shipped = self.collections.is_empty() && (self.artificial, self.seed) == (40_000, 1) && self.collected == [PathBuf::from(SHIPPED_COLLECTED)];
+        shipped.then(|| Collection::new(SHIPPED_COLLECTION.0, SHIPPED_COLLECTION.1))
+    }
+}
+
+/// A collected file of the recipe: read, or collected again in simulation when it is
+/// missing and the recipe says how it was made.
+fn read_collected(recipe: &Recipe, path: &Path) -> Result<TemplateSet> {
+    if !path.exists() {
+        let Some(c) = recipe.collection(path) else {
+            bail!(
+                "{} is missing and the recipe does not record how it was collected: make it with `hyq templates collect --count N --seed S --out {}` (N and S as when it was made)",
+                path.display(),
+                path.display()
+            );
+        };
+        eprintln!("{} is missing: collecting it again in simulation (`{}`)", path.display(), c.command(path));
+        let args = CollectArgs { collection: c.clone(), out: path.to_path_buf(), fmu: hyq_sim::paths::controller_fmu() };
+        collect_cmd(&args).with_context(|| format!("collecting {} again", path.display()))?;
+    }
+    TemplateSet::read(path)
 }
 
 /// Counts of one part of the dataset.
@@ -136,18 +187,25 @@ fn counts(items: &[&Item], set: &TemplateSet, sources: &[String]) -> Counts {
     c
 }
 
-/// Build the dataset of a recipe into `out` (train.safetensors, test.safetensors, manifest.json).
+/// Build the dataset of a recipe into `out` (train.safetensors, test.safetensors,
+/// manifest.json). Progress goes to stderr, so that a command's `--json` stays one object.
 pub fn build(recipe: &Recipe, out: &Path) -> Result<Manifest> {
     let mut inputs: Vec<(String, TemplateSet)> = Vec::new();
     if recipe.artificial > 0 {
-        println!("generating {} artificial templates, seed {}", recipe.artificial, recipe.seed);
+        eprintln!("generating {} artificial templates, seed {}", recipe.artificial, recipe.seed);
         inputs.push(("artificial".to_string(), artificial(recipe.artificial, recipe.seed)?));
     }
-    for path in &recipe.collected {
-        let set = TemplateSet::read(path)?;
-        println!("read {} templates from {}", set.len(), path.display());
+    // The recipe as built: with how each collected file was made, when it says.
+    let mut recipe = recipe.clone();
+    for path in &recipe.collected.clone() {
+        let set = read_collected(&recipe, path)?;
+        eprintln!("read {} templates from {}", set.len(), path.display());
+        if let Some(c) = set.metadata.get("collection").and_then(|c| serde_json::from_str(c).ok()) {
+            recipe.collections.insert(path.clone(), c);
+        }
         inputs.push((path.display().to_string(), set));
     }
+    let recipe = &recipe;
     if inputs.is_empty() {
         bail!("nothing to build a dataset from: give --artificial N and/or --collected FILE");
     }
@@ -176,7 +234,7 @@ pub fn build(recipe: &Recipe, out: &Path) -> Result<Manifest> {
         bail!("{} terrain names: more than a u8 id can hold", names.len());
     }
     let duplicates = read - items.len();
-    println!("{read} templates, {duplicates} duplicates dropped, {} kept; split 50/50 with seed {}", items.len(), recipe.seed);
+    eprintln!("{read} templates, {duplicates} duplicates dropped, {} kept; split 50/50 with seed {}", items.len(), recipe.seed);
     // The split: a seeded permutation picks the test half; each half keeps the merged order.
     let mut order: Vec<usize> = (0..items.len()).collect();
     order.shuffle(&mut ChaCha8Rng::seed_from_u64(recipe.seed ^ 0x5EED_5B11));
@@ -210,7 +268,7 @@ pub fn build(recipe: &Recipe, out: &Path) -> Result<Manifest> {
         params = set.metadata.get("heuristic_params").cloned().unwrap_or_default();
         let path = out.join(format!("{name}.safetensors"));
         set.write(&path)?;
-        println!("wrote {} ({} templates)", path.display(), set.len());
+        eprintln!("wrote {} ({} templates)", path.display(), set.len());
         parts.push(counts(&part, &set, &sources));
     }
     let test = parts.pop().unwrap_or_default();
@@ -218,7 +276,7 @@ pub fn build(recipe: &Recipe, out: &Path) -> Result<Manifest> {
     let manifest = Manifest { recipe: recipe.clone(), read, duplicates, train, test, terrain_names: names, heuristic_params: params };
     let path = out.join("manifest.json");
     std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
-    println!("wrote {}", path.display());
+    eprintln!("wrote {}", path.display());
     Ok(manifest)
 }
 
@@ -239,5 +297,39 @@ pub fn print_manifest(m: &Manifest) {
     }
     for (src, a) in &m.train.per_source {
         println!("{:<14} {:>8} {:>8}  {src}", "source", a, m.test.per_source.get(src).unwrap_or(&0));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recipes_without_collections_read_and_compare_as_before() {
+        let old: Recipe = serde_json::from_str(r#"{"artificial":40000,"seed":1,"collected":["target/cnn/collected.safetensors"]}"#).unwrap();
+        assert!(old.collections.is_empty());
+        assert_eq!(serde_json::to_string(&old).unwrap(), r#"{"artificial":40000,"seed":1,"collected":["target/cnn/collected.safetensors"]}"#);
+        // The shipped weights' recipe: its collection is the README's.
+        assert_eq!(old.collection(Path::new(SHIPPED_COLLECTED)), Some(Collection::new(6000, 2)));
+        let mut recorded = old.clone();
+        recorded.collections.insert(PathBuf::from(SHIPPED_COLLECTED), Collection::new(6000, 2));
+        assert!(recorded.same_data(&old) && old.same_data(&recorded));
+        let back: Recipe = serde_json::from_str(&serde_json::to_string(&recorded).unwrap()).unwrap();
+        assert_eq!(back, recorded);
+        assert!(!Recipe::new(40000, 2, old.collected.clone()).same_data(&old));
+        // Any other recipe knows only what it records.
+        assert_eq!(Recipe::new(100, 1, old.collected.clone()).collection(Path::new(SHIPPED_COLLECTED)), None);
+    }
+
+    #[test]
+    fn a_missing_collected_file_without_its_collection_names_the_command() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("gone.safetensors");
+        let err = build(&Recipe::new(0, 1, vec![missing.clone()]), &dir.path().join("data")).unwrap_err();
+        let want = format!("hyq templates collect --count N --seed S --out {}", missing.display());
+        assert!(format!("{err:#}").contains(&want), "{err:#}");
+        // With its collection recorded it is collected again by this command.
+        let c = Collection { vx: 0.3, ..Collection::new(10, 7) };
+        assert_eq!(c.command(&missing), format!("hyq templates collect --count 10 --seed 7 --vx 0.3 --out {}", missing.display()));
     }
 }

@@ -9,7 +9,6 @@
 //! candle's forward pass.
 
 pub mod data;
-pub mod maxplus;
 pub mod metrics;
 pub mod model;
 pub mod train;
@@ -29,15 +28,11 @@ use std::path::{Path, PathBuf};
 
 /// Defaults of `hyq dataset` and `hyq train`: the artificial part and seed of the shipped
 /// model's dataset, and the shipped model's arch and epochs (its command, in
-/// models/cnn/README.md, also names the dataset with the templates collected in MuJoCo);
-/// the max-plus pruning of the previous shipped model (16k1,m8,16k1,c), for archs with a branch.
+/// models/cnn/README.md, also names the dataset with the templates collected in MuJoCo).
 pub const DEFAULT_ARTIFICIAL: u64 = 40_000;
 pub const DEFAULT_SEED: u64 = 1;
 pub const DEFAULT_ARCH: &str = "g,8k1,8k1,c";
 pub const DEFAULT_EPOCHS: usize = 60;
-pub const DEFAULT_LIVE: usize = 32;
-pub const DEFAULT_TUNE: usize = 0;
-pub const DEFAULT_PRUNE_AT: usize = 22;
 /// Where the shipped weights live, relative to the repository root.
 pub const WEIGHTS: &str = "models/cnn/cnn.safetensors";
 /// Where the dataset is built, relative to the repository root.
@@ -67,7 +62,7 @@ pub struct DatasetArgs {
 }
 
 pub fn dataset(a: DatasetArgs) -> Result<()> {
-    let recipe = Recipe { artificial: a.artificial, seed: a.seed, collected: a.collected.clone() };
+    let recipe = Recipe::new(a.artificial, a.seed, a.collected.clone());
     let m = data::build(&recipe, &or_root(&a.out, DATA_DIR))?;
     if a.json {
         println!("{}", serde_json::to_string(&m)?);
@@ -92,7 +87,7 @@ pub struct TrainArgs {
     /// Seed of the dataset, the initialisation and the batch order (printed).
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
-    /// Hidden layers: comma list of C[kK][dD] (see hyq_foothold::cnn).
+    /// The network: comma list of 1 x 1 layers Ck1, `g` (clearance planes in), `c` (criteria head); see hyq_foothold::cnn.
     #[arg(long, default_value = DEFAULT_ARCH)]
     pub arch: String,
     #[arg(long, default_value_t = DEFAULT_EPOCHS)]
@@ -112,19 +107,6 @@ pub struct TrainArgs {
     /// Train on the first N training templates only (quick runs).
     #[arg(long)]
     pub limit: Option<usize>,
-    /// Max-plus offsets kept per channel after training: the most frequent winners (0: all that ever win).
-    #[arg(long, default_value_t = DEFAULT_LIVE)]
-    pub live: usize,
-    /// Epochs of fine-tuning after that pruning (a tenth of the learning rate).
-    #[arg(long, default_value_t = DEFAULT_TUNE)]
-    pub tune: usize,
-    /// Prune the max-plus offsets at the start of this epoch, so the rest of the
-    /// learning-rate schedule adapts the network to them (past --epochs: after the last one).
-    #[arg(long, default_value_t = DEFAULT_PRUNE_AT)]
-    pub prune_at: usize,
-    /// A row (rK) or locally connected (lK) max-plus branch first trains this many epochs with shared weights.
-    #[arg(long, default_value_t = 0)]
-    pub shared_epochs: usize,
     /// Weights file to write [default: models/cnn/cnn.safetensors].
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -158,7 +140,7 @@ fn dataset_in(dir: &Path, recipe: Option<Recipe>) -> Result<(TemplateSet, Templa
     if let Some(r) = &recipe {
         data::build(r, dir)?;
     } else if !test_path.exists() || !dir.join("train.safetensors").exists() {
-        let r = Recipe { artificial: DEFAULT_ARTIFICIAL, seed: DEFAULT_SEED, collected: vec![] };
+        let r = Recipe::new(DEFAULT_ARTIFICIAL, DEFAULT_SEED, vec![]);
         println!("no dataset in {}: building the default one", dir.display());
         data::build(&r, dir)?;
     }
@@ -184,7 +166,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     }
     let dir = or_root(&a.data, DATA_DIR);
     let recipe = (a.artificial.is_some() || !a.collected.is_empty())
-        .then(|| Recipe { artificial: a.artificial.unwrap_or(0), seed: a.seed, collected: a.collected.clone() });
+        .then(|| Recipe::new(a.artificial.unwrap_or(0), a.seed, a.collected.clone()));
     let (mut train_set, test_set, recipe) = dataset_in(&dir, recipe)?;
     if let Some(n) = a.limit {
         truncate(&mut train_set, n);
@@ -203,13 +185,9 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ring_margin: 1,
         margin: (hyq_foothold::HeuristicParams::default().safety_margin / hyq_foothold::CELL_SIZE) as f32,
         unsafe_weight: a.unsafe_weight,
-        live: a.live,
-        tune: a.tune,
-        prune_at: a.prune_at,
-        shared_epochs: a.shared_epochs,
     };
     println!(
-        "training {} ({} MACs before any max-plus pruning) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
+        "training {} ({} MACs) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
         a.arch,
         hyq_foothold::cnn::macs(&arch),
         train_set.len(),
@@ -250,10 +228,6 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ("batch".to_string(), a.batch.to_string()),
         ("lr".to_string(), a.lr.to_string()),
         ("unsafe_weight".to_string(), a.unsafe_weight.to_string()),
-        ("live".to_string(), a.live.to_string()),
-        ("tune".to_string(), a.tune.to_string()),
-        ("prune_at".to_string(), a.prune_at.to_string()),
-        ("shared_epochs".to_string(), a.shared_epochs.to_string()),
         ("train_count".to_string(), train_set.len().to_string()),
         ("dataset_recipe".to_string(), serde_json::to_string(&recipe)?),
         ("command".to_string(), command.join(" ")),
@@ -383,7 +357,7 @@ fn argmax(s: &[f32; TEMPLATE_CELLS]) -> usize {
 /// Evaluate a loaded network on a labelled set: the FMU's choices, checked against candle's.
 pub fn evaluate_set(name: &str, net: &Net, cnn: &Cnn, set: &TemplateSet) -> Result<SetEvaluation> {
     let templates: Vec<&Template> = set.templates.iter().collect();
-    let reference = candle_scores(net, &templates, &Device::Cpu, true)?;
+    let reference = candle_scores(net, &templates, &Device::Cpu)?;
     let mut scratch = CnnScratch::new();
     let (mut max_diff, mut same_choice, mut same_argmax, mut best_same) = (0.0f64, 0usize, 0usize, 0usize);
     let mut picked: Vec<Option<Cell>> = Vec::with_capacity(set.len());
@@ -441,7 +415,8 @@ pub fn evaluate_run(a: &EvaluateArgs) -> Result<Evaluation> {
         let recorded: Option<Recipe> = cnn.metadata("dataset_recipe").and_then(|r| serde_json::from_str(r).ok());
         let stored: Option<Recipe> =
             TemplateSet::read(&test_path).ok().and_then(|s| s.metadata.get("recipe").and_then(|r| serde_json::from_str(r).ok()));
-        if stored.is_none() || (recorded.is_some() && stored != recorded) {
+        let same = matches!((&stored, &recorded), (Some(s), Some(r)) if s.same_data(r));
+        if stored.is_none() || (recorded.is_some() && !same) {
             let r = recorded.ok_or_else(|| anyhow!("{} records no dataset recipe; pass --templates", weights.display()))?;
             eprintln!("the held-out half of {} is not in {}: rebuilding it from its recipe {r:?}", weights.display(), dir.display());
             data::build(&r, &dir)?;

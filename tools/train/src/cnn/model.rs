@@ -3,17 +3,17 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use candle_core::{DType, Device, Tensor, Var};
-use super::maxplus::MaxPlusVars;
 use hyq_foothold::clearance::{ClearanceTable, CLEARANCE_PLANES};
-use hyq_foothold::cnn::{self, Arch, Cnn, LayerSpec, LegKind, NamedTensor, INPUT_CHANNELS};
-use rayon::prelude::*;
-use std::sync::Arc;
-use hyq_foothold::{Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
+use hyq_foothold::cnn::{self, Arch, Cnn, NamedTensor};
+use hyq_foothold::features::{canonical_cell, input_features, LegKind, INPUT_CHANNELS};
+use hyq_foothold::{Cell, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
+use std::sync::Arc;
 
 const N: usize = TEMPLATE_SIZE;
 
@@ -24,7 +24,6 @@ pub struct Net {
     pub margin: f32,
     weights: Vec<Var>,
     biases: Vec<Var>,
-    pub maxplus: Option<MaxPlusVars>,
     /// The clearance planes' stencils, for an arch that reads them (fixed, not trained).
     pub clearance: Option<Arc<ClearanceTable>>,
 }
@@ -34,17 +33,9 @@ fn clearance_for(arch: &Arch) -> Result<Option<Arc<ClearanceTable>>> {
     Ok(if arch.clearance { Some(Arc::new(ClearanceTable::new(&crate::templates::heuristic()?))) } else { None })
 }
 
-/// The layers of an architecture with the head, each with its input channels.
-fn with_head(arch: &Arch) -> Vec<(usize, LayerSpec)> {
-    let mut l: Vec<(usize, LayerSpec)> = arch.layers.iter().enumerate().map(|(i, &s)| (arch.inputs(i), s)).collect();
-    l.push((arch.head_inputs(), LayerSpec { channels: arch.head_channels(), kernel: 1, dilation: 1 }));
-    l
-}
-
-/// The host copy of a batch's inputs the max-plus branch's training pass needs.
-pub struct HostBatch<'a> {
-    pub features: &'a [f32],
-    pub kinds: &'a [u32],
+/// The layers of an architecture with the head: (input channels, output channels).
+fn with_head(arch: &Arch) -> Vec<(usize, usize)> {
+    (0..=arch.layers.len()).map(|i| (arch.inputs(i), arch.outputs(i))).collect()
 }
 
 impl Net {
@@ -53,21 +44,17 @@ impl Net {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
         let layers = with_head(arch);
-        for (i, (cin, l)) in layers.iter().enumerate() {
-            let cin = *cin;
-            let fan_in = cin * l.kernel * l.kernel;
-            let bound = if i + 1 == layers.len() { (3.0 / fan_in as f64).sqrt() } else { (6.0 / fan_in as f64).sqrt() };
-            let n = l.channels * fan_in;
-            let w: Vec<f32> = (0..n).map(|_| rng.gen_range(-bound..bound) as f32).collect();
-            weights.push(Var::from_tensor(&Tensor::from_vec(w, (l.channels, cin, l.kernel, l.kernel), dev)?)?);
-            let b = if i == 0 { Tensor::zeros((2, l.channels, N, N), DType::F32, dev)? } else { Tensor::zeros(l.channels, DType::F32, dev)? };
+        for (i, &(cin, cout)) in layers.iter().enumerate() {
+            let bound = if i + 1 == layers.len() { (3.0 / cin as f64).sqrt() } else { (6.0 / cin as f64).sqrt() };
+            let w: Vec<f32> = (0..cout * cin).map(|_| rng.gen_range(-bound..bound) as f32).collect();
+            weights.push(Var::from_tensor(&Tensor::from_vec(w, (cout, cin, 1, 1), dev)?)?);
+            let b = if i == 0 { Tensor::zeros((2, cout, N, N), DType::F32, dev)? } else { Tensor::zeros(cout, DType::F32, dev)? };
             biases.push(Var::from_tensor(&b)?);
         }
-        let maxplus = if arch.maxplus > 0 { Some(MaxPlusVars::init(arch.maxplus, arch.tying, &mut rng, dev)?) } else { None };
-        Ok(Net { arch: arch.clone(), margin, weights, biases, maxplus, clearance: clearance_for(arch)? })
+        Ok(Net { arch: arch.clone(), margin, weights, biases, clearance: clearance_for(arch)? })
     }
 
-    /// The clearance planes [B, 2, 15, 15] of features [B, >= 4, 15, 15] (on the host:
+    /// The clearance planes [B, 4, 15, 15] of features [B, 4, 15, 15] (on the host:
     /// fixed features, no gradient).
     fn clearance_planes(&self, table: &ClearanceTable, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
         let b = x.dim(0)?;
@@ -93,24 +80,9 @@ impl Net {
         Ok(())
     }
 
-    /// The architecture as the weights stand: a locally connected branch still in its
-    /// shared phase (`--shared-epochs`) is a shared one.
-    pub fn current_arch(&self) -> Arch {
-        let mut a = self.arch.clone();
-        if let Some(m) = &self.maxplus {
-            a.tying = m.tying;
-        }
-        a
-    }
-
-    /// The convolutions' tensors (weight decay applies).
+    /// The trainable tensors.
     pub fn vars(&self) -> Vec<Var> {
         self.weights.iter().chain(&self.biases).cloned().collect()
-    }
-
-    /// The max-plus branch's tensors (no weight decay: it would pull losing offsets up to win).
-    pub fn maxplus_vars(&self) -> Vec<Var> {
-        self.maxplus.as_ref().map_or_else(Vec::new, MaxPlusVars::vars)
     }
 
     /// Safety logits [B, 225]: the least "passes" logit within the margin (cells beyond the template do not count).
@@ -136,11 +108,9 @@ impl Net {
         Ok(out.ok_or_else(|| anyhow!("empty margin"))?.reshape((b, TEMPLATE_CELLS))?)
     }
 
-    /// "Passes" logits [B, 225] in the left-leg frame from features [B, 2, 15, 15] and leg
-    /// kinds [B] (u32). With `host` (the same inputs on the host), the max-plus branch takes
-    /// its training pass, else its all-candle reference pass.
-    pub fn forward(&self, x: &Tensor, kind: &Tensor, host: Option<HostBatch>) -> Result<Tensor> {
-        let head = self.forward_head(x, kind, host)?;
+    /// "Passes" logits [B, 225] in the left-leg frame from features [B, 4, 15, 15] and leg kinds [B] (u32).
+    pub fn forward(&self, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
+        let head = self.forward_head(x, kind)?;
         self.passes(&head)
     }
 
@@ -156,36 +126,23 @@ impl Net {
     }
 
     /// The head's output [B, J, 225] (J = 1, or [`cnn::CRITERIA`] failure logits).
-    pub fn forward_head(&self, x: &Tensor, kind: &Tensor, host: Option<HostBatch>) -> Result<Tensor> {
+    pub fn forward_head(&self, x: &Tensor, kind: &Tensor) -> Result<Tensor> {
         let layers = with_head(&self.arch);
         let mut h = x.clone();
         if self.arch.clearance {
             let table = self.clearance.as_ref().ok_or_else(|| anyhow!("the network reads clearance planes but has no stencils"))?;
             h = Tensor::cat(&[&h, &self.clearance_planes(table, x, kind)?], 1)?;
         }
-        for (i, (_, l)) in layers.iter().enumerate() {
-            if i == self.arch.join {
-                if let Some(mp) = &self.maxplus {
-                    let g = match &host {
-                        Some(hb) => mp.gathered(hb.features, hb.kinds, kind)?,
-                        None => mp.dense(x, kind)?,
-                    };
-                    h = Tensor::cat(&[&h, &g], 1)?;
-                }
-            }
-            h = if l.kernel == 1 {
-                // A 1x1 convolution is a matrix product per template: much faster in candle
-                // (forward and backward) than its general convolution.
-                let (b, cin) = (h.dim(0)?, h.dim(1)?);
-                let w = self.weights[i].as_tensor().reshape((l.channels, cin))?;
-                w.broadcast_matmul(&h.reshape((b, cin, TEMPLATE_CELLS))?)?.reshape((b, l.channels, N, N))?
-            } else {
-                h.conv2d(self.weights[i].as_tensor(), l.pad(), 1, l.dilation, 1)?
-            };
+        for (i, &(cin, cout)) in layers.iter().enumerate() {
+            // A 1x1 convolution is a matrix product per template: much faster in candle
+            // (forward and backward) than its general convolution.
+            let b = h.dim(0)?;
+            let w = self.weights[i].as_tensor().reshape((cout, cin))?;
+            h = w.broadcast_matmul(&h.reshape((b, cin, TEMPLATE_CELLS))?)?.reshape((b, cout, N, N))?;
             h = if i == 0 {
                 h.add(&self.biases[0].as_tensor().index_select(kind, 0)?)?
             } else {
-                h.broadcast_add(&self.biases[i].as_tensor().reshape((1, l.channels, 1, 1))?)?
+                h.broadcast_add(&self.biases[i].as_tensor().reshape((1, cout, 1, 1))?)?
             };
             if i + 1 < layers.len() {
                 h = h.relu()?;
@@ -202,17 +159,12 @@ impl Net {
             let name = if i == 0 { "layer0.bias_map".to_string() } else { format!("layer{i}.bias") };
             out.push((name, b.dims().to_vec(), b.flatten_all()?.to_vec1::<f32>()?));
         }
-        if let Some(mp) = &self.maxplus {
-            for (name, v) in [("maxplus.weight", &mp.weight), ("maxplus.rise", &mp.rise), ("maxplus.sink", &mp.sink), ("maxplus.bias_map", &mp.bias_map)] {
-                out.push((name.to_string(), v.dims().to_vec(), v.flatten_all()?.to_vec1::<f32>()?));
-            }
-        }
         Ok(out)
     }
 
     /// The FMU's inference of these weights.
     pub fn to_cnn(&self, threshold: f32) -> Result<Cnn> {
-        let mut c = Cnn::from_tensors(&self.current_arch(), &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
+        let mut c = Cnn::from_tensors(&self.arch, &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
         c.set_margin(self.margin).map_err(|e| anyhow!("{e}"))?;
         if let Some(t) = &self.clearance {
             c.set_clearance(t.clone());
@@ -235,7 +187,7 @@ impl Net {
             .collect::<Result<Vec<_>>>()?;
         let mut meta: HashMap<String, String> = extra.clone().into_iter().collect();
         meta.insert("format".into(), cnn::FORMAT.into());
-        meta.insert("arch".into(), cnn::arch_string(&self.current_arch()));
+        meta.insert("arch".into(), cnn::arch_string(&self.arch));
         meta.insert("threshold".into(), threshold.to_string());
         meta.insert("margin_cells".into(), self.margin.to_string());
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -251,35 +203,15 @@ impl Net {
         let fmu = load_cnn(path)?;
         let clearance = fmu.clearance().cloned();
         let tensors = candle_core::safetensors::load(path, dev)?;
-        let layers = with_head(fmu.arch());
-        let (mut weights, mut biases) = (Vec::new(), Vec::new());
-        for i in 0..layers.len() {
-            let get = |name: String| tensors.get(&name).cloned().ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()));
-            // The weights as the FMU reads them (which upgrades first-format files).
-            let (w, shape) = fmu.layer_weights(i).ok_or_else(|| anyhow!("{} has no layer {i}", path.display()))?;
-            weights.push(Var::from_tensor(&Tensor::from_slice(w, shape.as_slice(), dev)?)?);
-            biases.push(Var::from_tensor(&get(if i == 0 { "layer0.bias_map".into() } else { format!("layer{i}.bias") })?)?);
-        }
-        if weights.is_empty() {
-            bail!("{} holds no layers", path.display());
-        }
-        let maxplus = match fmu.arch().maxplus {
-            0 => None,
-            k => {
-                let get = |name: &str| -> Result<Var> {
-                    Ok(Var::from_tensor(tensors.get(name).ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()))?)?)
-                };
-                Some(MaxPlusVars {
-                    channels: k,
-                    tying: fmu.arch().tying,
-                    weight: get("maxplus.weight")?,
-                    rise: get("maxplus.rise")?,
-                    sink: get("maxplus.sink")?,
-                    bias_map: get("maxplus.bias_map")?,
-                })
-            }
+        let get = |name: String| -> Result<Var> {
+            Ok(Var::from_tensor(tensors.get(&name).ok_or_else(|| anyhow!("{} has no tensor {name}", path.display()))?)?)
         };
-        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, maxplus, clearance }, fmu))
+        let (mut weights, mut biases) = (Vec::new(), Vec::new());
+        for i in 0..with_head(fmu.arch()).len() {
+            weights.push(get(format!("layer{i}.weight"))?);
+            biases.push(get(if i == 0 { "layer0.bias_map".into() } else { format!("layer{i}.bias") })?);
+        }
+        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, clearance }, fmu))
     }
 }
 
@@ -293,31 +225,28 @@ pub fn load_cnn(path: &Path) -> Result<Cnn> {
     Ok(cnn)
 }
 
-/// Features [B, 2, 15, 15] (left-leg frame) and leg kinds [B] of templates, as the FMU makes them.
+/// Features [B, 4, 15, 15] (left-leg frame) and leg kinds [B] of templates, as the FMU makes them.
 pub fn batch_inputs(templates: &[&Template], dev: &Device) -> Result<(Tensor, Tensor)> {
     let mut x = Vec::with_capacity(templates.len() * INPUT_CHANNELS * TEMPLATE_CELLS);
     let mut f = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
     for t in templates {
-        cnn::input_features(t, &mut f);
+        input_features(t, &mut f);
         x.extend_from_slice(&f);
     }
-    let kinds: Vec<u32> = templates.iter().map(|t| cnn::LegKind::of(t.leg) as u32).collect();
+    let kinds: Vec<u32> = templates.iter().map(|t| LegKind::of(t.leg) as u32).collect();
     Ok((Tensor::from_vec(x, (templates.len(), INPUT_CHANNELS, N, N), dev)?, Tensor::from_vec(kinds, templates.len(), dev)?))
 }
 
-/// Safety logits [B][225] in each template's own frame (right legs mirrored back), by
-/// candle; `reference`: the max-plus branch's all-candle pass (slower), else its training pass.
-pub fn candle_scores(net: &Net, templates: &[&Template], dev: &Device, reference: bool) -> Result<Vec<[f32; TEMPLATE_CELLS]>> {
+/// Safety logits [B][225] in each template's own frame (right legs mirrored back), by candle.
+pub fn candle_scores(net: &Net, templates: &[&Template], dev: &Device) -> Result<Vec<[f32; TEMPLATE_CELLS]>> {
     let mut out = Vec::with_capacity(templates.len());
     for chunk in templates.chunks(1024) {
         let (x, k) = batch_inputs(chunk, dev)?;
-        let host = if reference || net.maxplus.is_none() { None } else { Some((x.flatten_all()?.to_vec1::<f32>()?, k.to_vec1::<u32>()?)) };
-        let hb = host.as_ref().map(|(f, kd)| HostBatch { features: f, kinds: kd });
-        let logits = net.erode(&net.forward(&x, &k, hb)?)?.to_vec2::<f32>()?;
+        let logits = net.erode(&net.forward(&x, &k)?)?.to_vec2::<f32>()?;
         for (t, row) in chunk.iter().zip(logits) {
             let mut s = [0.0f32; TEMPLATE_CELLS];
-            for c in hyq_foothold::Cell::all() {
-                s[c.index()] = row[cnn::canonical_cell(t.leg, c).index()].clamp(-cnn::SCORE_LIMIT, cnn::SCORE_LIMIT);
+            for c in Cell::all() {
+                s[c.index()] = row[canonical_cell(t.leg, c).index()].clamp(-cnn::SCORE_LIMIT, cnn::SCORE_LIMIT);
             }
             out.push(s);
         }

@@ -6,13 +6,14 @@
 //! and a false "unsafe" would lose the optimum; the rest of the template counts less.
 
 use super::metrics::{self, Report};
-use super::model::{batch_inputs, candle_scores, HostBatch, Net};
+use super::model::{batch_inputs, candle_scores, Net};
 use crate::templates::dataset::TemplateSet;
 use crate::templates::{progress_bar, say};
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use hyq_foothold::cnn::{canonical_cell, Arch, Cnn, Tying, CRITERIA, INPUT_CHANNELS};
+use hyq_foothold::cnn::{margin_disk, Arch, Cnn, CRITERIA};
+use hyq_foothold::features::canonical_cell;
 use hyq_foothold::{Cell, Criterion, Template, TEMPLATE_CELLS};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
@@ -39,16 +40,6 @@ pub struct TrainConfig {
     pub margin: f32,
     /// Extra loss weight of unsafe cells in the deciding rings (false "safe" there lands the foot badly).
     pub unsafe_weight: f32,
-    /// Max-plus offsets kept per channel (those that win most often; 0: every one that ever wins).
-    pub live: usize,
-    /// Epochs of fine-tuning after the pruning, at a tenth of the learning rate.
-    pub tune: usize,
-    /// Prune at the start of this epoch, so the rest of the schedule adapts to the pruned
-    /// branch (past `epochs`: after the last one).
-    pub prune_at: usize,
-    /// A row or locally connected max-plus branch trains this many epochs with shared
-    /// weights first, then each row or cell starts from the shared stencil.
-    pub shared_epochs: usize,
 }
 
 /// One epoch's numbers.
@@ -109,7 +100,7 @@ fn targets(set: &TemplateSet, c: &TrainConfig) -> Result<(Vec<f32>, Vec<f32>, Ve
 
 /// The choices of a network on a set (candle's forward pass, the FMU's selection rule).
 pub fn choices(net: &Net, cnn: &Cnn, templates: &[&Template], dev: &Device) -> Result<Vec<Option<Cell>>> {
-    Ok(candle_scores(net, templates, dev, false)?.iter().zip(templates).map(|(s, t)| cnn.select(t.leg, s)).collect())
+    Ok(candle_scores(net, templates, dev)?.iter().zip(templates).map(|(s, t)| cnn.select(t.leg, s)).collect())
 }
 
 fn evaluate(net: &Net, c: &TrainConfig, set: &TemplateSet, limit: usize, dev: &Device) -> Result<Report> {
@@ -128,12 +119,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         bail!("the training set is empty");
     }
     let dev = Device::Cpu;
-    let mut net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
-    let untie_at = (c.arch.tying != Tying::Shared && c.shared_epochs > 0).then_some(c.shared_epochs + 1);
-    if untie_at.is_some() {
-        let mut rng = ChaCha8Rng::seed_from_u64(c.seed ^ 0x5AA7_ED);
-        net.maxplus = Some(super::maxplus::MaxPlusVars::init(c.arch.maxplus, Tying::Shared, &mut rng, &dev)?);
-    }
+    let net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
     let templates: Vec<&Template> = train.templates.iter().collect();
     let (x, kind) = batch_inputs(&templates, &dev)?;
     let (pass, y, w) = targets(train, c)?;
@@ -143,61 +129,23 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
     let w = Tensor::from_vec(w, (n, TEMPLATE_CELLS), &dev)?;
     let fails = if c.arch.criteria { Some(Tensor::from_vec(failures(train)?, (n, CRITERIA, TEMPLATE_CELLS), &dev)?) } else { None };
     let mut opt = AdamW::new(net.vars(), ParamsAdamW { lr: c.lr, weight_decay: c.weight_decay, ..Default::default() })?;
-    let mut opt_mp = AdamW::new(net.maxplus_vars(), ParamsAdamW { lr: c.lr, weight_decay: 0.0, ..Default::default() })?;
-    let (xh, kh) = (x.flatten_all()?.to_vec1::<f32>()?, kind.to_vec1::<u32>()?);
-    const PER: usize = INPUT_CHANNELS * TEMPLATE_CELLS;
-    let (mut fb, mut kb) = (Vec::with_capacity(c.batch * PER), Vec::with_capacity(c.batch));
     let mut rng = ChaCha8Rng::seed_from_u64(c.seed ^ 0xBA7C_4E5);
     let batches = n.div_ceil(c.batch);
     let total = (c.epochs * batches) as f64;
-    let tune = if net.maxplus.is_some() { c.tune } else { 0 };
-    let bar = progress_bar(((c.epochs + tune) * batches) as u64, "training");
+    let bar = progress_bar((c.epochs * batches) as u64, "training");
     let mut stats = Vec::new();
     let start = Instant::now();
     let mut step = 0usize;
-    let mut pruned = false;
-    let prune = |net: &Net, pruned: &mut bool| -> Result<()> {
-        if let (Some(mp), false) = (&net.maxplus, *pruned) {
-            let live = mp.prune(&xh, &kh, c.live)?;
-            let te = evaluate(net, c, test, 5000, &dev)?;
-            let line = format!(
-                "pruned the max-plus offsets to {live:.1} of {} per channel (the most frequent winners on the training half); held-out optimal {:.2} % safe {:.2} %",
-                hyq_foothold::cnn::MP_WINDOW,
-                te.optimal_pct,
-                te.safe_pct
-            );
-            say(&bar, line);
-            *pruned = true;
-        }
-        Ok(())
-    };
-    for epoch in 1..=c.epochs + tune {
-        if epoch > c.epochs || epoch == c.prune_at {
-            prune(&net, &mut pruned)?;
-        }
-        if Some(epoch) == untie_at {
-            if let Some(mp) = &net.maxplus {
-                net.maxplus = Some(mp.untie(c.arch.tying)?);
-                opt_mp = AdamW::new(net.maxplus_vars(), ParamsAdamW { lr: c.lr, weight_decay: 0.0, ..Default::default() })?;
-            }
-        }
+    for epoch in 1..=c.epochs {
         let mut order: Vec<u32> = (0..n as u32).collect();
         order.shuffle(&mut rng);
         let mut loss_sum = 0.0;
         for chunk in order.chunks(c.batch) {
-            // Cosine from lr down to 2 % of it; fine-tuning after the pruning at a tenth.
-            let lr = if epoch > c.epochs { 0.1 * c.lr } else { c.lr * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / total).cos())) };
+            // Cosine from lr down to 2 % of it.
+            let lr = c.lr * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / total).cos()));
             opt.set_learning_rate(lr);
-            opt_mp.set_learning_rate(lr);
             let idx = Tensor::from_slice(chunk, chunk.len(), &dev)?;
-            fb.clear();
-            kb.clear();
-            for &i in chunk {
-                fb.extend_from_slice(&xh[i as usize * PER..(i as usize + 1) * PER]);
-                kb.push(kh[i as usize]);
-            }
-            let host = net.maxplus.is_some().then(|| HostBatch { features: &fb, kinds: &kb });
-            let head = net.forward_head(&x.index_select(&idx, 0)?, &kind.index_select(&idx, 0)?, host)?;
+            let head = net.forward_head(&x.index_select(&idx, 0)?, &kind.index_select(&idx, 0)?)?;
             let logits = net.passes(&head)?;
             let (yb, pb, wb) = (y.index_select(&idx, 0)?, pass.index_select(&idx, 0)?, w.index_select(&idx, 0)?);
             let wsum = wb.sum_all()?.to_scalar::<f32>()? as f64;
@@ -211,7 +159,6 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
             let loss = (sum / wsum)?;
             let grads = loss.backward()?;
             opt.step(&grads)?;
-            opt_mp.step(&grads)?;
             loss_sum += loss.to_scalar::<f32>()? as f64;
             step += 1;
             bar.inc(1);
@@ -235,7 +182,6 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         say(&bar, line);
         stats.push(s);
     }
-    prune(&net, &mut pruned)?;
     bar.finish_and_clear();
     Ok((net, stats))
 }
@@ -271,7 +217,7 @@ pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f
     let mut sub = set.clone();
     super::truncate(&mut sub, n);
     let templates: Vec<&Template> = sub.templates.iter().collect();
-    let scores = candle_scores(net, &templates, &dev, false)?;
+    let scores = candle_scores(net, &templates, &dev)?;
     let mut cnn = net.to_cnn(0.0)?;
     let mut grid = Vec::new();
     let mut best = (f64::NEG_INFINITY, 0.0f32);
@@ -309,12 +255,10 @@ pub fn choose_offsets(net: &Net, set: &TemplateSet, limit: usize) -> Result<([f3
     let mut head: Vec<Vec<f32>> = Vec::with_capacity(templates.len());
     for chunk in templates.chunks(1024) {
         let (x, k) = batch_inputs(chunk, &dev)?;
-        let (f, kd) = (x.flatten_all()?.to_vec1::<f32>()?, k.to_vec1::<u32>()?);
-        let host = net.maxplus.as_ref().map(|_| HostBatch { features: &f, kinds: &kd });
-        head.extend(net.forward_head(&x, &k, host)?.flatten_from(1)?.to_vec2::<f32>()?);
+        head.extend(net.forward_head(&x, &k)?.flatten_from(1)?.to_vec2::<f32>()?);
     }
     let cnn = net.to_cnn(0.0)?;
-    let disk = hyq_foothold::cnn::margin_disk(net.margin);
+    let disk = margin_disk(net.margin);
     let score = |off: &[f32; CRITERIA]| -> Result<(f64, f64)> {
         let picked: Vec<Option<Cell>> = head
             .par_iter()

@@ -9,44 +9,81 @@ use hyq_sim::closed_loop::{self, Diagnostics, LoopConfig};
 use hyq_sim::course;
 use fmi2_import::Fmu;
 use hyq_sim::plant::{Plant, PlantState};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use hyq_foothold::{Leg, Template};
 use hyq_robot::legs::LEGS;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug, Clone)]
 pub struct CollectArgs {
+    #[command(flatten)]
+    pub collection: Collection,
+    /// Output template set (safetensors).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value = hyq_sim::paths::CONTROLLER_FMU)]
+    pub fmu: PathBuf,
+}
+
+/// What decides the templates a collection gathers (the output and the FMU's path only say
+/// where). The set records it (metadata `collection`) and so does a dataset's recipe, so a
+/// missing file can be collected again.
+#[derive(Args, Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Collection {
     /// Templates to collect (runs continue until there are at least this many).
     #[arg(long)]
     pub count: usize,
     /// Seed: course k of this collection is random course seed * 1000 + k (printed).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output template set (safetensors).
-    #[arg(long)]
-    pub out: PathBuf,
     /// Simulated time per course, s.
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, default_value_t = DEFAULT_DURATION)]
     pub duration: f64,
     /// Forward velocity, m/s.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = DEFAULT_VX)]
     pub vx: f64,
     /// Foothold correction while collecting (0 off, 1 CNN, 2 heuristics): corrected
     /// runs get further over the obstacles.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = DEFAULT_CORRECTION)]
     pub correction: i32,
     /// Sampling interval during a swing, s.
-    #[arg(long, default_value_t = 0.04)]
+    #[arg(long, default_value_t = DEFAULT_EVERY)]
     pub every: f64,
-    #[arg(long, default_value = hyq_sim::paths::CONTROLLER_FMU)]
-    pub fmu: PathBuf,
+}
+
+const DEFAULT_DURATION: f64 = 25.0;
+const DEFAULT_VX: f64 = 0.5;
+const DEFAULT_CORRECTION: i32 = 2;
+const DEFAULT_EVERY: f64 = 0.04;
+
+impl Collection {
+    /// `count` templates of `seed`, the other options at their defaults.
+    pub fn new(count: usize, seed: u64) -> Collection {
+        Collection { count, seed, duration: DEFAULT_DURATION, vx: DEFAULT_VX, correction: DEFAULT_CORRECTION, every: DEFAULT_EVERY }
+    }
+
+    /// The command that makes this collection into `out`.
+    pub fn command(&self, out: &Path) -> String {
+        let d = Collection::new(self.count, self.seed);
+        let mut c = format!("hyq templates collect --count {} --seed {}", self.count, self.seed);
+        for (name, v, default) in [("duration", self.duration, d.duration), ("vx", self.vx, d.vx), ("every", self.every, d.every)] {
+            if v != default {
+                c += &format!(" --{name} {v}");
+            }
+        }
+        if self.correction != d.correction {
+            c += &format!(" --correction {}", self.correction);
+        }
+        c + &format!(" --out {}", out.display())
+    }
 }
 
 /// One course: every template seen, with its terrain kind.
-fn collect_course(a: &CollectArgs, fmu: &Fmu, course_seed: u64, dir: &std::path::Path) -> Result<Vec<(Template, u8)>> {
+fn collect_course(a: &Collection, fmu: &Fmu, course_seed: u64, dir: &std::path::Path) -> Result<Vec<(Template, u8)>> {
     let course = course::random(course_seed);
     let scene = course.write(dir, &format!("course{course_seed}"))?;
     let mut plant = Plant::load(&scene)?;
@@ -102,13 +139,15 @@ fn collect_course(a: &CollectArgs, fmu: &Fmu, course_seed: u64, dir: &std::path:
     Ok(found)
 }
 
-pub fn collect_cmd(a: &CollectArgs) -> Result<TemplateSet> {
+/// `hyq templates collect` (progress on stderr: a dataset build may run it inside a `--json` command).
+pub fn collect_cmd(args: &CollectArgs) -> Result<TemplateSet> {
+    let a = &args.collection;
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
-    let fmu = Fmu::load(&a.fmu)?;
+    let fmu = Fmu::load(&args.fmu).with_context(|| format!("collecting needs the packaged FMU {} (`hyq package`)", args.fmu.display()))?;
     let dir = tempfile::tempdir()?;
-    println!("collecting {} templates in simulation, seed {} (courses {}000..)", a.count, a.seed, a.seed);
+    eprintln!("collecting {} templates in simulation, seed {} (courses {}000..)", a.count, a.seed, a.seed);
     let bar = progress_bar(a.count as u64, "collecting");
     let mut all: Vec<(Template, u8)> = Vec::new();
     let mut k = 0u64;
@@ -125,6 +164,10 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<TemplateSet> {
             }
         }
         bar.set_position(all.len().min(a.count) as u64);
+        if bar.is_hidden() {
+            // No terminal for the bar (a pipe, a log): a line per pair of courses instead.
+            eprintln!("  {} of {} templates after {k} courses", all.len().min(a.count), a.count);
+        }
         if k > 2000 {
             bail!("collected only {} templates in {k} courses", all.len());
         }
@@ -135,12 +178,13 @@ pub fn collect_cmd(a: &CollectArgs) -> Result<TemplateSet> {
     let metadata = BTreeMap::from([
         ("seed".to_string(), a.seed.to_string()),
         ("courses".to_string(), k.to_string()),
+        ("collection".to_string(), serde_json::to_string(a)?),
         ("terrain_names".to_string(), Terrain::ALL.map(Terrain::name).join(",")),
         ("source".to_string(), format!("hyq templates collect (MuJoCo trot at {} m/s, correction mode {})", a.vx, a.correction)),
     ]);
     let set = TemplateSet::new(templates, Some(terrain), metadata);
-    create_parent(&a.out)?;
-    set.write(&a.out)?;
-    println!("wrote {} templates from {k} courses to {}", set.len(), a.out.display());
+    create_parent(&args.out)?;
+    set.write(&args.out)?;
+    eprintln!("wrote {} templates from {k} courses to {}", set.len(), args.out.display());
     Ok(set)
 }

@@ -1,4 +1,4 @@
-//! `hyq templates`: generate, label and show terrain templates (issue 4).
+//! `hyq templates`: generate, label and show terrain templates.
 //!
 //! - [`generate`]: the seeded artificial terrain generator;
 //! - [`dataset`]: template sets as safetensors files;
