@@ -12,7 +12,7 @@
 
 use hyq_training::templates::dataset::TemplateSet;
 use hyq_training::templates::generate::{Generator, GeneratorConfig};
-use hyq_training::templates::heuristic;
+use hyq_training::heuristic::heuristic;
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use hyq_foothold::cnn::{arch_string, Cnn, CnnScratch};

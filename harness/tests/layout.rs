@@ -107,7 +107,6 @@ fn references(text: &str, me: &[String], modules: &BTreeSet<Vec<String>>) -> BTr
 }
 
 #[test]
-#[ignore = "until the foothold and training files are untangled"]
 fn no_file_refers_to_a_file_that_refers_back() {
     let mut cycles = Vec::new();
     for src in crate_sources() {

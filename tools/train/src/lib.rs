@@ -3,4 +3,6 @@
 //! depends on this one; the FMU only reads the weights file it writes.
 
 pub mod cnn;
+pub mod heuristic;
+pub mod output;
 pub mod templates;

@@ -14,7 +14,9 @@
 use crate::templates::collect::{collect_cmd, CollectArgs, Collection};
 use crate::templates::dataset::TemplateSet;
 use crate::templates::generate::{Generator, GeneratorConfig, Terrain};
-use crate::templates::{heuristic, label, progress_bar};
+use crate::heuristic::heuristic;
+use crate::output::progress_bar;
+use crate::templates::label;
 use anyhow::{anyhow, bail, Context, Result};
 use hyq_foothold::{Leg, Template};
 use rand::seq::SliceRandom;

@@ -169,7 +169,7 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         .then(|| Recipe::new(a.artificial.unwrap_or(0), a.seed, a.collected.clone()));
     let (mut train_set, test_set, recipe) = dataset_in(&dir, recipe)?;
     if let Some(n) = a.limit {
-        truncate(&mut train_set, n);
+        train_set.truncate(n);
     }
     let out = or_root(&a.out, WEIGHTS);
     let plot = a.plot.clone().unwrap_or_else(|| out.with_file_name(format!("{}_training.png", stem(&out))));
@@ -282,19 +282,6 @@ fn stem(p: &Path) -> String {
     p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "cnn".into())
 }
 
-/// Keep the first `n` templates of a set.
-fn truncate(set: &mut TemplateSet, n: usize) {
-    let n = n.min(set.len());
-    set.templates.truncate(n);
-    if let Some(t) = set.terrain.as_mut() {
-        t.truncate(n);
-    }
-    if let Some(l) = set.labels.as_mut() {
-        l.label.truncate(n);
-        l.safe.truncate(n * TEMPLATE_CELLS);
-        l.rejected.truncate(n * TEMPLATE_CELLS);
-    }
-}
 
 #[derive(Args, Debug, Clone)]
 pub struct EvaluateArgs {

@@ -30,7 +30,7 @@ pub struct Net {
 
 /// The clearance stencils of the heuristics that label the data, when `arch` reads them.
 fn clearance_for(arch: &Arch) -> Result<Option<Arc<ClearanceTable>>> {
-    Ok(if arch.clearance { Some(Arc::new(ClearanceTable::new(&crate::templates::heuristic()?))) } else { None })
+    Ok(if arch.clearance { Some(Arc::new(ClearanceTable::new(&crate::heuristic::heuristic()?))) } else { None })
 }
 
 /// The layers of an architecture with the head: (input channels, output channels).

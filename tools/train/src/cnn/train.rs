@@ -8,7 +8,7 @@
 use super::metrics::{self, Report};
 use super::model::{batch_inputs, candle_scores, Net};
 use crate::templates::dataset::TemplateSet;
-use crate::templates::{progress_bar, say};
+use crate::output::{progress_bar, say};
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
@@ -109,7 +109,7 @@ fn evaluate(net: &Net, c: &TrainConfig, set: &TemplateSet, limit: usize, dev: &D
     let templates: Vec<&Template> = set.templates[..n].iter().collect();
     let picked = choices(net, &cnn, &templates, dev)?;
     let mut sub = set.clone();
-    super::truncate(&mut sub, n);
+    sub.truncate(n);
     metrics::report(&sub, &picked)
 }
 
@@ -215,7 +215,7 @@ pub fn choose_threshold(net: &Net, set: &TemplateSet, limit: usize) -> Result<(f
     let dev = Device::Cpu;
     let n = set.len().min(limit);
     let mut sub = set.clone();
-    super::truncate(&mut sub, n);
+    sub.truncate(n);
     let templates: Vec<&Template> = sub.templates.iter().collect();
     let scores = candle_scores(net, &templates, &dev)?;
     let mut cnn = net.to_cnn(0.0)?;
@@ -249,7 +249,7 @@ pub fn choose_offsets(net: &Net, set: &TemplateSet, limit: usize) -> Result<([f3
     }
     let dev = Device::Cpu;
     let mut sub = set.clone();
-    super::truncate(&mut sub, limit);
+    sub.truncate(limit);
     let templates: Vec<&Template> = sub.templates.iter().collect();
     // The head's logits once ([n][CRITERIA * 225], left-leg frame); every trial is then host arithmetic.
     let mut head: Vec<Vec<f32>> = Vec::with_capacity(templates.len());

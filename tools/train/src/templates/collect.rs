@@ -4,7 +4,7 @@
 
 use super::dataset::TemplateSet;
 use super::generate::Terrain;
-use super::{create_parent, progress_bar};
+use crate::output::{create_parent, progress_bar};
 use hyq_sim::closed_loop::{self, Diagnostics, LoopConfig};
 use hyq_sim::course;
 use fmi2_import::Fmu;
@@ -87,7 +87,7 @@ fn collect_course(a: &Collection, fmu: &Fmu, course_seed: u64, dir: &std::path::
     let course = course::random(course_seed);
     let scene = course.write(dir, &format!("course{course_seed}"))?;
     let mut plant = Plant::load(&scene)?;
-    let foot_radius = super::kinematics()?.foot_radius;
+    let foot_radius = crate::heuristic::kinematics()?.foot_radius;
     // A leg swings while its phase is past the duty factor (the FMU's, as described).
     let duty_factor: f64 = fmu.description.variable("gait.duty_factor")?.start.as_deref().unwrap_or("0.6").parse()?;
     let mut inst = fmu.instantiate(&format!("collect-{course_seed}"), false)?;

@@ -75,6 +75,20 @@ pub struct TemplateSet {
 const KNOWN: [&str; 6] = ["heights", "leg", "terrain", "label", "safe", "rejected"];
 
 impl TemplateSet {
+    /// Keep the first `n` templates (and their terrain and labels).
+    pub fn truncate(&mut self, n: usize) {
+        let n = n.min(self.len());
+        self.templates.truncate(n);
+        if let Some(t) = self.terrain.as_mut() {
+            t.truncate(n);
+        }
+        if let Some(l) = self.labels.as_mut() {
+            l.label.truncate(n);
+            l.safe.truncate(n * TEMPLATE_CELLS);
+            l.rejected.truncate(n * TEMPLATE_CELLS);
+        }
+    }
+
     pub fn new(templates: Vec<Template>, terrain: Option<Vec<u8>>, metadata: BTreeMap<String, String>) -> Self {
         Self { templates, terrain, labels: None, metadata, other: Vec::new() }
     }

@@ -1,7 +1,7 @@
 //! Labelling a template set with the heuristics, and what the labels say about it.
 
 use super::dataset::{Labels, TemplateSet};
-use super::progress_bar;
+use crate::output::progress_bar;
 use hyq_foothold::{Cell, Criterion, Evaluation, Heuristic, TEMPLATE_CELLS};
 use serde::Serialize;
 use std::collections::BTreeMap;

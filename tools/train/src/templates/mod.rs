@@ -11,15 +11,14 @@ pub mod generate;
 pub mod label;
 pub mod show;
 
-use anyhow::{bail, Context, Result};
+use crate::heuristic::heuristic;
+use crate::output::{create_parent, progress_bar};
+use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use dataset::TemplateSet;
 use generate::{Generator, GeneratorConfig, Mix, Terrain};
-use hyq_robot::kinematics::Kinematics;
-use hyq_foothold::{Heuristic, HeuristicParams};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
 pub enum TemplatesCmd {
@@ -85,44 +84,6 @@ pub fn run(cmd: TemplatesCmd) -> Result<()> {
         TemplatesCmd::Label(a) => label_cmd(&a),
         TemplatesCmd::Show(a) => show_cmd(&a),
         TemplatesCmd::Collect(a) => collect::collect_cmd(&a).map(|_| ()),
-    }
-}
-
-/// HyQ's kinematics from the repository's URDF (the one the FMU ships).
-pub fn kinematics() -> Result<Kinematics> {
-    Kinematics::from_urdf_str(include_str!("../../../../models/hyq/hyq.urdf")).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// The heuristics with their default parameters, as the labels are made.
-pub fn heuristic() -> Result<Heuristic> {
-    Heuristic::new(&kinematics()?, HeuristicParams::default()).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// A progress bar with an ETA on stderr (hidden when stderr is not a terminal).
-pub(crate) fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({per_sec}, ETA {eta})") {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_message(what.to_string());
-    bar
-}
-
-/// A line of output above a progress bar (plain stdout when the bar is hidden, as in tests and pipes).
-pub(crate) fn say(bar: &ProgressBar, line: String) {
-    if bar.is_hidden() {
-        println!("{line}");
-    } else {
-        bar.println(line);
-    }
-}
-
-pub(crate) fn create_parent(path: &Path) -> Result<()> {
-    match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => {
-            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
-        }
-        _ => Ok(()),
     }
 }
 
