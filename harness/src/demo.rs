@@ -4,7 +4,7 @@
 
 use fmi2_import::Fmu;
 use hyq_plot as plot;
-use crate::run::{aggregate, trial, BatchSummary, RunArgs, RunSummary};
+use crate::run::{aggregate, trial, BatchSummary, PerceptionArgs, RunArgs, RunSummary};
 use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -32,6 +32,8 @@ pub struct DemoArgs {
     pub fmu: Option<PathBuf>,
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub perception: PerceptionArgs,
 }
 
 /// The correction modes the FMU offers: (name, correction.mode).
@@ -65,6 +67,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             out: a.out.join(name),
             settle: None,
             parameters: vec![("correction.mode".into(), *mode)],
+            perception: a.perception.clone(),
         })
         .collect();
     let bar = ProgressBar::new(jobs.len() as u64);
@@ -86,11 +89,14 @@ pub fn run(a: DemoArgs) -> Result<()> {
             aggregate(&args[m], &rows)
         })
         .collect();
+    // The map's columns only when the camera made it (the exact map's table is unchanged).
+    let camera = batches.iter().any(|b| b.map_rmse_m_mean.is_some());
     let mut table = String::new();
-    let _ = writeln!(table, "| correction | runs | crossed | falls | failed to run | mean speed (m/s) | roll max (deg) | pitch max (deg) |");
-    let _ = writeln!(table, "|---|---|---|---|---|---|---|---|");
+    let _ = write!(table, "| correction | runs | crossed | falls | failed to run | mean speed (m/s) | roll max (deg) | pitch max (deg) |");
+    let _ = writeln!(table, "{}", if camera { " map RMSE (mm) | unknown cells (%) |" } else { "" });
+    let _ = writeln!(table, "|---|---|---|---|---|---|---|---|{}", if camera { "---|---|" } else { "" });
     for ((name, _), b) in modes.iter().zip(&batches) {
-        let _ = writeln!(
+        let _ = write!(
             table,
             "| {name} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} |",
             b.runs,
@@ -101,8 +107,16 @@ pub fn run(a: DemoArgs) -> Result<()> {
             b.roll_max_deg,
             b.pitch_max_deg
         );
+        if camera {
+            let _ = write!(table, " {:.1} | {:.1} |", b.map_rmse_m_mean.unwrap_or(f64::NAN) * 1000.0, b.unknown_share_mean.unwrap_or(f64::NAN) * 100.0);
+        }
+        let _ = writeln!(table);
     }
-    println!("{} at {} m/s, {} seeds per mode, {} s each\n", a.scene, a.vx, a.seeds, a.duration);
+    let seen = match a.perception.perception {
+        crate::run::PerceptionKind::Exact => String::new(),
+        crate::run::PerceptionKind::Camera => format!(", camera map (noise x{}, drift x{})", a.perception.perception_noise, a.perception.drift),
+    };
+    println!("{} at {} m/s, {} seeds per mode, {} s each{seen}\n", a.scene, a.vx, a.seeds, a.duration);
     print!("{table}");
     std::fs::write(a.out.join("results.md"), &table)?;
     let json: Vec<serde_json::Value> = modes

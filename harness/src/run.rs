@@ -3,6 +3,7 @@
 
 use hyq_sim::closed_loop::{self, LoopConfig, Push, Sample, Trace};
 use fmi2_import::Fmu;
+use hyq_sim::perception::{CameraSetup, PerceptionMode};
 use hyq_sim::plant::{scene_path, Plant};
 use hyq_plot as plot;
 use anyhow::Result;
@@ -62,6 +63,52 @@ pub struct RunArgs {
     /// Set an FMU parameter by name before initialisation: NAME=VALUE (repeatable).
     #[arg(long = "set", value_parser = parse_parameter)]
     pub parameters: Vec<(String, f64)>,
+    #[command(flatten)]
+    pub perception: PerceptionArgs,
+}
+
+/// Where the FMU's elevation map comes from.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PerceptionKind {
+    /// The exact terrain, scanned once.
+    #[default]
+    Exact,
+    /// A depth camera on the trunk and the map the robot builds from it, placed with a
+    /// drifting pose estimate.
+    Camera,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct PerceptionArgs {
+    /// The map's source: the exact terrain, or the depth camera and the robot's own map.
+    #[arg(long, value_enum, default_value_t = PerceptionKind::Exact)]
+    pub perception: PerceptionKind,
+    /// Camera noise as a multiple of the nominal sensor model (0: a perfect sensor);
+    /// with --perception camera. Seeded by the run's seed.
+    #[arg(long, default_value_t = 1.0, value_parser = parse_scale)]
+    pub perception_noise: f64,
+    /// Pose-estimate drift as a multiple of the nominal model (0: the exact pose); with
+    /// --perception camera. Seeded by the run's seed.
+    #[arg(long, default_value_t = 1.0, value_parser = parse_scale)]
+    pub drift: f64,
+}
+
+impl PerceptionArgs {
+    /// The loop's perception for the run with `seed`.
+    pub fn mode(&self, seed: u64) -> PerceptionMode {
+        match self.perception {
+            PerceptionKind::Exact => PerceptionMode::Exact,
+            PerceptionKind::Camera => PerceptionMode::Camera(CameraSetup::nominal(self.perception_noise, self.drift, seed)),
+        }
+    }
+}
+
+fn parse_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(k) if k.is_finite() && k >= 0.0 => Ok(k),
+        Ok(_) => Err(format!("'{s}' must be a finite multiple, 0 or more")),
+        Err(e) => Err(format!("'{s}': {e}")),
+    }
 }
 
 fn parse_parameter(s: &str) -> Result<(String, f64), String> {
@@ -106,6 +153,14 @@ pub struct RunSummary {
     pub speed_mean: f64,
     pub lateral_speed_mean: f64,
     pub realtime_factor: f64,
+    /// With the camera: RMS height error of the known cells of the swing legs' templates
+    /// (around their nominal footholds, every 20 ms of swing, after settling), against
+    /// the exact terrain, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map_rmse_m: Option<f64>,
+    /// With the camera: share of those template cells the map did not know.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unknown_share: Option<f64>,
 }
 
 /// Aggregate of a batch (the --json object with --seeds > 1).
@@ -125,6 +180,11 @@ pub struct BatchSummary {
     pub roll_max_deg: f64,
     pub pitch_max_deg: f64,
     pub realtime_factor_mean: f64,
+    /// With the camera: the runs' mean map_rmse_m and unknown_share.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map_rmse_m_mean: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unknown_share_mean: Option<f64>,
     pub seeds: Vec<u64>,
 }
 
@@ -159,6 +219,8 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
         speed_mean: settled.iter().map(|s| s.velocity_h[0]).sum::<f64>() / n,
         lateral_speed_mean: settled.iter().map(|s| s.velocity_h[1]).sum::<f64>() / n,
         realtime_factor: simulated / trace.wall_seconds.max(1e-9),
+        map_rmse_m: trace.map_quality(settle).map(|q| q.rmse_m),
+        unknown_share: trace.map_quality(settle).map(|q| q.unknown_share),
     }
 }
 
@@ -190,7 +252,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         csv: csv.as_deref(),
         observer: None,
     };
-    let trace = closed_loop::run(fmu, &mut inst, &mut plant, &mut cfg)?;
+    let trace = closed_loop::run_with(fmu, &mut inst, &mut plant, &mut cfg, &args.perception.mode(seed))?;
     let summary = summarize(args, seed, &trace, plant.obstacle_end_x());
     if let Some(o) = out {
         // The terrain under the path, for the side view of the feet.
@@ -315,6 +377,8 @@ pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
         speed_mean: f64::NAN,
         lateral_speed_mean: f64::NAN,
         realtime_factor: 0.0,
+        map_rmse_m: None,
+        unknown_share: None,
     }
 }
 
@@ -339,8 +403,16 @@ pub fn aggregate(args: &RunArgs, r: &[RunSummary]) -> BatchSummary {
         roll_max_deg: max(&|x| x.roll_max_deg),
         pitch_max_deg: max(&|x| x.pitch_max_deg),
         realtime_factor_mean: mean(&|x| x.realtime_factor),
+        map_rmse_m_mean: optional_mean(&ok, |x| x.map_rmse_m),
+        unknown_share_mean: optional_mean(&ok, |x| x.unknown_share),
         seeds: r.iter().map(|x| x.seed).collect(),
     }
+}
+
+/// The mean of a statistic the runs may lack (None when no run has it).
+fn optional_mean(runs: &[&RunSummary], f: impl Fn(&RunSummary) -> Option<f64>) -> Option<f64> {
+    let v: Vec<f64> = runs.iter().filter_map(|x| f(x)).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 fn print_run(args: &RunArgs, s: &RunSummary) {
@@ -359,6 +431,9 @@ fn print_run(args: &RunArgs, s: &RunSummary) {
         println!("{:<28} {:.3} / {:.3} m/s", "speed forward / lateral", s.speed_mean, s.lateral_speed_mean);
     }
     println!("{:<28} {:.1}", "real-time factor", s.realtime_factor);
+    if let (Some(rmse), Some(unknown)) = (s.map_rmse_m, s.unknown_share) {
+        println!("{:<28} {:.1} mm / {:.1} %", "map RMSE / unknown cells", rmse * 1000.0, unknown * 100.0);
+    }
     println!("{:<28} {}", "log and plots", args.out.display());
 }
 

@@ -2,8 +2,9 @@
 //! physics step per FMU step, logged to CSV.
 
 use fmi2_import::{Fmu, Instance, ScalarType};
-use crate::perception::{Perception, MAP_PERIOD_STEPS};
+use crate::perception::{Perception, PerceptionMode, MAP_PERIOD_STEPS};
 use hyq_foothold::map::ElevationMap;
+use hyq_foothold::{Cell, Leg, Template};
 use crate::plant::{heading, roll_pitch, Plant, PlantState};
 use anyhow::{Context, Result};
 use hyq_robot::legs::{joint_name, LEGS, N_JOINTS};
@@ -121,6 +122,102 @@ pub struct Trace {
     pub failure: Option<String>,
     pub wall_seconds: f64,
     pub trunk_height_target: f64,
+    /// With the camera: how close the map was to the terrain where the FMU judged
+    /// footholds, one record per map period ([`Trace::map_quality`] sums them).
+    pub map_audit: Option<Vec<MapAudit>>,
+}
+
+impl Trace {
+    /// The map's quality over the templates judged from time `from` on (None without
+    /// the camera).
+    pub fn map_quality(&self, from: f64) -> Option<MapQuality> {
+        let audit = self.map_audit.as_ref()?;
+        let (mut squares, mut known, mut unknown) = (0.0, 0, 0);
+        for a in audit.iter().filter(|a| a.time >= from) {
+            squares += a.squares;
+            known += a.known;
+            unknown += a.unknown;
+        }
+        let cells = known + unknown;
+        Some(MapQuality {
+            rmse_m: if known > 0 { (squares / known as f64).sqrt() } else { f64::NAN },
+            unknown_share: if cells > 0 { unknown as f64 / cells as f64 } else { f64::NAN },
+            cells,
+        })
+    }
+}
+
+/// The map's error in the templates of the swing legs' nominal footholds, against the
+/// exact terrain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapQuality {
+    /// RMS height error of the known template cells, m (NaN if none was known).
+    pub rmse_m: f64,
+    /// Share of template cells the map did not know (where the terrain is known).
+    pub unknown_share: f64,
+    /// Template cells compared.
+    pub cells: usize,
+}
+
+/// One map period's comparison: every map period, for each leg in swing, the template
+/// around its nominal foothold cut from the map the FMU was sent and from the exact
+/// terrain, cell by cell. (The FMU judges every 4 ms; templates 20 ms apart barely
+/// differ.)
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MapAudit {
+    pub time: f64,
+    /// Sum of squared height errors of the known cells, m^2.
+    pub squares: f64,
+    pub known: usize,
+    /// Cells the map did not know where the terrain is known.
+    pub unknown: usize,
+}
+
+/// Makes the [`MapAudit`] records from the FMU's outputs.
+struct TemplateAudit {
+    stance: Vec<u32>,
+    foothold: [[usize; 2]; 4],
+    records: Vec<MapAudit>,
+}
+
+impl TemplateAudit {
+    fn new(fmu: &Fmu, names: &[String]) -> Result<Self> {
+        let find = |n: String| names.iter().position(|x| *x == n).with_context(|| format!("the FMU has no Real output {n}"));
+        let stance: Vec<String> = LEGS.iter().map(|l| format!("leg.{l}.stance")).collect();
+        let mut a = Self { stance: fmu.description.vrs(&stance, ScalarType::Boolean)?, foothold: [[0; 2]; 4], records: Vec::new() };
+        for (l, leg) in LEGS.iter().enumerate() {
+            a.foothold[l] = [find(format!("leg.{leg}.foothold.nominal.x"))?, find(format!("leg.{leg}.foothold.nominal.y"))?];
+        }
+        Ok(a)
+    }
+
+    fn observe(&mut self, inst: &Instance, s: &PlantState, diag: &[f64], map: &ElevationMap<f64>, terrain: &ElevationMap<f64>) -> Result<()> {
+        let mut stance = [true; 4];
+        inst.get_boolean(&self.stance, &mut stance)?;
+        let yaw = heading(&s.orientation);
+        let mut record = MapAudit { time: s.time, ..Default::default() };
+        for l in 0..LEGS.len() {
+            let Some(leg) = Leg::from_index(l) else { continue };
+            if stance[l] {
+                continue;
+            }
+            let foothold = [diag[self.foothold[l][0]], diag[self.foothold[l][1]]];
+            let seen = Template::extract(map, leg, foothold, yaw, 0.0);
+            let truth = Template::extract(terrain, leg, foothold, yaw, 0.0);
+            for cell in Cell::all() {
+                match (seen.height(cell), truth.height(cell)) {
+                    (Some(h), Some(t)) => {
+                        record.squares += (h - t) * (h - t);
+                        record.known += 1;
+                    }
+                    (None, Some(_)) => record.unknown += 1,
+                    _ => {}
+                }
+            }
+        }
+        self.records.push(record);
+        Ok(())
+    }
 }
 
 /// The FMU's Real outputs (other than torques) after a step, by name, and the map it has.
@@ -153,9 +250,14 @@ pub struct LoopConfig<'a> {
     pub observer: Option<Observer<'a>>,
 }
 
-/// Set up `inst`, run the loop, and return the trace. An FMU error or a diverging
-/// plant ends the run with `failure` set; it is not an Err.
+/// Set up `inst`, run the loop with the exact terrain's map, and return the trace. An FMU
+/// error or a diverging plant ends the run with `failure` set; it is not an Err.
 pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig) -> Result<Trace> {
+    run_with(fmu, inst, plant, cfg, &PerceptionMode::Exact)
+}
+
+/// [`run`] with the map from `perception`.
+pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig, perception: &PerceptionMode) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let dt = plant.timestep();
     inst.setup_experiment(0.0, Some(cfg.duration))?;
@@ -170,7 +272,11 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
     if let Some(w) = csv.as_mut() {
         write_header(w, &io)?;
     }
-    let mut perception = Perception::new(fmu, plant)?;
+    let mut perception = Perception::with_mode(fmu, plant, perception)?;
+    let mut audit = match perception.camera() {
+        Some(_) => Some(TemplateAudit::new(fmu, &io.diagnostic_names)?),
+        None => None,
+    };
     let mut s = plant.state();
     inst.set_real(&io.state, &state_vector(&s))?;
     inst.set_boolean(&io.contact, &s.contact)?;
@@ -180,7 +286,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
     let mut target = [0.0];
     inst.get_real(&[io.trunk_height], &mut target)?;
     let steps = (cfg.duration / dt).round() as usize;
-    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0] };
+    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None };
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
     let wall = std::time::Instant::now();
@@ -192,6 +298,10 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
         }
         if cfg.stop_at.is_some_and(|ts| (t - ts).abs() < dt / 2.0) {
             inst.set_real(&io.command, &[0.0; 3]).and_then(|_| inst.set_boolean(&[io.trot], &[false]))?;
+        }
+        if let Err(e) = perception.sense(plant, &s) {
+            trace.failure = Some(e.to_string());
+            break;
         }
         if k % MAP_PERIOD_STEPS == 0 {
             if let Err(e) = perception.update(inst, &s) {
@@ -210,6 +320,12 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
             break;
         }
         plant.set_torques(&tau);
+        if let Some(a) = audit.as_mut().filter(|_| k % MAP_PERIOD_STEPS == 0) {
+            if let Err(e) = a.observe(inst, &s, &diag, &perception.map(), &perception.terrain()) {
+                trace.failure = Some(e.to_string());
+                break;
+            }
+        }
         if let Some(obs) = cfg.observer.as_mut() {
             obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag, map: perception.map() });
         }
@@ -229,6 +345,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
         trace.samples.push(Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() });
     }
     trace.wall_seconds = wall.elapsed().as_secs_f64();
+    trace.map_audit = audit.map(|a| a.records);
     if let Some(mut w) = csv {
         w.flush()?;
     }

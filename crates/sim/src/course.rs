@@ -34,7 +34,23 @@ impl Course {
     }
 }
 
-fn boxed(xml: &mut String, x: f64, y: f64, z: f64, yaw: f64, sx: f64, sy: f64, sz: f64) {
+/// A scene named `model`: the robot, the shared world, and `obstacles` (MJCF geoms) in
+/// the world body. The includes are absolute, so the file may be written anywhere.
+pub fn scene_xml(model: &str, obstacles: &str) -> String {
+    let models = crate::paths::root().join("models/hyq");
+    let mut xml = String::new();
+    let _ = writeln!(xml, r#"<mujoco model="{model}">"#);
+    let _ = writeln!(xml, r#"  <include file="{}"/>"#, models.join("hyq.xml").display());
+    let _ = writeln!(xml, r#"  <include file="{}"/>"#, models.join("scenes/world.xml").display());
+    let _ = writeln!(xml, "  <worldbody>");
+    xml.push_str(obstacles);
+    let _ = writeln!(xml, "  </worldbody>\n</mujoco>");
+    xml
+}
+
+/// Append an obstacle box (class `obstacle`): centre, yaw about z, half-sizes, m and rad.
+#[allow(clippy::too_many_arguments)]
+pub fn boxed(xml: &mut String, x: f64, y: f64, z: f64, yaw: f64, sx: f64, sy: f64, sz: f64) {
     let _ = writeln!(
         xml,
         r#"    <geom class="obstacle" pos="{x:.4} {y:.4} {z:.4}" euler="0 0 {yaw:.4}" size="{sx:.4} {sy:.4} {sz:.4}"/>"#
@@ -44,12 +60,7 @@ fn boxed(xml: &mut String, x: f64, y: f64, z: f64, yaw: f64, sx: f64, sy: f64, s
 /// A seeded course: 5 obstacles from x = 1 m, 1 to 1.5 m apart.
 pub fn random(seed: u64) -> Course {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let models = crate::paths::root().join("models/hyq");
     let mut xml = String::new();
-    let _ = writeln!(xml, r#"<mujoco model="hyq course {seed}">"#);
-    let _ = writeln!(xml, r#"  <include file="{}"/>"#, models.join("hyq.xml").display());
-    let _ = writeln!(xml, r#"  <include file="{}"/>"#, models.join("scenes/world.xml").display());
-    let _ = writeln!(xml, "  <worldbody>");
     let mut obstacles = Vec::new();
     let mut x = 1.0;
     for _ in 0..5 {
@@ -93,6 +104,5 @@ pub fn random(seed: u64) -> Course {
         obstacles.push(Obstacle { kind, x0: start, x1: x });
         x += rng.gen_range(1.0..1.5);
     }
-    let _ = writeln!(xml, "  </worldbody>\n</mujoco>");
-    Course { xml, obstacles }
+    Course { xml: scene_xml(&format!("hyq course {seed}"), &xml), obstacles }
 }

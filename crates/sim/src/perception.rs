@@ -1,14 +1,27 @@
-//! Simulated perception: the terrain's height field scanned once from MuJoCo (rays on
-//! the static terrain geoms), then, every map period, the robot-centred,
-//! gravity-aligned elevation map the FMU takes as input. The map is the exact terrain
-//! height: no sensor noise or occlusion model yet; cells outside the scan are unknown.
+//! Simulated perception: the elevation map the FMU takes as input, refreshed around the
+//! robot every map period, from one of two sources.
+//!
+//! - Exact: the terrain's height field scanned once from MuJoCo (vertical rays on the
+//!   static terrain geoms) and sampled: no sensor noise, occlusion or drift; cells outside
+//!   the scan are unknown.
+//! - Camera: the map the robot builds itself ([`CameraMapping`]): a depth camera on the
+//!   trunk ([`crate::camera`]), placed with a drifting pose estimate
+//!   ([`crate::estimator`], which says why the controller keeps the true state), fused
+//!   into an elevation grid ([`crate::mapping`]).
+//!
+//! Both send the same 80 x 64 window, heading-aligned and ahead of the trunk.
 
-use fmi2_import::{Fmu, Instance, ScalarType};
+use crate::camera::{CameraParams, DepthCamera, DepthNoise, Return};
+use crate::estimator::{DriftParams, PoseEstimator};
+use crate::mapping::{ElevationGrid, MappingParams};
 use crate::plant::{heading, Plant, PlantState};
+use crate::random::{seeded, Stream};
 use anyhow::Result;
+use fmi2_import::{Fmu, Instance, ScalarType};
 use hyq_foothold::map::ElevationMap;
 use model_description::controller::{MAP_COLS, MAP_RESOLUTION, MAP_ROWS};
 use nalgebra::{Rotation2, Vector2};
+use rand_chacha::ChaCha8Rng;
 
 /// The map is refreshed every 20 physics steps (50 Hz, an elevation-mapping rate). It
 /// is in world coordinates (its origin and yaw are inputs), so between refreshes it stays
@@ -50,15 +63,142 @@ impl TerrainScan {
     }
 }
 
+/// Where the map comes from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum PerceptionMode {
+    /// The exact terrain.
+    #[default]
+    Exact,
+    /// The camera and the map the robot builds.
+    Camera(CameraSetup),
+}
+
+/// Everything that makes the camera's map: sensor, noise, drift, mapping, and the seed of
+/// the noise and the drift.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraSetup {
+    pub camera: CameraParams,
+    pub noise: DepthNoise,
+    pub drift: DriftParams,
+    pub mapping: MappingParams,
+    pub seed: u64,
+}
+
+impl CameraSetup {
+    /// The default camera and map, with the nominal noise and drift scaled (0 allowed).
+    pub fn nominal(noise: f64, drift: f64, seed: u64) -> Self {
+        Self { camera: CameraParams::default(), noise: DepthNoise::scaled(noise), drift: DriftParams::scaled(drift), mapping: MappingParams::default(), seed }
+    }
+}
+
+/// The robot's own view of the terrain: the camera, the pose estimate that places its
+/// returns, and the grid they are fused into.
+pub struct CameraMapping {
+    camera: DepthCamera,
+    estimator: PoseEstimator,
+    grid: ElevationGrid,
+    rng: ChaCha8Rng,
+}
+
+impl CameraMapping {
+    pub fn new(setup: &CameraSetup) -> Result<Self> {
+        Ok(Self {
+            camera: DepthCamera::new(setup.camera.clone(), setup.noise.clone())?,
+            estimator: PoseEstimator::new(setup.drift.clone(), setup.seed)?,
+            grid: ElevationGrid::new(setup.mapping.clone())?,
+            rng: seeded(setup.seed, Stream::Camera),
+        })
+    }
+
+    /// Follow one physics step of the true state `s`; when a frame is due, take it and
+    /// fuse it. True when a frame was taken.
+    pub fn sense(&mut self, plant: &mut Plant, s: &PlantState) -> Result<bool> {
+        self.estimator.update(s);
+        if !self.camera.due(s.time) {
+            return Ok(false);
+        }
+        self.capture(plant, s)?;
+        Ok(true)
+    }
+
+    /// Take a frame now and fuse it: rays first clear what they pass below, then the
+    /// terrain returns are fused (the robot's own returns only clear).
+    pub fn capture(&mut self, plant: &mut Plant, s: &PlantState) -> Result<()> {
+        self.camera.capture(plant, &mut self.rng)?;
+        let (trunk, _) = self.estimator.estimate(s);
+        self.grid.begin_frame([trunk[0], trunk[1]]);
+        let origin = self.estimator.to_odometry(self.camera.origin());
+        for (i, (kind, p, _)) in self.camera.returns().enumerate() {
+            if kind != Return::Missing && self.grid.clears(i) {
+                self.grid.clear_along(origin, self.estimator.to_odometry(p));
+            }
+        }
+        for (kind, p, variance) in self.camera.returns() {
+            if kind == Return::Terrain {
+                self.grid.fuse(self.estimator.to_odometry(p), variance);
+            }
+        }
+        Ok(())
+    }
+
+    /// The height the robot believes the terrain has at world (x, y), world z: the grid
+    /// read through the current estimate (NaN: never seen).
+    pub fn height_at(&self, x: f64, y: f64) -> f64 {
+        let q = self.estimator.to_odometry([x, y, 0.0]);
+        self.grid.height_at(q[0], q[1]) - self.estimator.height_offset()
+    }
+
+    pub fn camera(&self) -> &DepthCamera {
+        &self.camera
+    }
+
+    pub fn grid(&self) -> &ElevationGrid {
+        &self.grid
+    }
+
+    pub fn estimator(&self) -> &PoseEstimator {
+        &self.estimator
+    }
+}
+
+/// The FMU window's origin (centre of cell [1,1], world) and yaw for the trunk state `s`:
+/// aligned with the heading, its centre `MAP_LOOK_AHEAD` ahead of the trunk.
+pub fn window_pose(s: &PlantState) -> (Vector2<f64>, f64) {
+    let yaw = heading(&s.orientation);
+    let rot = Rotation2::new(yaw);
+    let half = Vector2::new((MAP_ROWS - 1) as f64, (MAP_COLS - 1) as f64) * (MAP_RESOLUTION / 2.0);
+    // The window looks ahead: footholds lie up to ~0.9 m in front of the trunk at 1 m/s.
+    let centre = Vector2::new(s.position[0], s.position[1]) + rot * Vector2::new(MAP_LOOK_AHEAD, 0.0);
+    (centre - rot * half, yaw)
+}
+
+/// Fill `heights` (MAP_ROWS x MAP_COLS, row-major; a shorter slice gets its first cells)
+/// with `height(x, y)` at the centres of the window's cells.
+pub fn fill_window(heights: &mut [f64], origin: Vector2<f64>, yaw: f64, height: impl Fn(f64, f64) -> f64) {
+    let rot = Rotation2::new(yaw);
+    for (i, h) in heights.iter_mut().take(MAP_ROWS * MAP_COLS).enumerate() {
+        let (r, c) = (i / MAP_COLS, i % MAP_COLS);
+        let p = origin + rot * Vector2::new(r as f64, c as f64) * MAP_RESOLUTION;
+        *h = height(p.x, p.y);
+    }
+}
+
 /// The FMU's map inputs, refreshed around the robot.
 pub struct Perception {
+    /// The exact terrain: the map in exact mode, the truth the camera's map is judged by.
     scan: TerrainScan,
+    camera: Option<Box<CameraMapping>>,
     vrs: Vec<u32>,
     values: Vec<f64>,
 }
 
 impl Perception {
+    /// The exact terrain's map.
     pub fn new(fmu: &Fmu, plant: &Plant) -> Result<Self> {
+        Self::with_mode(fmu, plant, &PerceptionMode::Exact)
+    }
+
+    pub fn with_mode(fmu: &Fmu, plant: &Plant, mode: &PerceptionMode) -> Result<Self> {
         let d = &fmu.description;
         let mut names = vec!["map.origin.x".to_string(), "map.origin.y".to_string(), "map.yaw".to_string()];
         for r in 1..=MAP_ROWS {
@@ -67,11 +207,11 @@ impl Perception {
             }
         }
         let vrs = d.vrs(&names, ScalarType::Real)?;
-        // The courses run along +x from the origin: scan past their last obstacle. 1 cm
-        // keeps edges sharp.
-        let end = plant.obstacle_end_x().unwrap_or(0.0).max(8.0) + 4.0;
-        let scan = TerrainScan::new(plant, (-3.0, end), (-3.0, 3.0), 0.01);
-        Ok(Self { scan, values: vec![0.0; vrs.len()], vrs })
+        let camera = match mode {
+            PerceptionMode::Exact => None,
+            PerceptionMode::Camera(setup) => Some(Box::new(CameraMapping::new(setup)?)),
+        };
+        Ok(Self { scan: exact_scan(plant), camera, values: vec![0.0; vrs.len()], vrs })
     }
 
     /// The map the FMU was sent last (the same values), for templates cut outside it.
@@ -80,25 +220,45 @@ impl Perception {
             .expect("the map's size matches its grid by construction")
     }
 
+    /// The exact terrain.
+    pub fn terrain(&self) -> ElevationMap<'_, f64> {
+        self.scan.map()
+    }
+
+    /// The camera's mapping, when the camera makes the map.
+    pub fn camera(&self) -> Option<&CameraMapping> {
+        self.camera.as_deref()
+    }
+
+    /// Follow one physics step: the camera's estimate and frames (nothing in exact mode).
+    pub fn sense(&mut self, plant: &mut Plant, s: &PlantState) -> Result<()> {
+        if let Some(c) = self.camera.as_mut() {
+            c.sense(plant, s)?;
+        }
+        Ok(())
+    }
+
     /// Centre the map on the trunk, aligned with its heading, and send it.
     pub fn update(&mut self, inst: &mut Instance, s: &PlantState) -> Result<()> {
-        let yaw = heading(&s.orientation);
-        let rot = Rotation2::new(yaw);
-        let half = Vector2::new((MAP_ROWS - 1) as f64, (MAP_COLS - 1) as f64) * (MAP_RESOLUTION / 2.0);
-        // The window looks ahead: footholds lie up to ~0.9 m in front of the trunk at 1 m/s.
-        let centre = Vector2::new(s.position[0], s.position[1]) + rot * Vector2::new(MAP_LOOK_AHEAD, 0.0);
-        let origin = centre - rot * half;
+        let (origin, yaw) = window_pose(s);
         self.values[0] = origin.x;
         self.values[1] = origin.y;
         self.values[2] = yaw;
-        let terrain = self.scan.map();
-        for r in 0..MAP_ROWS {
-            for c in 0..MAP_COLS {
-                let p = origin + rot * Vector2::new(r as f64, c as f64) * MAP_RESOLUTION;
-                self.values[3 + r * MAP_COLS + c] = terrain.height_at(p.x, p.y).unwrap_or(f64::NAN);
+        match self.camera.as_deref() {
+            Some(c) => fill_window(&mut self.values[3..], origin, yaw, |x, y| c.height_at(x, y)),
+            None => {
+                let terrain = self.scan.map();
+                fill_window(&mut self.values[3..], origin, yaw, |x, y| terrain.height_at(x, y).unwrap_or(f64::NAN));
             }
         }
         inst.set_real(&self.vrs, &self.values)?;
         Ok(())
     }
+}
+
+/// The exact terrain of a scene. The courses run along +x from the origin: the scan goes
+/// past their last obstacle; 1 cm keeps edges sharp.
+pub fn exact_scan(plant: &Plant) -> TerrainScan {
+    let end = plant.obstacle_end_x().unwrap_or(0.0).max(8.0) + 4.0;
+    TerrainScan::new(plant, (-3.0, end), (-3.0, 3.0), 0.01)
 }

@@ -3,11 +3,17 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use hyq_robot::legs::{joint_name, LEGS, N_JOINTS, N_LEGS};
-use mujoco_rs::mujoco_c::mj_ray;
+use mujoco_rs::mujoco_c::{mj_multiRay, mj_ray};
 use mujoco_rs::wrappers::mj_model::MjtObjBase as mjtObj;
 use mujoco_rs::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// Geom groups of the terrain (static ground and obstacles): group 0 (models/hyq/README.md).
+pub const TERRAIN_GROUPS: [u8; 6] = [1, 0, 0, 0, 0, 0];
+/// Geom groups a camera sees: the terrain and the robot's own collision geoms (group 2),
+/// so that the legs and the trunk occlude the view as they would a real sensor's.
+pub const CAMERA_GROUPS: [u8; 6] = [1, 0, 1, 0, 0, 0];
 
 /// The state an FMU input set is made of.
 #[derive(Clone, Copy, Debug, Default)]
@@ -155,7 +161,7 @@ impl Plant {
 
     /// Height of the terrain (static geoms of group 0) below a world point; None if nothing is below.
     pub fn terrain_height_below(&self, point: [f64; 3]) -> Option<f64> {
-        let groups: [u8; 6] = [1, 0, 0, 0, 0, 0];
+        let groups = TERRAIN_GROUPS;
         let down = [0.0, 0.0, -1.0];
         let mut geom = -1;
         let mut normal = [0.0; 3];
@@ -164,6 +170,66 @@ impl Plant {
             mj_ray(self.model.ffi(), self.data.ffi(), &point, &down, groups.as_ptr(), true, -1, &mut geom, &mut normal)
         };
         (dist >= 0.0).then(|| point[2] - dist)
+    }
+
+    /// Cast rays from `origin` along `directions` (3 per ray, world frame) into the geoms of
+    /// `groups`; per ray, `dist` gets the distance in units of the direction's length
+    /// (negative: no hit), `geom` the geom hit (-1: none) and `normal` the surface normal
+    /// (3 per ray). Geoms are placed as of the last forward pass.
+    pub fn cast_rays(
+        &mut self,
+        origin: &[f64; 3],
+        directions: &[f64],
+        groups: &[u8; 6],
+        geom: &mut [i32],
+        dist: &mut [f64],
+        normal: &mut [f64],
+    ) -> Result<()> {
+        let n = dist.len();
+        if directions.len() != 3 * n || geom.len() != n || normal.len() != 3 * n {
+            bail!("ray buffers disagree: {} directions, {} geoms, {} distances, {} normals", directions.len() / 3, geom.len(), n, normal.len() / 3);
+        }
+        let nray = i32::try_from(n).map_err(|_| anyhow!("too many rays: {n}"))?;
+        if n == 0 {
+            return Ok(());
+        }
+        // No cutoff (MuJoCo's mjMAXVAL): MuJoCo culls a geom by the distance to its centre,
+        // and an infinite plane's centre is its origin, so a cutoff of a few metres would
+        // lose the ground a few metres from the world origin.
+        const NO_CUTOFF: f64 = 1e10;
+        // SAFETY: model and data are valid, the buffers hold nray entries each (checked),
+        // and mj_multiRay only uses data's scratch stack.
+        unsafe {
+            mj_multiRay(
+                self.model.ffi(),
+                self.data.ffi_mut(),
+                origin,
+                directions.as_ptr(),
+                groups.as_ptr(),
+                true,
+                -1,
+                geom.as_mut_ptr(),
+                dist.as_mut_ptr(),
+                normal.as_mut_ptr(),
+                nray,
+                NO_CUTOFF,
+            );
+        }
+        Ok(())
+    }
+
+    /// True for a geom of the robot (any body under the trunk); false for the terrain and
+    /// for -1 (no geom).
+    pub fn is_robot_geom(&self, geom: i32) -> bool {
+        let Ok(g) = usize::try_from(geom) else { return false };
+        let Some(&body) = self.model.geom_bodyid().get(g) else { return false };
+        self.model.body_rootid().get(body as usize).is_some_and(|&root| root as usize == self.trunk)
+    }
+
+    /// The trunk's frame as of the last forward pass (the frame the geoms are placed in):
+    /// position and rotation world from trunk, row-major.
+    pub fn trunk_frame(&self) -> ([f64; 3], [f64; 9]) {
+        (self.data.xpos()[self.trunk], self.data.xmat()[self.trunk])
     }
 
     /// True when anything but a foot touches the terrain (trunk or legs on the ground).
