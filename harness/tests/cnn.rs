@@ -186,3 +186,27 @@ fn the_shipped_networks_choice_is_its_full_passs() {
     // Both outcomes occur.
     assert!(chosen > 0 && chosen < n as usize, "{chosen} of {n} chosen");
 }
+
+/// The shipped weights keep their accuracy: on 3,000 fresh artificial templates (a seed the
+/// dataset did not use) they choose the heuristics' optimal cell and a safe cell within a
+/// point of the published held-out figures (99.13 % and 99.77 % measured on this set), and
+/// the FMU's own forward pass equals candle's on every template.
+#[test]
+fn the_shipped_weights_are_accurate_and_match_candle() {
+    use hyq_training::templates::generate::{Generator, GeneratorConfig};
+    use hyq_training::templates::label;
+    let weights = hyq_sim::paths::root().join(cnn::WEIGHTS);
+    let (net, fmu_cnn) = hyq_training::cnn::model::Net::from_file(&weights, &candle_core::Device::Cpu).unwrap();
+    let g = Generator::new(5, GeneratorConfig::default()).unwrap();
+    let templates = (0..3000).map(|i| g.template(i).unwrap().template).collect();
+    let mut set = TemplateSet::new(templates, None, Default::default());
+    let heuristic = hyq_training::heuristic::heuristic().unwrap();
+    let evaluations = label::evaluate_all(&set, &heuristic);
+    label::attach(&mut set, &heuristic, &evaluations).unwrap();
+    let e = cnn::evaluate_set("fresh artificial, seed 5", &net, &fmu_cnn, &set).unwrap();
+    assert!(e.report.optimal_pct >= 98.0, "optimal {:.2} %", e.report.optimal_pct);
+    assert!(e.report.safe_pct >= 98.7, "safe {:.2} %", e.report.safe_pct);
+    assert!(e.fmu_vs_candle.max_abs_diff < 1e-4, "FMU vs candle {:e}", e.fmu_vs_candle.max_abs_diff);
+    assert_eq!(e.fmu_vs_candle.same_choice_pct, 100.0);
+    assert_eq!(e.fmu_vs_candle.best_same_pct, 100.0);
+}
