@@ -158,6 +158,7 @@ fn show_cmd(a: &ShowArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     fn generate_args(dir: &Path, count: u64) -> GenerateArgs {
         GenerateArgs { count, seed: 11, out: dir.join("sets/small.safetensors"), mix: Mix::default(), max_height: 0.25, noise: 0.002 }
