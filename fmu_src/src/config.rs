@@ -7,6 +7,7 @@
 //! "Chosen here" marks a value this project picked; where its git history records no
 //! measurement, the reason given is the design argument alone.
 
+use hyq_locomotion::swing::SwingShape;
 use hyq_locomotion::trunk::TrunkGains;
 
 // Timing.
@@ -27,12 +28,10 @@ pub const CORRECTION_LAST_PROGRESS: f64 = 0.85;
 
 // Swing.
 
-/// Share of the swing spent rising to the apex (and, at the end, setting down), 1.
-/// Chosen here: the middle 30 % stays at the apex; the trot tests cross the 15 cm pallet.
-pub const LIFT_SHARE: f64 = 0.35;
-/// Window of the swing (start, end shares, 1) in which the foot moves horizontally.
-/// Chosen here: it starts after most of the lift, so a foot next to a step clears its edge.
-pub const HORIZONTAL_WINDOW: (f64, f64) = (0.15, 0.9);
+/// The swing's shape (share of the swing rising to the apex and setting down, 1; window
+/// of the horizontal motion, 1): its values and reasons are in `hyq_locomotion::swing`,
+/// defined there once so that heuristics judging the flown swing read the same shape.
+pub const SWING_SHAPE: SwingShape = SwingShape::NOMINAL;
 /// Natural frequency of the critically damped swing-target filter, rad/s. Chosen here: a
 /// jumped target settles in about 0.1 s of the default 0.24 s swing; w dt = 0.06 at the
 /// 1 ms tick (the filter is stable for w dt < 1).

@@ -10,7 +10,7 @@ use hyq_locomotion::swing::SwingParams;
 use hyq_foothold::clearance::ClearanceTable;
 use hyq_foothold::cnn::{Cnn, CnnScratch};
 use hyq_foothold::corrector::{CnnChooser, Correcting, CorrectorParams, CorrectorState, Mode};
-use hyq_foothold::heuristics::{Heuristic, HeuristicParams};
+use hyq_foothold::heuristics::{Heuristic, HeuristicParams, JudgedSwing};
 use hyq_foothold::map::ElevationMap;
 use hyq_robot::legs::{N_JOINTS, N_LEGS};
 use model_description::controller::{boolean, integer, real, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
@@ -28,6 +28,9 @@ pub struct HyqModel {
     /// Built at the end of initialisation, from the parameters then set.
     heuristic: Option<Arc<Heuristic>>,
     cnn: Option<Arc<Cnn>>,
+    /// The swing the network's labels judged (its weights say; arc without weights): the
+    /// heuristics of mode 2 judge it too, so both modes answer the same question.
+    judged_swing: JudgedSwing,
     cnn_scratch: CnnScratch,
     state: ControllerState,
 }
@@ -88,12 +91,7 @@ fn read_params(io: &Io) -> Result<LocomotionParams, String> {
         kd: std::array::from_fn(|k| r(real::KD + k as u32)),
         torque_limit: r(real::TORQUE_LIMIT),
         gait: GaitParams { period: r(real::GAIT), duty_factor, coupling: r(real::GAIT + 3) },
-        swing: SwingParams {
-            step_height: r(real::GAIT + 2),
-            lift_share: config::LIFT_SHARE,
-            horizontal_window: config::HORIZONTAL_WINDOW,
-            target_bandwidth: config::TARGET_BANDWIDTH,
-        },
+        swing: SwingParams { step_height: r(real::GAIT + 2), shape: config::SWING_SHAPE, target_bandwidth: config::TARGET_BANDWIDTH },
         swing_kp: r(real::SWING_GAINS),
         swing_kd: r(real::SWING_GAINS + 1),
         foothold_gain: r(real::FOOTHOLD_GAIN),
@@ -171,18 +169,19 @@ impl HyqModel {
     }
 }
 
-/// The clearance stencils for a URDF, built once per process (a few tenths of a second
-/// and some 20 MB, kept until the process ends) and shared by every instance with the same
-/// robot. The network learned the labels of the default heuristics, so its stencils use them.
-fn shared_clearance(urdf: &Path, kinematics: &Kinematics) -> Result<Arc<ClearanceTable>, String> {
-    static TABLES: Mutex<Vec<(Vec<u8>, Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
-    let key = std::fs::read(urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?;
+/// The clearance stencils for a URDF and a judged swing, built once per process (about
+/// 0.3 s and 7 MB, kept until the process ends) and shared by every
+/// instance with the same robot and weights. The network learned the labels of the default
+/// heuristics judging that swing, so its stencils use them.
+fn shared_clearance(urdf: &Path, kinematics: &Kinematics, swing: JudgedSwing) -> Result<Arc<ClearanceTable>, String> {
+    static TABLES: Mutex<Vec<((Vec<u8>, JudgedSwing), Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
+    let key = (std::fs::read(urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?, swing);
     // A poisoned lock only means another instance failed while building: the list is still sound.
     let mut tables = TABLES.lock().unwrap_or_else(|p| p.into_inner());
     if let Some((_, t)) = tables.iter().find(|(k, _)| *k == key) {
         return Ok(t.clone());
     }
-    let table = Arc::new(ClearanceTable::new(&Heuristic::new(kinematics, HeuristicParams::default())?));
+    let table = Arc::new(ClearanceTable::new(&Heuristic::new(kinematics, HeuristicParams { swing, ..HeuristicParams::default() })?));
     tables.push((key, table.clone()));
     Ok(table)
 }
@@ -202,20 +201,22 @@ impl Model for HyqModel {
         let locomotion = Locomotion::new(&kinematics, config::TRUNK_GAINS);
         let weights = resources.join(CNN_RESOURCE);
         // Shipped but unreadable weights are an error; absent weights only disable mode 1.
-        let cnn = if weights.exists() {
+        let (cnn, judged_swing) = if weights.exists() {
             let mut cnn = Cnn::load(&weights)?;
+            let swing = cnn.judged_swing().map_err(|e| format!("CNN weights {}: {e}", weights.display()))?;
             if cnn.arch().clearance {
-                cnn.set_clearance(shared_clearance(&urdf, &kinematics)?);
+                cnn.set_clearance(shared_clearance(&urdf, &kinematics, swing)?);
             }
-            Some(Arc::new(cnn))
+            (Some(Arc::new(cnn)), swing)
         } else {
-            None
+            (None, JudgedSwing::Arc)
         };
         Ok(Self {
             kinematics: Arc::new(kinematics),
             locomotion: Arc::new(locomotion),
             heuristic: None,
             cnn,
+            judged_swing,
             cnn_scratch: CnnScratch::new(),
             state: ControllerState::default(),
         })
@@ -226,6 +227,7 @@ impl Model for HyqModel {
         let params = HeuristicParams {
             trunk_height: io.real[real::TRUNK_HEIGHT as usize],
             step_height: io.real[(real::GAIT + 2) as usize],
+            swing: self.judged_swing,
             ..HeuristicParams::default()
         };
         self.heuristic = Some(Arc::new(Heuristic::new(&self.kinematics, params)?));
@@ -258,5 +260,71 @@ impl Model for HyqModel {
             None => None,
         };
         Ok(Self { state, heuristic, ..self.clone() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// A resources folder with the repository's URDF and the shipped weights, their metadata
+    /// given one more entry when asked (edited by hand: this crate writes no safetensors).
+    fn resources(name: &str, entry: Option<(&str, &str)>) -> PathBuf {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let dir = std::env::temp_dir().join(format!("hyq_vfa-model-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::copy(root.join("models/hyq/hyq.urdf"), dir.join(URDF_RESOURCE)).unwrap();
+        let mut bytes = std::fs::read(root.join("models/cnn/cnn.safetensors")).unwrap();
+        if let Some((key, value)) = entry {
+            let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+            let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+            let mut edited = header.replacen("\"__metadata__\":{", &format!("\"__metadata__\":{{\"{key}\":\"{value}\","), 1);
+            assert_ne!(edited, header, "the shipped weights have metadata");
+            // The tensors' data stay 8-byte aligned.
+            while edited.len() % 8 != 0 {
+                edited.push(' ');
+            }
+            bytes = [&(edited.len() as u64).to_le_bytes()[..], edited.as_bytes(), &bytes[8 + n..]].concat();
+        }
+        std::fs::write(dir.join(CNN_RESOURCE), bytes).unwrap();
+        dir
+    }
+
+    /// The judged swing of an initialised model's heuristics and of its CNN's clearance planes.
+    fn judged(dir: &Path) -> (JudgedSwing, JudgedSwing) {
+        let mut model = HyqModel::instantiate(dir).unwrap();
+        let mut io = HyqModel::variables().start_io();
+        model.initialize(&mut io).unwrap();
+        let heuristic = model.heuristic.as_ref().expect("built at initialisation").params().swing;
+        let table = model.cnn.as_ref().and_then(|c| c.clearance()).expect("the shipped network reads the planes").judged_swing();
+        // A restored state keeps the heuristics it was built with.
+        let restored = model.restore(&model.save()).unwrap();
+        assert_eq!(restored.heuristic.as_ref().map(|h| h.params().swing), Some(heuristic));
+        (heuristic, table)
+    }
+
+    #[test]
+    fn the_weights_metadata_picks_the_judged_swing_of_both_modes() {
+        let shipped = resources("shipped", None);
+        let flown = resources("flown", Some((hyq_foothold::cnn::JUDGED_SWING, "flown")));
+        let arc = resources("arc", Some((hyq_foothold::cnn::JUDGED_SWING, "arc")));
+        let unknown = resources("unknown", Some((hyq_foothold::cnn::JUDGED_SWING, "ellipse")));
+        // The shipped weights record none: the arc, as before the choice existed.
+        assert_eq!(judged(&shipped), (JudgedSwing::Arc, JudgedSwing::Arc));
+        assert_eq!(judged(&arc), (JudgedSwing::Arc, JudgedSwing::Arc));
+        assert_eq!(judged(&flown), (JudgedSwing::Flown, JudgedSwing::Flown));
+        let err = HyqModel::instantiate(&unknown).err().expect("an unknown swing is refused");
+        assert!(err.contains("'ellipse'") && err.contains(CNN_RESOURCE), "{err}");
+        // Without weights the heuristics judge the arc.
+        std::fs::remove_file(shipped.join(CNN_RESOURCE)).unwrap();
+        let mut model = HyqModel::instantiate(&shipped).unwrap();
+        let mut io = HyqModel::variables().start_io();
+        io.integer[integer::CORRECTION_MODE as usize] = 2;
+        model.initialize(&mut io).unwrap();
+        assert_eq!(model.heuristic.as_ref().map(|h| h.params().swing), Some(JudgedSwing::Arc));
+        for dir in [shipped, flown, arc, unknown] {
+            let _ = std::fs::remove_dir_all(dir);
+        }
     }
 }

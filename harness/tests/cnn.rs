@@ -11,6 +11,7 @@ use std::path::Path;
 fn train_args(dir: &Path, out: &str, seed: u64) -> TrainArgs {
     TrainArgs {
         data: Some(dir.join("data")),
+        judged_swing: Default::default(),
         artificial: None,
         collected: vec![],
         seed,
@@ -51,6 +52,7 @@ fn dataset_train_evaluate_end_to_end() {
     one.write(&dup_path).unwrap();
     cnn::dataset(DatasetArgs {
         artificial: 600,
+        judged_swing: Default::default(),
         collected: vec![coll.clone(), dup_path],
         seed: 5,
         out: Some(dir.path().join("data")),

@@ -21,7 +21,7 @@
 //! about 0.3 s and 7 MB); [`ClearanceTable::planes`] allocates nothing and cannot panic.
 
 use super::features::{LegKind, HEIGHT_SCALE, INPUT_CHANNELS};
-use super::heuristics::Heuristic;
+use super::heuristics::{Heuristic, JudgedSwing};
 use super::template::{contact_heights, Cell, Leg, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use nalgebra::Vector3;
 
@@ -110,6 +110,8 @@ pub struct ClearanceTable {
     /// the neighbours (scaled).
     rough_mean: f32,
     rough_std: f32,
+    /// The swing the frontal stencils follow: the heuristics'.
+    judged_swing: JudgedSwing,
 }
 
 /// Per cell the heights (scaled, ascending; +inf after the last) where its reachability
@@ -239,7 +241,7 @@ impl ClearanceTable {
             (0.5 * (lo + hi) * HEIGHT_SCALE as f64) as f32
         };
         let unbounded = ReachBounds { bounds: [[f32::INFINITY; TEMPLATE_CELLS]; MAX_BOUNDS], reachable_below: [0; TEMPLATE_CELLS], used: 0 };
-        let mut t = ClearanceTable { stencils: Vec::new(), blocks: Vec::new(), reach: vec![unbounded.clone(), unbounded], rough_mean: (p.roughness_mean_max * HEIGHT_SCALE as f64) as f32, rough_std: (p.roughness_std_max * HEIGHT_SCALE as f64) as f32 };
+        let mut t = ClearanceTable { stencils: Vec::new(), blocks: Vec::new(), reach: vec![unbounded.clone(), unbounded], rough_mean: (p.roughness_mean_max * HEIGHT_SCALE as f64) as f32, rough_std: (p.roughness_std_max * HEIGHT_SCALE as f64) as f32, judged_swing: p.swing };
         // Set by set, in the order of `set_of`: the frontal set once, then the shins of LF and LH.
         let sets: [(usize, Leg); SETS] = [(0, Leg::LF), (1, Leg::LF), (1, Leg::LH)];
         for (set, leg) in sets {
@@ -261,6 +263,11 @@ impl ClearanceTable {
         }
         t.level_major();
         t
+    }
+
+    /// The swing the frontal plane judges (that of the heuristics it was built from).
+    pub fn judged_swing(&self) -> JudgedSwing {
+        self.judged_swing
     }
 
     /// Reorders the stencils (built cell by cell) and their blocks level-major: fewer cache
@@ -776,7 +783,7 @@ unsafe fn prepare_avx2(features: &[f32; INPUT_CHANNELS * TEMPLATE_CELLS]) -> ([i
 mod tests {
     use super::*;
     use crate::features::{canonical_cell, input_features};
-    use crate::heuristics::{tests::heuristic, Criterion};
+    use crate::heuristics::{tests::heuristic, tests::heuristic_judging, Criterion};
     use crate::template::Template;
 
     /// Bars, blocks and a trench of several heights in front of and beside the centre, every leg.
@@ -801,8 +808,14 @@ mod tests {
 
     #[test]
     fn positive_clearance_is_the_heuristics_collision() {
-        let heur = heuristic();
-        let table = ClearanceTable::new(&heur);
+        for swing in JudgedSwing::ALL {
+            clearance_agrees_with_the_heuristics(&heuristic_judging(swing));
+        }
+    }
+
+    fn clearance_agrees_with_the_heuristics(heur: &Heuristic) {
+        let table = ClearanceTable::new(heur);
+        assert_eq!(table.judged_swing(), heur.params().swing);
         let (mut cells, mut wrong) = (0, 0);
         for t in terrains() {
             let e = heur.evaluate(&t);
@@ -828,7 +841,7 @@ mod tests {
             }
         }
         // Heights between the table's levels are interpolated: a few cells at the edge may differ.
-        assert!(wrong * 500 <= cells, "{wrong} of {cells} verdicts differ");
+        assert!(wrong * 500 <= cells, "{:?}: {wrong} of {cells} verdicts differ", heur.params().swing);
     }
 
     #[test]

@@ -40,8 +40,9 @@
 //! **Weights file** (safetensors, F32, row-major): `layer0.weight` [C0, 4 or 8 with g, 1,
 //! 1], `layer0.bias_map` [2, C0, 15, 15] (front, hind), `layer{i}.weight` [Ci, Ci-1, 1, 1]
 //! and `layer{i}.bias` [Ci] for the other layers (the last is the head, [1 or 5, Cin, 1,
-//! 1]); metadata `format` = [`FORMAT`], `arch`, `threshold`, `margin_cells`, and whatever
-//! training records.
+//! 1]); metadata `format` = [`FORMAT`], `arch`, `threshold`, `margin_cells`,
+//! [`JUDGED_SWING`] (the swing its labels' heuristics judged, `arc` or `flown`; absent
+//! means arc), and whatever training records.
 //!
 //! **Two ways to the choice.** The full pass (`cnn/full.rs`) scores all 225 cells: the
 //! reference, and the answer for a threshold outside the scores' clamp. The cell-by-cell
@@ -63,13 +64,16 @@ pub use full::{margin_disk, CnnScratch, MAX_MARGIN, SCORE_LIMIT};
 pub use weights::{arch_string, macs, parse_arch, Arch, NamedTensor, CRITERIA, FORMAT, MAX_CHANNELS, MAX_LAYERS};
 
 use crate::clearance::ClearanceTable;
-use crate::heuristics::preference;
+use crate::heuristics::{preference, JudgedSwing};
 use crate::template::{Cell, Leg, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use full::FullPass;
 use pointwise::Pointwise;
 use std::path::Path;
 use std::sync::Arc;
 use weights::Weights;
+
+/// The metadata key of the swing the network's labels judged.
+pub const JUDGED_SWING: &str = "judged_swing";
 
 /// A loaded network, ready for allocation-free inference.
 #[derive(Clone, Debug)]
@@ -129,7 +133,7 @@ impl Cnn {
     }
 
     /// The stencils of the clearance planes: built from the heuristics the network was
-    /// trained on (their defaults), once per process or instance. Without them a network
+    /// trained on (their defaults, judging [`Cnn::judged_swing`]), once per process or instance. Without them a network
     /// that reads the planes predicts no safe cell.
     pub fn set_clearance(&mut self, table: Arc<ClearanceTable>) {
         self.clearance = Some(table);
@@ -186,6 +190,13 @@ impl Cnn {
     /// A metadata entry of the weights file.
     pub fn metadata(&self, key: &str) -> Option<&str> {
         self.metadata.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
+    }
+
+    /// The swing the heuristics that labelled the network's data judged ([`JUDGED_SWING`]):
+    /// the heuristics and the clearance planes to use with it. Weights that do not say are
+    /// older than the choice and judged the arc.
+    pub fn judged_swing(&self) -> Result<JudgedSwing, String> {
+        self.metadata(JUDGED_SWING).map_or(Ok(JudgedSwing::Arc), str::parse)
     }
 
     /// The per-cell safety logits of a template, in the template's frame (index
@@ -559,5 +570,19 @@ mod tests {
             net.scores(&t, &mut s, &mut out);
             assert!(out.iter().all(|v| v.is_finite()));
         }
+    }
+
+    #[test]
+    fn the_judged_swing_is_the_weights_metadata_and_arc_without_it() {
+        let arch = parse_arch("g,4k1,c").unwrap();
+        let tensors = random_tensors(&arch, 2);
+        let with = |meta: &[(&str, &str)]| {
+            let meta = meta.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+            Cnn::from_tensors(&arch, &tensors, 0.0, meta).unwrap().judged_swing()
+        };
+        assert_eq!(with(&[]), Ok(JudgedSwing::Arc));
+        assert_eq!(with(&[(JUDGED_SWING, "arc")]), Ok(JudgedSwing::Arc));
+        assert_eq!(with(&[("seed", "1"), (JUDGED_SWING, "flown")]), Ok(JudgedSwing::Flown));
+        assert!(with(&[(JUDGED_SWING, "ellipse")]).unwrap_err().contains("'ellipse'"));
     }
 }

@@ -5,7 +5,7 @@
 //! Allocation-free after [`Heuristic::new`]: the FMU's heuristic mode calls
 //! [`Heuristic::evaluate`] per template.
 
-pub use super::params::HeuristicParams;
+pub use super::params::{HeuristicParams, JudgedSwing};
 
 use super::nominal::{NominalMotion, Touchdown};
 use super::template::{Cell, Leg, Template, CELL_SIZE, TEMPLATE_CELLS, TEMPLATE_SIZE};
@@ -253,8 +253,13 @@ pub(crate) mod tests {
 
     /// The heuristics with the shipped URDF and default parameters (other modules' tests use it too).
     pub(crate) fn heuristic() -> Heuristic {
+        heuristic_judging(JudgedSwing::Arc)
+    }
+
+    /// The same, judging the given swing.
+    pub(crate) fn heuristic_judging(swing: JudgedSwing) -> Heuristic {
         let kin = Kinematics::from_urdf_str(include_str!("../../../models/hyq/hyq.urdf")).unwrap();
-        Heuristic::new(&kin, HeuristicParams::default()).unwrap()
+        Heuristic::new(&kin, HeuristicParams { swing, ..Default::default() }).unwrap()
     }
 
     fn margin_cells() -> f64 {
@@ -334,6 +339,55 @@ pub(crate) mod tests {
                 assert!(!wall(best.row, best.col) && !e.rejects(best, Criterion::FrontalCollision));
             }
         }
+    }
+
+    #[test]
+    fn the_flown_swing_clears_what_it_flies_over_at_its_apex_where_the_arc_hits() {
+        use hyq_locomotion::swing::SwingShape;
+        let (arc, flown) = (heuristic(), heuristic_judging(JudgedSwing::Flown));
+        let p = HeuristicParams::default();
+        let r = arc.motion().foot_radius();
+        // The flown swing to a fixed target (its nominal shape) is at its apex, step_height
+        // above the higher of lift-off and target, from progress lift_share to 1 - lift_share;
+        // its horizontal progress is a min-jerk blend over the horizontal window.
+        let shape = SwingShape::NOMINAL;
+        let blend = |u: f64| {
+            let u = u.clamp(0.0, 1.0);
+            u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+        };
+        let (a, b) = shape.horizontal_window;
+        let at_apex = (blend((shape.lift_share - a) / (b - a)), blend((1.0 - shape.lift_share - a) / (b - a)));
+        // To the centre cell, from one stride behind: at the apex over x in [x0, x1].
+        let (x0, x1) = (-p.stride_length * (1.0 - at_apex.0), -p.stride_length * (1.0 - at_apex.1));
+        // A bar across the path in the two rows nearest the cell whose columns the foot
+        // sphere can touch only from within that stretch, a little lower than the apex.
+        let rows: Vec<usize> = (0..CENTRE).rev().filter(|&row| {
+            let x = (row as f64 - CENTRE as f64) * CELL_SIZE;
+            x - CELL_SIZE / 2.0 - r >= x0 && x + CELL_SIZE / 2.0 + r <= x1
+        }).take(2).collect();
+        assert_eq!(rows.len(), 2);
+        let bar = p.step_height - p.collision_tolerance / 2.0;
+        let t = with(Template::flat(Leg::LF), bar as f32, |row, _| rows.contains(&row));
+        // The arc, linear in x from lift-off, is over the middle of the bar's front row at
+        // progress 1 - |x| / stride: its foot bottom there is deeper in the bar than the tolerance.
+        let x_front = (rows[0] as f64 - CENTRE as f64) * CELL_SIZE;
+        let arc_bottom = p.step_height * (std::f64::consts::PI * (1.0 + x_front / p.stride_length)).sin();
+        assert!(bar - arc_bottom > p.collision_tolerance);
+        assert!(arc.evaluate(&t).rejects(Cell::CENTRE, Criterion::FrontalCollision));
+        // The flown foot's bottom is at step_height over the bar: above it, no contact.
+        assert!(!flown.evaluate(&t).rejects(Cell::CENTRE, Criterion::FrontalCollision));
+
+        // Onto the top of a wall: the flown foot is below the top only while it rises, at
+        // most at_apex.0 of the way from lift-off, far behind the wall; it sets down onto the
+        // top from above. The arc meets the wall's edge (a_wall_ahead_marks_frontal_collisions).
+        let wall = with(Template::flat(Leg::LF), 0.25, |row, _| row >= CENTRE + 3);
+        let on_top = Cell::new(CENTRE + 5, CENTRE).unwrap();
+        let rising_until = -p.stride_length + at_apex.0 * (on_top.position().x + p.stride_length);
+        assert!(rising_until + r < 3.0 * CELL_SIZE - CELL_SIZE / 2.0);
+        assert!(arc.evaluate(&wall).rejects(on_top, Criterion::FrontalCollision));
+        assert!(!flown.evaluate(&wall).rejects(on_top, Criterion::FrontalCollision));
+        // Pressed against the wall's face the foot collides whichever swing brought it there.
+        assert!(flown.evaluate(&wall).rejects(Cell::new(CENTRE + 2, CENTRE).unwrap(), Criterion::FrontalCollision));
     }
 
     #[test]

@@ -24,6 +24,6 @@ pub mod nominal;
 pub mod params;
 pub mod template;
 
-pub use heuristics::{evaluate, Criterion, Evaluation, Heuristic, HeuristicParams};
+pub use heuristics::{evaluate, Criterion, Evaluation, Heuristic, HeuristicParams, JudgedSwing};
 pub use map::{ElevationMap, MapError};
 pub use template::{Cell, Leg, Template, CELL_SIZE, TEMPLATE_CELLS, TEMPLATE_SIZE};

@@ -7,16 +7,23 @@
 //!   ahead of the hips by v T_stance / 2). A corrected foothold does not move the trunk.
 //! - **Lift-off**: one stride behind the nominal foothold (`stride_length` along -x), on
 //!   the reference ground.
-//! - **Swing**: the nominal elliptical swing, which knows nothing of the terrain ahead: it
-//!   rises from lift-off to `step_height` above the reference at mid-swing, then comes
-//!   down to the cell. A cell above the reference is met at its height, a cell taller than
-//!   the apex only from below (the nominal swing cannot clear it); over a cell below the
-//!   reference the swing ends at the reference and the foot descends vertically onto it
-//!   (the RCF extends the leg until touchdown).
+//! - **Swing** (`HeuristicParams::swing`), which knows nothing of the terrain ahead:
+//!   - the **arc** (the default): the nominal elliptical swing of the paper. It rises from
+//!     lift-off to `step_height` above the reference at mid-swing, then comes down to the
+//!     cell. A cell above the reference is met at its height, a cell taller than the apex
+//!     only from below (the nominal swing cannot clear it); over a cell below the
+//!     reference the swing ends at the reference and the foot descends vertically onto it
+//!     (the RCF extends the leg until touchdown);
+//!   - the **flown** swing: the path the controller flies to the cell as a fixed target
+//!     (`hyq_locomotion::swing::fixed_target_path` with its nominal shape: rise to
+//!     `step_height` above the higher of lift-off and cell, move, set down on the cell),
+//!     without the target filter or the stumble reflex. It ends on the cell, so it needs
+//!     no descent.
 //! - **Touchdown**: the foot sphere rests on the cell's height at the cell's centre.
 
-use super::params::HeuristicParams;
+use super::params::{HeuristicParams, JudgedSwing};
 use super::template::{Cell, Leg};
+use hyq_locomotion::swing::{self, SwingShape};
 use hyq_robot::kinematics::Kinematics;
 use hyq_robot::legs::{stand_angle, N_LEGS};
 use nalgebra::Vector3;
@@ -56,7 +63,8 @@ impl Touchdown {
 
 /// Sample points of the nominal swing from lift-off to a cell: lift-off excluded (the
 /// foot stands there), the resting point on the cell included (a foot pressed against a
-/// face beside the cell has collided with it).
+/// face beside the cell has collided with it). Points of the path at progress k / n, k = 1..n,
+/// then for the arc the descent onto a lower cell.
 #[derive(Clone, Debug)]
 pub struct SwingPath {
     lift_off: Vector3<f64>,
@@ -64,7 +72,8 @@ pub struct SwingPath {
     /// Height of the arc's end over the lift-off: the cell's, or zero for a lower cell.
     end: f64,
     step_height: f64,
-    arc_samples: usize,
+    swing: JudgedSwing,
+    path_samples: usize,
     descent_samples: usize,
     next: usize,
 }
@@ -88,6 +97,19 @@ impl SwingPath {
         p
     }
 
+    /// Foot centre on the judged path at progress `s` in [0, 1] (before any descent).
+    pub fn at(&self, s: f64) -> Vector3<f64> {
+        match self.swing {
+            JudgedSwing::Arc => self.arc(s),
+            JudgedSwing::Flown => swing::fixed_target_path(SwingShape::NOMINAL, self.step_height, &self.lift_off, &self.target, s),
+        }
+    }
+
+    /// n: the path's sample points lie at progress k / n, k = 1..n (any descent follows them).
+    pub fn path_samples(&self) -> usize {
+        self.path_samples
+    }
+
     /// The whole nominal path, lift-off included (for drawing).
     pub fn polyline(&self) -> impl Iterator<Item = Vector3<f64>> {
         std::iter::once(self.lift_off).chain(self.clone())
@@ -100,11 +122,11 @@ impl Iterator for SwingPath {
     fn next(&mut self) -> Option<Vector3<f64>> {
         let k = self.next;
         self.next += 1;
-        if k < self.arc_samples {
-            return Some(self.arc((k + 1) as f64 / self.arc_samples as f64));
+        if k < self.path_samples {
+            return Some(self.at((k + 1) as f64 / self.path_samples as f64));
         }
         // Straight down from the end of the arc onto a cell below the reference.
-        let j = k + 1 - self.arc_samples;
+        let j = k + 1 - self.path_samples;
         if j <= self.descent_samples {
             let top = self.arc(1.0);
             let depth = top.z - self.target.z;
@@ -122,6 +144,7 @@ pub struct NominalMotion {
     stride_length: f64,
     step_height: f64,
     path_step: f64,
+    swing: JudgedSwing,
     /// Per leg, the base origin in the template frame at touchdown.
     base: [Vector3<f64>; N_LEGS],
     /// Per leg, the joint angles on the nominal foothold: the warm start of every cell's
@@ -159,6 +182,7 @@ impl NominalMotion {
             stride_length: p.stride_length,
             step_height: p.step_height,
             path_step: p.path_step,
+            swing: p.swing,
             base,
             q_nominal,
         })
@@ -183,14 +207,20 @@ impl NominalMotion {
     pub fn swing(&self, target: &Vector3<f64>) -> SwingPath {
         let lift_off = Vector3::new(-self.stride_length, 0.0, self.foot_radius);
         let end = (target.z - lift_off.z).max(0.0);
-        let horizontal = (target.xy() - lift_off.xy()).norm();
-        let depth = (lift_off.z - target.z).max(0.0);
+        // Samples no farther apart than the step: the arc's horizontally (its points are
+        // even in x, y), the flown path's in space (its blends are even in nothing, so n
+        // comes from the bound of its speed in progress).
+        let (path_length, depth) = match self.swing {
+            JudgedSwing::Arc => ((target.xy() - lift_off.xy()).norm(), (lift_off.z - target.z).max(0.0)),
+            JudgedSwing::Flown => (swing::fixed_target_speed_bound(SwingShape::NOMINAL, self.step_height, &lift_off, target), 0.0),
+        };
         SwingPath {
             lift_off,
             target: *target,
             end,
             step_height: self.step_height,
-            arc_samples: ((horizontal / self.path_step).ceil() as usize).max(1),
+            swing: self.swing,
+            path_samples: ((path_length / self.path_step).ceil() as usize).max(1),
             descent_samples: (depth / self.path_step).ceil() as usize,
             next: 0,
         }
@@ -223,8 +253,42 @@ mod tests {
     use super::*;
 
     fn motion() -> NominalMotion {
+        motion_judging(JudgedSwing::Arc)
+    }
+
+    fn motion_judging(swing: JudgedSwing) -> NominalMotion {
         let kin = Kinematics::from_urdf_str(include_str!("../../../models/hyq/hyq.urdf")).unwrap();
-        NominalMotion::new(&kin, &HeuristicParams::default()).unwrap()
+        NominalMotion::new(&kin, &HeuristicParams { swing, ..Default::default() }).unwrap()
+    }
+
+    #[test]
+    fn the_flown_path_is_the_controllers_reference_at_the_same_progress() {
+        use hyq_locomotion::swing::{reference, SwingParams, TargetFilter};
+        let m = motion_judging(JudgedSwing::Flown);
+        let p = HeuristicParams::default();
+        // The controller's own parameters: its filter and the swing's duration do not move a fixed target's path.
+        let flown = SwingParams { step_height: p.step_height, shape: SwingShape::NOMINAL, target_bandwidth: 60.0 };
+        let cells = [(Cell::CENTRE, 0.0), (Cell::new(3, 11).unwrap(), 0.12), (Cell::new(12, 2).unwrap(), -0.2), (Cell::new(9, 7).unwrap(), 0.3)];
+        for (cell, h) in cells {
+            let target = m.foot_on(cell, h);
+            let path = m.swing(&target);
+            let lift_off = path.lift_off();
+            assert_eq!(lift_off, Vector3::new(-p.stride_length, 0.0, m.foot_radius()));
+            let n = path.path_samples();
+            let points: Vec<_> = path.collect();
+            // The flown path ends on the cell: no descent after it.
+            assert_eq!(points.len(), n, "{cell:?}");
+            for (k, q) in points.iter().enumerate() {
+                let (want, _) = reference(&flown, &lift_off, &TargetFilter::start(&target), (k + 1) as f64 / n as f64, 0.24, 0.0);
+                assert_eq!(*q, want, "{cell:?} sample {k}");
+            }
+            assert!((points[n - 1] - target).norm() < 1e-12);
+            let mut last = lift_off;
+            for q in &points {
+                assert!((q - last).norm() <= p.path_step, "{cell:?}: samples {} apart", (q - last).norm());
+                last = *q;
+            }
+        }
     }
 
     #[test]

@@ -3,6 +3,43 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The swing the frontal-collision criterion judges (`nominal`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JudgedSwing {
+    /// The paper's nominal swing: an arc with its apex over the reference at mid-swing. The
+    /// default: the shipped labels, and so the shipped network, judged it.
+    #[default]
+    Arc,
+    /// The swing the controller flies to a fixed target (`hyq_locomotion::swing`).
+    Flown,
+}
+
+impl JudgedSwing {
+    pub const ALL: [JudgedSwing; 2] = [JudgedSwing::Arc, JudgedSwing::Flown];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            JudgedSwing::Arc => "arc",
+            JudgedSwing::Flown => "flown",
+        }
+    }
+}
+
+impl std::fmt::Display for JudgedSwing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for JudgedSwing {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|j| j.name() == s).ok_or_else(|| format!("judged swing '{s}': expected arc or flown"))
+    }
+}
+
 /// Every threshold and assumption of the heuristics, in one place.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HeuristicParams {
@@ -28,6 +65,10 @@ pub struct HeuristicParams {
     pub ik_tolerance: f64,
     /// m. Radius around a foothold that must pass every criterion: map drift and placement errors at a trot.
     pub safety_margin: f64,
+    /// The swing the frontal collision is judged on: the paper's arc by default (what the
+    /// shipped labels judged); absent in records made before it existed, so arc there too.
+    #[serde(default)]
+    pub swing: JudgedSwing,
 }
 
 impl Default for HeuristicParams {
@@ -44,6 +85,7 @@ impl Default for HeuristicParams {
             path_step: 0.01,
             ik_tolerance: 0.001,
             safety_margin: 0.04,
+            swing: JudgedSwing::Arc,
         }
     }
 }

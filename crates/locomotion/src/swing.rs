@@ -6,15 +6,32 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+/// How a swing shares its progress between rising, moving and setting down.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SwingShape {
+    /// Share of the swing spent rising to the apex (and, at the end, setting down), 1.
+    pub lift_share: f64,
+    /// Window of the swing (start, end shares, 1) in which the foot moves horizontally.
+    pub horizontal_window: (f64, f64),
+}
+
+impl SwingShape {
+    /// The shape the controller flies, defined once: the FMU's config lists it, and the
+    /// heuristics read it when they judge the flown swing.
+    pub const NOMINAL: SwingShape = SwingShape {
+        // Chosen here: the middle 30 % stays at the apex; the trot tests cross the 15 cm pallet.
+        lift_share: 0.35,
+        // Chosen here: it starts after most of the lift, so a foot next to a step clears its edge.
+        horizontal_window: (0.15, 0.9),
+    };
+}
+
 #[derive(Clone, Copy, Debug)]
 pub struct SwingParams {
     /// Apex above the higher of lift-off and target, m.
     pub step_height: f64,
-    /// Share of the swing spent rising to the apex (and, at the end, setting down).
-    pub lift_share: f64,
-    /// Window of the swing (start, end shares) in which the foot moves horizontally:
-    /// it starts after most of the lift, so a foot next to a step clears its edge.
-    pub horizontal_window: (f64, f64),
+    /// The controller flies [`SwingShape::NOMINAL`].
+    pub shape: SwingShape,
     /// Natural frequency of the target filter, rad/s.
     pub target_bandwidth: f64,
 }
@@ -62,23 +79,46 @@ fn window(s: f64, a: f64, b: f64) -> (f64, f64) {
 pub fn reference(p: &SwingParams, lift_off: &Vector3<f64>, target: &TargetFilter, s: f64, duration: f64, extra_height: f64) -> (Vector3<f64>, Vector3<f64>) {
     let goal = Vector3::from(target.position);
     let goal_v = Vector3::from(target.velocity);
-    let (bh, dbh) = window(s, p.horizontal_window.0, p.horizontal_window.1);
+    let (bh, dbh) = window(s, p.shape.horizontal_window.0, p.shape.horizontal_window.1);
     let mut pos = lift_off + (goal - lift_off) * bh;
     let mut vel = (goal - lift_off) * (dbh / duration) + goal_v * bh;
     let top = lift_off.z.max(goal.z) + p.step_height + extra_height;
-    let (up, dup) = window(s, 0.0, p.lift_share);
-    let (down, ddown) = window(s, 1.0 - p.lift_share, 1.0);
+    let (up, dup) = window(s, 0.0, p.shape.lift_share);
+    let (down, ddown) = window(s, 1.0 - p.shape.lift_share, 1.0);
     // z = lift_off + (top - lift_off) up - (top - goal) down
     pos.z = lift_off.z + (top - lift_off.z) * up - (top - goal.z) * down;
     vel.z = ((top - lift_off.z) * dup - (top - goal.z) * ddown) / duration + goal_v.z * down;
     (pos, vel)
 }
 
+/// The path of a swing to a target that stays put, without a stumble raise: the foot
+/// centre at progress `s`, from [`reference`] itself (what the heuristics judge when they
+/// judge the flown swing).
+pub fn fixed_target_path(shape: SwingShape, step_height: f64, lift_off: &Vector3<f64>, target: &Vector3<f64>, s: f64) -> Vector3<f64> {
+    // The bandwidth only moves a target, and this one stays put; positions do not depend on the duration.
+    let p = SwingParams { step_height, shape, target_bandwidth: 0.0 };
+    reference(&p, lift_off, &TargetFilter::start(target), s, 1.0, 0.0).0
+}
+
+/// An upper bound of |d position / d s| along [`fixed_target_path`]: a min-jerk blend peaks
+/// at 15/8 of its mean rate, the horizontal and the vertical motion each at its own. Points
+/// 1/n apart in progress are at most this / n apart.
+pub fn fixed_target_speed_bound(shape: SwingShape, step_height: f64, lift_off: &Vector3<f64>, target: &Vector3<f64>) -> f64 {
+    const PEAK: f64 = 15.0 / 8.0;
+    let (a, b) = shape.horizontal_window;
+    let horizontal = PEAK * (target.xy() - lift_off.xy()).norm() / (b - a);
+    let top = lift_off.z.max(target.z) + step_height;
+    let (rise, fall) = (PEAK * (top - lift_off.z) / shape.lift_share, PEAK * (top - target.z) / shape.lift_share);
+    // Rise and set-down overlap only when each takes more than half the swing.
+    let vertical = if shape.lift_share <= 0.5 { rise.max(fall) } else { rise + fall };
+    horizontal.hypot(vertical)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const P: SwingParams = SwingParams { step_height: 0.1, lift_share: 0.35, horizontal_window: (0.15, 0.9), target_bandwidth: 40.0 };
+    const P: SwingParams = SwingParams { step_height: 0.1, shape: SwingShape::NOMINAL, target_bandwidth: 40.0 };
 
     #[test]
     fn starts_at_lift_off_ends_at_target_and_clears_the_apex() {
@@ -124,5 +164,24 @@ mod tests {
             last_v = v;
         }
         assert!((Vector3::from(f.position) - jumped).norm() < 0.01);
+    }
+
+    #[test]
+    fn the_fixed_target_path_is_the_reference_and_its_speed_bound_holds() {
+        for (shape, a, t) in [
+            (SwingShape::NOMINAL, Vector3::new(-0.3, 0.0, 0.022), Vector3::new(0.0, 0.02, 0.022)),
+            (SwingShape::NOMINAL, Vector3::new(-0.3, 0.0, 0.022), Vector3::new(0.05, -0.1, 0.2)),
+            (SwingShape::NOMINAL, Vector3::new(-0.3, 0.0, 0.022), Vector3::new(-0.1, 0.0, -0.3)),
+            (SwingShape { lift_share: 0.6, horizontal_window: (0.3, 0.5) }, Vector3::zeros(), Vector3::new(0.2, 0.1, 0.1)),
+        ] {
+            let bound = fixed_target_speed_bound(shape, 0.15, &a, &t);
+            let p = SwingParams { step_height: 0.15, shape, target_bandwidth: 40.0 };
+            for k in 0..=1000 {
+                let s = k as f64 / 1000.0;
+                let (pos, vel) = reference(&p, &a, &TargetFilter::start(&t), s, 1.0, 0.0);
+                assert_eq!(fixed_target_path(shape, 0.15, &a, &t, s), pos, "s {s}");
+                assert!(vel.norm() <= bound * (1.0 + 1e-9), "s {s}: |v| {} above the bound {bound}", vel.norm());
+            }
+        }
     }
 }

@@ -1,8 +1,9 @@
 //! The robot and the heuristics the labels are made with: the repository's URDF (the one
-//! the FMU ships) and the heuristics' default parameters.
+//! the FMU ships) and the heuristics' default parameters, judging the arc (the shipped
+//! labels) or the flown swing.
 
 use anyhow::Result;
-use hyq_foothold::{Heuristic, HeuristicParams};
+use hyq_foothold::{Heuristic, HeuristicParams, JudgedSwing};
 use hyq_robot::kinematics::Kinematics;
 
 /// HyQ's kinematics from the repository's URDF (the one the FMU ships).
@@ -10,7 +11,12 @@ pub fn kinematics() -> Result<Kinematics> {
     Kinematics::from_urdf_str(include_str!("../../../models/hyq/hyq.urdf")).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-/// The heuristics with their default parameters, as the labels are made.
+/// The heuristics with their default parameters, as the shipped labels are made.
 pub fn heuristic() -> Result<Heuristic> {
-    Heuristic::new(&kinematics()?, HeuristicParams::default()).map_err(|e| anyhow::anyhow!("{e}"))
+    judging(JudgedSwing::Arc)
+}
+
+/// The heuristics with their default parameters, judging `swing`.
+pub fn judging(swing: JudgedSwing) -> Result<Heuristic> {
+    Heuristic::new(&kinematics()?, HeuristicParams { swing, ..HeuristicParams::default() }).map_err(|e| anyhow::anyhow!("{e}"))
 }

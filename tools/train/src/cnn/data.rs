@@ -14,11 +14,11 @@
 use crate::templates::collect::{collect_cmd, CollectArgs, Collection};
 use crate::templates::dataset::TemplateSet;
 use crate::templates::generate::{Generator, GeneratorConfig, Terrain};
-use crate::heuristic::heuristic;
+use crate::heuristic;
 use crate::output::progress_bar;
 use crate::templates::label;
 use anyhow::{anyhow, bail, Context, Result};
-use hyq_foothold::{Leg, Template};
+use hyq_foothold::{JudgedSwing, Leg, Template};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -41,6 +41,14 @@ pub struct Recipe {
     /// this was recorded have none.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub collections: BTreeMap<PathBuf, Collection>,
+    /// The swing the labelling heuristics judge. Recipes written before the choice existed
+    /// judged the arc, and an arc recipe is written as they were.
+    #[serde(default, skip_serializing_if = "is_arc")]
+    pub judged_swing: JudgedSwing,
+}
+
+fn is_arc(swing: &JudgedSwing) -> bool {
+    *swing == JudgedSwing::Arc
 }
 
 /// The collected file of the shipped weights (models/cnn/cnn.safetensors), whose recipe
@@ -52,12 +60,17 @@ const SHIPPED_COLLECTION: (usize, u64) = (6000, 2);
 impl Recipe {
     /// Artificial templates and collected files, none of them collected in simulation.
     pub fn new(artificial: u64, seed: u64, collected: Vec<PathBuf>) -> Recipe {
-        Recipe { artificial, seed, collected, collections: BTreeMap::new() }
+        Recipe { artificial, seed, collected, collections: BTreeMap::new(), judged_swing: JudgedSwing::Arc }
+    }
+
+    /// The same recipe, labelled by heuristics judging `swing`.
+    pub fn judging(self, swing: JudgedSwing) -> Recipe {
+        Recipe { judged_swing: swing, ..self }
     }
 
     /// Whether both make the same dataset: the collections only say how to remake files.
     pub fn same_data(&self, other: &Recipe) -> bool {
-        (self.artificial, self.seed, &self.collected) == (other.artificial, other.seed, &other.collected)
+        (self.artificial, self.seed, &self.collected, self.judged_swing) == (other.artificial, other.seed, &other.collected, other.judged_swing)
     }
 
     /// How the collected file `path` was made, when the recipe knows.
@@ -150,9 +163,9 @@ pub fn artificial(count: u64, seed: u64) -> Result<TemplateSet> {
     ))
 }
 
-/// Label every template with the heuristics (in parallel) and store the labels.
-pub fn label_set(set: &mut TemplateSet) -> Result<()> {
-    let h = heuristic()?;
+/// Label every template with the heuristics judging `swing` (in parallel) and store the labels.
+pub fn label_set(set: &mut TemplateSet, swing: JudgedSwing) -> Result<()> {
+    let h = heuristic::judging(swing)?;
     let bar = progress_bar(set.len() as u64, "labelling");
     let evaluations: Vec<_> = set
         .templates
@@ -166,12 +179,20 @@ pub fn label_set(set: &mut TemplateSet) -> Result<()> {
     label::attach(set, &h, &evaluations)
 }
 
-/// Read a template file for evaluation or merging, labelled with the heuristics when it is not.
-pub fn read_labelled(path: &Path) -> Result<TemplateSet> {
+/// Read a template file for evaluation, labelled by the heuristics judging `swing`: its own
+/// labels when they judged it, else labelled here (the file is left as it is).
+pub fn read_labelled(path: &Path, swing: JudgedSwing) -> Result<TemplateSet> {
     let mut set = TemplateSet::read(path)?;
-    if set.labels.is_none() {
-        eprintln!("{} has no labels: labelling its {} templates with the heuristics", path.display(), set.len());
-        label_set(&mut set)?;
+    match label::judged_swing(&set) {
+        Some(s) if s == swing => {}
+        Some(s) => {
+            eprintln!("{}'s labels judged the {s} swing: labelling its {} templates judging the {swing} swing", path.display(), set.len());
+            label_set(&mut set, swing)?;
+        }
+        None => {
+            eprintln!("{} has no labels: labelling its {} templates with the heuristics judging the {swing} swing", path.display(), set.len());
+            label_set(&mut set, swing)?;
+        }
     }
     Ok(set)
 }
@@ -266,7 +287,7 @@ pub fn build(recipe: &Recipe, out: &Path) -> Result<Manifest> {
         ]);
         let terrain = part.iter().map(|it| names.iter().position(|n| *n == it.terrain).unwrap_or(0) as u8).collect();
         let mut set = TemplateSet::new(part.iter().map(|it| it.template).collect(), Some(terrain), metadata);
-        label_set(&mut set)?;
+        label_set(&mut set, recipe.judged_swing)?;
         params = set.metadata.get("heuristic_params").cloned().unwrap_or_default();
         let path = out.join(format!("{name}.safetensors"));
         set.write(&path)?;
@@ -321,6 +342,12 @@ mod tests {
         assert!(!Recipe::new(40000, 2, old.collected.clone()).same_data(&old));
         // Any other recipe knows only what it records.
         assert_eq!(Recipe::new(100, 1, old.collected.clone()).collection(Path::new(SHIPPED_COLLECTED)), None);
+        // A recipe judging the flown swing says so, and makes another dataset.
+        let flown = old.clone().judging(JudgedSwing::Flown);
+        let written = serde_json::to_string(&flown).unwrap();
+        assert!(written.contains(r#""judged_swing":"flown""#), "{written}");
+        assert_eq!(serde_json::from_str::<Recipe>(&written).unwrap(), flown);
+        assert!(!flown.same_data(&old) && !old.same_data(&flown));
     }
 
     #[test]

@@ -20,7 +20,7 @@ use candle_core::Device;
 use clap::Args;
 use data::Recipe;
 use hyq_foothold::cnn::{parse_arch, Cnn, CnnScratch};
-use hyq_foothold::{Cell, Template, TEMPLATE_CELLS};
+use hyq_foothold::{Cell, JudgedSwing, Template, TEMPLATE_CELLS};
 use model::{candle_scores, Net};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -56,13 +56,17 @@ pub struct DatasetArgs {
     /// Output directory: train.safetensors, test.safetensors, manifest.json [default: target/cnn/dataset].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The swing the labelling heuristics judge: arc (the paper's, the shipped labels') or
+    /// flown (the controller's); the recipe records it.
+    #[arg(long, default_value_t = JudgedSwing::Arc)]
+    pub judged_swing: JudgedSwing,
     /// Print the manifest as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn dataset(a: DatasetArgs) -> Result<()> {
-    let recipe = Recipe::new(a.artificial, a.seed, a.collected.clone());
+    let recipe = Recipe::new(a.artificial, a.seed, a.collected.clone()).judging(a.judged_swing);
     let m = data::build(&recipe, &or_root(&a.out, DATA_DIR))?;
     if a.json {
         println!("{}", serde_json::to_string(&m)?);
@@ -84,6 +88,10 @@ pub struct TrainArgs {
     /// Build the dataset with these template files merged in first.
     #[arg(long, num_args = 1..)]
     pub collected: Vec<PathBuf>,
+    /// The swing the labels judge (arc or flown); the weights record it. A dataset built here
+    /// is labelled so; an existing one must have been [default: the dataset's; arc when built here].
+    #[arg(long)]
+    pub judged_swing: Option<JudgedSwing>,
     /// Seed of the dataset, the initialisation and the batch order (printed).
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
@@ -134,13 +142,13 @@ pub struct TrainSummary {
     pub calibration: Option<(f64, f64)>,
 }
 
-/// The dataset in `dir`, built from the recipe when asked or missing.
-fn dataset_in(dir: &Path, recipe: Option<Recipe>) -> Result<(TemplateSet, TemplateSet, Recipe)> {
+/// The dataset in `dir`, built from the recipe when asked or missing (then judging `swing`).
+fn dataset_in(dir: &Path, recipe: Option<Recipe>, swing: JudgedSwing) -> Result<(TemplateSet, TemplateSet, Recipe)> {
     let test_path = dir.join("test.safetensors");
     if let Some(r) = &recipe {
         data::build(r, dir)?;
     } else if !test_path.exists() || !dir.join("train.safetensors").exists() {
-        let r = Recipe::new(DEFAULT_ARTIFICIAL, DEFAULT_SEED, vec![]);
+        let r = Recipe::new(DEFAULT_ARTIFICIAL, DEFAULT_SEED, vec![]).judging(swing);
         println!("no dataset in {}: building the default one", dir.display());
         data::build(&r, dir)?;
     }
@@ -165,9 +173,19 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         anyhow::bail!("--epochs and --batch must be at least 1");
     }
     let dir = or_root(&a.data, DATA_DIR);
+    let swing = a.judged_swing.unwrap_or_default();
     let recipe = (a.artificial.is_some() || !a.collected.is_empty())
-        .then(|| Recipe::new(a.artificial.unwrap_or(0), a.seed, a.collected.clone()));
-    let (mut train_set, test_set, recipe) = dataset_in(&dir, recipe)?;
+        .then(|| Recipe::new(a.artificial.unwrap_or(0), a.seed, a.collected.clone()).judging(swing));
+    let (mut train_set, test_set, recipe) = dataset_in(&dir, recipe, swing)?;
+    // The labels' swing is what the network learns and what its planes must judge.
+    let judged = crate::templates::label::judged_swing(&train_set).unwrap_or(recipe.judged_swing);
+    if let Some(want) = a.judged_swing.filter(|&w| w != judged) {
+        anyhow::bail!(
+            "{}'s labels judged the {judged} swing, not the {want} one: build it with `hyq dataset --judged-swing {want} --out {}` or train with --judged-swing {judged}",
+            dir.display(),
+            dir.display()
+        );
+    }
     if let Some(n) = a.limit {
         train_set.truncate(n);
     }
@@ -185,9 +203,10 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         ring_margin: 1,
         margin: (hyq_foothold::HeuristicParams::default().safety_margin / hyq_foothold::CELL_SIZE) as f32,
         unsafe_weight: a.unsafe_weight,
+        judged_swing: judged,
     };
     println!(
-        "training {} ({} MACs) on {} templates, {} held out; seed {}, {} epochs, batch {}, lr {}",
+        "training {} ({} MACs) on {} templates, {} held out, labels judging the {judged} swing; seed {}, {} epochs, batch {}, lr {}",
         a.arch,
         hyq_foothold::cnn::macs(&arch),
         train_set.len(),
@@ -332,6 +351,8 @@ pub struct Evaluation {
     pub arch: String,
     pub macs: usize,
     pub threshold: f32,
+    /// The swing the weights' labels judged, and so the labels they are judged against here.
+    pub judged_swing: JudgedSwing,
     pub optimal_pct: f64,
     pub safe_pct: f64,
     pub sets: Vec<SetEvaluation>,
@@ -375,7 +396,7 @@ pub fn evaluate(a: EvaluateArgs) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string(&e)?);
     } else {
-        println!("weights {} ({}, {} MACs)", e.weights.display(), e.arch, e.macs);
+        println!("weights {} ({}, {} MACs, labels judging the {} swing)", e.weights.display(), e.arch, e.macs, e.judged_swing);
         for s in &e.sets {
             s.report.print_table(&s.name);
             let g = &s.fmu_vs_candle;
@@ -395,6 +416,7 @@ pub fn evaluate_run(a: &EvaluateArgs) -> Result<Evaluation> {
     if let Some(t) = a.threshold {
         cnn.set_threshold(t).map_err(|e| anyhow!("{e}"))?;
     }
+    let swing = net.judged_swing;
     let mut sets = Vec::new();
     if a.templates.is_empty() {
         let dir = or_root(&a.data, DATA_DIR);
@@ -409,10 +431,14 @@ pub fn evaluate_run(a: &EvaluateArgs) -> Result<Evaluation> {
             data::build(&r, &dir)?;
         }
         let set = TemplateSet::read(&test_path)?;
+        let judged = crate::templates::label::judged_swing(&set).unwrap_or_default();
+        if judged != swing {
+            anyhow::bail!("{}'s labels judged the {judged} swing, {}'s the {swing} one: pass the --data its recipe built", test_path.display(), weights.display());
+        }
         sets.push(evaluate_set(&format!("held-out half ({})", test_path.display()), &net, &cnn, &set)?);
     }
     for path in &a.templates {
-        let set = data::read_labelled(path).with_context(|| format!("evaluating {}", path.display()))?;
+        let set = data::read_labelled(path, swing).with_context(|| format!("evaluating {}", path.display()))?;
         sets.push(evaluate_set(&path.display().to_string(), &net, &cnn, &set)?);
     }
     let first = &sets[0].report;
@@ -421,6 +447,7 @@ pub fn evaluate_run(a: &EvaluateArgs) -> Result<Evaluation> {
         arch: hyq_foothold::cnn::arch_string(cnn.arch()),
         macs: cnn.macs(),
         threshold: cnn.threshold(),
+        judged_swing: swing,
         optimal_pct: first.optimal_pct,
         safe_pct: first.safe_pct,
         sets,

@@ -5,6 +5,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use hyq_foothold::clearance::{ClearanceTable, CLEARANCE_PLANES};
 use hyq_foothold::cnn::{self, Arch, Cnn, NamedTensor};
+use hyq_foothold::JudgedSwing;
 use hyq_foothold::features::{canonical_cell, input_features, LegKind, INPUT_CHANNELS};
 use hyq_foothold::{Cell, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
 use rand::Rng;
@@ -26,11 +27,13 @@ pub struct Net {
     biases: Vec<Var>,
     /// The clearance planes' stencils, for an arch that reads them (fixed, not trained).
     pub clearance: Option<Arc<ClearanceTable>>,
+    /// The swing its labels judged, and so its stencils (the weights file records it).
+    pub judged_swing: JudgedSwing,
 }
 
 /// The clearance stencils of the heuristics that label the data, when `arch` reads them.
-fn clearance_for(arch: &Arch) -> Result<Option<Arc<ClearanceTable>>> {
-    Ok(if arch.clearance { Some(Arc::new(ClearanceTable::new(&crate::heuristic::heuristic()?))) } else { None })
+fn clearance_for(arch: &Arch, swing: JudgedSwing) -> Result<Option<Arc<ClearanceTable>>> {
+    Ok(if arch.clearance { Some(Arc::new(ClearanceTable::new(&crate::heuristic::judging(swing)?))) } else { None })
 }
 
 /// The layers of an architecture with the head: (input channels, output channels).
@@ -40,7 +43,8 @@ fn with_head(arch: &Arch) -> Vec<(usize, usize)> {
 
 impl Net {
     /// He-uniform weights from a seeded stream, zero biases: the same seed, the same net.
-    pub fn init(arch: &Arch, margin: f32, seed: u64, dev: &Device) -> Result<Net> {
+    /// `swing`: the one its labels judge.
+    pub fn init(arch: &Arch, margin: f32, seed: u64, swing: JudgedSwing, dev: &Device) -> Result<Net> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut weights, mut biases) = (Vec::new(), Vec::new());
         let layers = with_head(arch);
@@ -51,7 +55,7 @@ impl Net {
             let b = if i == 0 { Tensor::zeros((2, cout, N, N), DType::F32, dev)? } else { Tensor::zeros(cout, DType::F32, dev)? };
             biases.push(Var::from_tensor(&b)?);
         }
-        Ok(Net { arch: arch.clone(), margin, weights, biases, clearance: clearance_for(arch)? })
+        Ok(Net { arch: arch.clone(), margin, weights, biases, clearance: clearance_for(arch, swing)?, judged_swing: swing })
     }
 
     /// The clearance planes [B, 4, 15, 15] of features [B, 4, 15, 15] (on the host:
@@ -164,7 +168,8 @@ impl Net {
 
     /// The FMU's inference of these weights.
     pub fn to_cnn(&self, threshold: f32) -> Result<Cnn> {
-        let mut c = Cnn::from_tensors(&self.arch, &self.named()?, threshold, vec![]).map_err(|e| anyhow!("{e}"))?;
+        let meta = vec![(cnn::JUDGED_SWING.to_string(), self.judged_swing.name().to_string())];
+        let mut c = Cnn::from_tensors(&self.arch, &self.named()?, threshold, meta).map_err(|e| anyhow!("{e}"))?;
         c.set_margin(self.margin).map_err(|e| anyhow!("{e}"))?;
         if let Some(t) = &self.clearance {
             c.set_clearance(t.clone());
@@ -172,7 +177,7 @@ impl Net {
         Ok(c)
     }
 
-    /// Write the weights file (metadata: format, arch, threshold and `extra`).
+    /// Write the weights file (metadata: format, arch, threshold, margin, the judged swing and `extra`).
     pub fn save(&self, path: &Path, threshold: f32, extra: &BTreeMap<String, String>) -> Result<()> {
         let named = self.named()?;
         let bytes: Vec<Vec<u8>> = named.iter().map(|(_, _, v)| v.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
@@ -190,6 +195,7 @@ impl Net {
         meta.insert("arch".into(), cnn::arch_string(&self.arch));
         meta.insert("threshold".into(), threshold.to_string());
         meta.insert("margin_cells".into(), self.margin.to_string());
+        meta.insert(cnn::JUDGED_SWING.into(), self.judged_swing.name().into());
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         }
@@ -211,15 +217,18 @@ impl Net {
             weights.push(get(format!("layer{i}.weight"))?);
             biases.push(get(if i == 0 { "layer0.bias_map".into() } else { format!("layer{i}.bias") })?);
         }
-        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, clearance }, fmu))
+        let judged_swing = fmu.judged_swing().map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        Ok((Net { arch: fmu.arch().clone(), margin: fmu.margin(), weights, biases, clearance, judged_swing }, fmu))
     }
 }
 
 /// The FMU's inference of a weights file, as the FMU sets it up (with the clearance
-/// stencils of the labelling heuristics when the network reads them).
+/// stencils of the labelling heuristics, judging the swing the file records, when the
+/// network reads them).
 pub fn load_cnn(path: &Path) -> Result<Cnn> {
     let mut cnn = Cnn::load(path).map_err(|e| anyhow!("{e}"))?;
-    if let Some(t) = clearance_for(cnn.arch())? {
+    let swing = cnn.judged_swing().map_err(|e| anyhow!("CNN weights {}: {e}", path.display()))?;
+    if let Some(t) = clearance_for(cnn.arch(), swing)? {
         cnn.set_clearance(t);
     }
     Ok(cnn)

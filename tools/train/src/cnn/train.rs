@@ -14,7 +14,7 @@ use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use hyq_foothold::cnn::{margin_disk, Arch, Cnn, CRITERIA};
 use hyq_foothold::features::canonical_cell;
-use hyq_foothold::{Cell, Criterion, Template, TEMPLATE_CELLS};
+use hyq_foothold::{Cell, Criterion, JudgedSwing, Template, TEMPLATE_CELLS};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -40,6 +40,8 @@ pub struct TrainConfig {
     pub margin: f32,
     /// Extra loss weight of unsafe cells in the deciding rings (false "safe" there lands the foot badly).
     pub unsafe_weight: f32,
+    /// The swing the labels judged: the clearance planes judge it too.
+    pub judged_swing: JudgedSwing,
 }
 
 /// One epoch's numbers.
@@ -119,7 +121,7 @@ pub fn train(c: &TrainConfig, train: &TemplateSet, test: &TemplateSet) -> Result
         bail!("the training set is empty");
     }
     let dev = Device::Cpu;
-    let net = Net::init(&c.arch, c.margin, c.seed, &dev)?;
+    let net = Net::init(&c.arch, c.margin, c.seed, c.judged_swing, &dev)?;
     let templates: Vec<&Template> = train.templates.iter().collect();
     let (x, kind) = batch_inputs(&templates, &dev)?;
     let (pass, y, w) = targets(train, c)?;

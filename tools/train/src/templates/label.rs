@@ -2,8 +2,8 @@
 
 use super::dataset::{Labels, TemplateSet};
 use crate::output::progress_bar;
-use hyq_foothold::{Cell, Criterion, Evaluation, Heuristic, TEMPLATE_CELLS};
-use serde::Serialize;
+use hyq_foothold::{Cell, Criterion, Evaluation, Heuristic, JudgedSwing, TEMPLATE_CELLS};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Evaluate every template of the set (progress on stderr).
@@ -104,6 +104,19 @@ impl LabelSummary {
             }
         }
     }
+}
+
+/// The swing the heuristics that labelled the set judged (from its `heuristic_params`;
+/// labels made before the choice existed judged the arc); None for a set without labels.
+pub fn judged_swing(set: &TemplateSet) -> Option<JudgedSwing> {
+    #[derive(Deserialize)]
+    struct Recorded {
+        #[serde(default)]
+        swing: JudgedSwing,
+    }
+    set.labels.as_ref()?;
+    let recorded = set.metadata.get("heuristic_params").and_then(|p| serde_json::from_str::<Recorded>(p).ok());
+    Some(recorded.map_or(JudgedSwing::Arc, |r| r.swing))
 }
 
 /// Store the evaluations in the set, with the parameters that produced them.

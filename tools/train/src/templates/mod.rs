@@ -11,12 +11,13 @@ pub mod generate;
 pub mod label;
 pub mod show;
 
-use crate::heuristic::heuristic;
+use crate::heuristic;
 use crate::output::{create_parent, progress_bar};
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use dataset::TemplateSet;
 use generate::{Generator, GeneratorConfig, Mix, Terrain};
+use hyq_foothold::JudgedSwing;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -64,6 +65,9 @@ pub struct LabelArgs {
     /// Write the labelled set here instead of over FILE.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The swing the heuristics judge: arc (the paper's, the shipped labels') or flown (the controller's).
+    #[arg(long, default_value_t = JudgedSwing::Arc)]
+    pub judged_swing: JudgedSwing,
 }
 
 #[derive(Args, Debug)]
@@ -76,6 +80,9 @@ pub struct ShowArgs {
     /// Output image (PNG).
     #[arg(long)]
     pub out: PathBuf,
+    /// The swing the heuristics judge (and the image draws): arc or flown.
+    #[arg(long, default_value_t = JudgedSwing::Arc)]
+    pub judged_swing: JudgedSwing,
 }
 
 pub fn run(cmd: TemplatesCmd) -> Result<()> {
@@ -123,7 +130,7 @@ pub fn generate_cmd(a: &GenerateArgs) -> Result<TemplateSet> {
 
 fn label_cmd(a: &LabelArgs) -> Result<()> {
     let mut set = TemplateSet::read(&a.file)?;
-    let heuristic = heuristic()?;
+    let heuristic = heuristic::judging(a.judged_swing)?;
     let evaluations = label::evaluate_all(&set, &heuristic);
     label::attach(&mut set, &heuristic, &evaluations)?;
     let out = a.out.as_ref().unwrap_or(&a.file);
@@ -147,7 +154,7 @@ fn show_cmd(a: &ShowArgs) -> Result<()> {
     let terrain = set.terrain_name(a.index).map(|t| format!(", terrain {t}")).unwrap_or_default();
     let title = format!("{} #{}: leg {}{}", a.file.display(), a.index, template.leg.name(), terrain);
     create_parent(&a.out)?;
-    let evaluation = show::draw(&a.out, &title, template, &heuristic()?)?;
+    let evaluation = show::draw(&a.out, &title, template, &heuristic::judging(a.judged_swing)?)?;
     match evaluation.optimal {
         Some(c) => println!("optimal cell (row {}, col {}); image {}", c.row, c.col, a.out.display()),
         None => println!("no safe cell; image {}", a.out.display()),
@@ -178,16 +185,19 @@ mod tests {
             let bits = |t: &hyq_foothold::Template| t.heights.iter().flatten().map(|h| h.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(a), bits(b));
         }
-        label_cmd(&LabelArgs { file: args.out.clone(), json: true, out: None }).unwrap();
-        let labelled = TemplateSet::read(&args.out).unwrap();
-        let labels = labelled.labels.as_ref().expect("labels written");
-        let h = heuristic().unwrap();
-        for (n, t) in labelled.templates.iter().enumerate() {
-            let e = h.evaluate(t);
-            assert_eq!(labels.label[n], e.label());
-            assert_eq!(labels.rejected_of(n), &e.rejected[..]);
+        for swing in JudgedSwing::ALL {
+            label_cmd(&LabelArgs { file: args.out.clone(), json: true, out: None, judged_swing: swing }).unwrap();
+            let labelled = TemplateSet::read(&args.out).unwrap();
+            let labels = labelled.labels.as_ref().expect("labels written");
+            let h = heuristic::judging(swing).unwrap();
+            for (n, t) in labelled.templates.iter().enumerate() {
+                let e = h.evaluate(t);
+                assert_eq!(labels.label[n], e.label());
+                assert_eq!(labels.rejected_of(n), &e.rejected[..]);
+            }
+            assert!(labelled.metadata.contains_key("heuristic_params"));
+            assert_eq!(label::judged_swing(&labelled), Some(swing));
         }
-        assert!(labelled.metadata.contains_key("heuristic_params"));
         // The same seed again gives the same file content.
         let again = generate_cmd(&GenerateArgs { out: dir.path().join("again.safetensors"), ..generate_args(dir.path(), 24) }).unwrap();
         assert!(again
@@ -204,10 +214,10 @@ mod tests {
         let args = generate_args(dir.path(), 3);
         generate_cmd(&args).unwrap();
         let png = dir.path().join("shown/t.png");
-        show_cmd(&ShowArgs { file: args.out.clone(), index: 2, out: png.clone() }).unwrap();
+        show_cmd(&ShowArgs { file: args.out.clone(), index: 2, out: png.clone(), judged_swing: JudgedSwing::Flown }).unwrap();
         let bytes = std::fs::read(&png).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
-        let err = show_cmd(&ShowArgs { file: args.out.clone(), index: 3, out: png }).unwrap_err();
+        let err = show_cmd(&ShowArgs { file: args.out.clone(), index: 3, out: png, judged_swing: JudgedSwing::Arc }).unwrap_err();
         assert!(err.to_string().contains("out of range"));
     }
 
@@ -215,13 +225,13 @@ mod tests {
     fn templates_commands_refuse_missing_and_corrupt_files() {
         let dir = tempfile::tempdir().unwrap();
         let missing = dir.path().join("missing.safetensors");
-        let err = label_cmd(&LabelArgs { file: missing.clone(), json: false, out: None }).unwrap_err();
+        let err = label_cmd(&LabelArgs { file: missing.clone(), json: false, out: None, judged_swing: JudgedSwing::Arc }).unwrap_err();
         assert!(format!("{err:#}").contains("cannot read template set"), "{err:#}");
         let corrupt = dir.path().join("corrupt.safetensors");
         std::fs::write(&corrupt, [0xffu8; 64]).unwrap();
-        let err = label_cmd(&LabelArgs { file: corrupt.clone(), json: false, out: None }).unwrap_err();
+        let err = label_cmd(&LabelArgs { file: corrupt.clone(), json: false, out: None, judged_swing: JudgedSwing::Arc }).unwrap_err();
         assert!(format!("{err:#}").contains("not a safetensors file"), "{err:#}");
-        let err = show_cmd(&ShowArgs { file: corrupt, index: 0, out: dir.path().join("x.png") }).unwrap_err();
+        let err = show_cmd(&ShowArgs { file: corrupt, index: 0, out: dir.path().join("x.png"), judged_swing: JudgedSwing::Arc }).unwrap_err();
         assert!(format!("{err:#}").contains("not a valid template set"), "{err:#}");
         assert!(generate_cmd(&GenerateArgs { count: 0, ..generate_args(dir.path(), 1) }).is_err());
         assert!(generate_cmd(&GenerateArgs { max_height: -1.0, ..generate_args(dir.path(), 1) }).is_err());
