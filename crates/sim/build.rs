@@ -9,7 +9,8 @@ fn main() {
     let root = manifest.ancestors().find(|d| d.join("Cargo.lock").is_file()).unwrap_or(manifest);
     let dir = root.join(".mujoco");
     println!("cargo:rerun-if-changed={}", dir.join("libmujoco.so").display());
-    println!("cargo:rerun-if-changed=build.rs");
+    // The path from the root: cli and training use this script from crates/sim too.
+    println!("cargo:rerun-if-changed={}", root.join("crates/sim/build.rs").display());
     if !dir.join("libmujoco.so").exists() {
         eprintln!("error: {} is missing.", dir.join("libmujoco.so").display());
         eprintln!("Run `bash scripts/setup.sh` once: it installs the mujoco wheel into .venv/ and links its library there.");

@@ -12,7 +12,7 @@ fn stand(push: Option<Push>, duration: f64) -> Trace {
     let mut plant = Plant::load(&scene_path("flat")).unwrap();
     let mut inst = fmu.instantiate("stand", false).unwrap();
     let mut cfg = LoopConfig { duration, push, command: [0.0; 3], trot: false, stop_at: None, parameters: &[], csv: None, observer: None };
-    let trace = closed_loop::run(&fmu, &mut inst, &mut plant, &mut cfg).unwrap();
+    let trace = closed_loop::run(fmu, &mut inst, &mut plant, &mut cfg).unwrap();
     assert!(trace.failure.is_none(), "{:?}", trace.failure);
     trace
 }

@@ -330,6 +330,82 @@ mod tests {
         }
     }
 
+    /// An XML attribute of `element`.
+    fn attribute<'a>(element: &'a str, name: &str) -> &'a str {
+        let key = format!(" {name}=\"");
+        let at = element.find(&key).unwrap_or_else(|| panic!("no {name} in {element}")) + key.len();
+        &element[at..at + element[at..].find('"').unwrap()]
+    }
+
+    /// The XML's variables in order: name, type element, value reference.
+    fn xml_variables(xml: &str) -> Vec<(String, String, u32)> {
+        xml.split("<ScalarVariable")
+            .skip(1)
+            .map(|v| {
+                let element = &v[..v.find("</ScalarVariable>").unwrap()];
+                let ty = element[element.find("><").unwrap() + 2..].split(['/', ' ']).next().unwrap();
+                (attribute(element, "name").to_string(), ty.to_string(), attribute(element, "valueReference").parse().unwrap())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_xml_carries_the_guid_the_fmu_checks_and_dense_references() {
+        let d = description();
+        let xml = fmi2::xml(&d);
+        let root = &xml[xml.find("<fmiModelDescription ").unwrap()..];
+        assert_eq!(attribute(&root[..root.find('>').unwrap()], "guid"), guid());
+        assert_eq!(guid(), d.guid());
+        let vars = xml_variables(&xml);
+        assert_eq!(vars.len(), variables().len());
+        for (ty, count) in [("Real", real::COUNT), ("Integer", integer::COUNT), ("Boolean", boolean::COUNT)] {
+            let mut vrs: Vec<u32> = vars.iter().filter(|v| v.1 == ty).map(|v| v.2).collect();
+            vrs.sort_unstable();
+            assert_eq!(vrs, (0..count).collect::<Vec<_>>(), "{ty} value references in the XML");
+        }
+        // Each name with the value reference and type the FMU's layout constants give it.
+        let find = |name: &str| vars.iter().find(|v| v.0 == name).unwrap_or_else(|| panic!("{name} is not in the XML"));
+        assert_eq!(find("map.height[80,64]").2, real::MAP_HEIGHT + MAP_CELLS as u32 - 1);
+        assert_eq!(find("joint.RH_KFE.torque").2, real::JOINT_TORQUE + N_JOINTS as u32 - 1);
+        assert_eq!(find("leg.RH.safe"), &("leg.RH.safe".to_string(), "Boolean".to_string(), boolean::COUNT - 1));
+        assert_eq!(find("correction.mode"), &("correction.mode".to_string(), "Integer".to_string(), integer::CORRECTION_MODE));
+    }
+
+    #[test]
+    fn a_changed_interface_gets_a_new_guid() {
+        let base = variables();
+        let g = guid();
+        let changed = |f: &dyn Fn(&mut Vec<Variable>)| {
+            let mut v = base.clone();
+            f(&mut v);
+            fmi2::guid_of(&v)
+        };
+        let torque = base.iter().position(|v| v.name == "joint.LF_HAA.torque").unwrap();
+        let cases: [(&str, &dyn Fn(&mut Vec<Variable>)); 5] = [
+            ("a renamed variable", &|v| v[torque].name = "joint.LF_HAA.effort".into()),
+            ("two value references swapped", &|v| {
+                v[torque].vr += 1;
+                v[torque + 1].vr -= 1;
+            }),
+            ("an output made an input", &|v| v[torque].causality = Causality::Input),
+            ("a parameter made tunable", &|v| {
+                let i = v.iter().position(|x| x.name == "trunk_height").unwrap();
+                v[i].variability = Variability::Tunable;
+            }),
+            ("a variable added", &|v| {
+                let mut extra = v[torque].clone();
+                extra.name = "joint.extra.torque".into();
+                extra.vr = real::COUNT;
+                v.push(extra);
+            }),
+        ];
+        for (what, f) in cases {
+            assert_ne!(changed(f), g, "{what}");
+        }
+        // Documentation is not the interface.
+        assert_eq!(changed(&|v| v[torque].description = "other words".into()), g);
+    }
+
     #[test]
     fn only_map_heights_accept_nan() {
         for v in variables() {

@@ -28,18 +28,19 @@ HYQ = ROOT / "target" / "release" / "hyq"
 
 def trial(seed: int, args: dict) -> dict:
     """One seeded run of the harness; its JSON summary, or the failure."""
-    cmd = [str(HYQ), "run", "--json", "--seed", str(seed), "--scene", args["scene"],
-           "--duration", str(args["duration"]), "--vx", str(args["vx"]),
-           "--out", str(pathlib.Path(args["out"]) / f"seed{seed}"),
-           "--set", f"correction.mode={args['correction']}"]
-    if args.get("push"):
-        cmd += ["--push", args["push"]]
     try:
+        # Inside the try: bad arguments fail this trial, not the batch.
+        cmd = [str(HYQ), "run", "--json", "--seed", str(seed), "--scene", args["scene"],
+               "--duration", str(args["duration"]), "--vx", str(args["vx"]),
+               "--out", str(pathlib.Path(args["out"]) / f"seed{seed}"),
+               "--set", f"correction.mode={args['correction']}"]
+        if args.get("push"):
+            cmd += ["--push", args["push"]]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=args["timeout"], cwd=ROOT)
         if r.returncode != 0:
             return {"seed": seed, "failure": (r.stderr.strip() or f"exit code {r.returncode}")[-500:]}
         return json.loads(r.stdout.strip().splitlines()[-1])
-    except Exception as e:  # time-out, unreadable output, missing binary
+    except Exception as e:  # bad arguments, time-out, unreadable output, missing binary
         return {"seed": seed, "failure": f"{type(e).__name__}: {e}"}
 
 

@@ -74,41 +74,57 @@ class Plant:
 
 class Terrain:
     """The scene's static terrain as a height grid (world frame, 1 cm), computed from its
-    box geoms; the robot-centred elevation map the FMU takes is sampled from it."""
+    box geoms on the grid the Rust harness scans with MuJoCo's rays (crates/sim/src/
+    perception.rs, `exact_scan`): the same extent and the same grid points, so the two agree
+    on which side of a box's edge a point on it lies. The robot-centred elevation map the
+    FMU takes is sampled from it."""
 
     RES = 0.01
 
-    def __init__(self, model, x=(-3.0, 12.0), y=(-3.0, 3.0)):
+    def __init__(self, model, y=(-3.0, 3.0)):
+        boxes = [g for g in range(model.ngeom)
+                 if model.geom_bodyid[g] == 0 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+        # The harness's extent: past the last obstacle (and at least 8 m) by 4 m.
+        end = max([model.geom_pos[g][0] + model.geom_size[g][0] for g in boxes], default=0.0)
+        x = (-3.0, max(end, 8.0) + 4.0)
         self.x0, self.y0 = x[0], y[0]
-        xs = np.arange(x[0], x[1] + 1e-9, self.RES)
-        ys = np.arange(y[0], y[1] + 1e-9, self.RES)
+        # Grid points as the harness computes them, first + index * resolution: numpy's arange
+        # rounds differently, which moves the points that lie on the boxes' edges across them.
+        xs = x[0] + np.arange(round((x[1] - x[0]) / self.RES) + 1) * self.RES
+        ys = y[0] + np.arange(round((y[1] - y[0]) / self.RES) + 1) * self.RES
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
         h = np.zeros_like(gx)  # the ground plane
-        for g in range(model.ngeom):
-            if model.geom_bodyid[g] != 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
-                continue
+        for g in boxes:
             pos, size = model.geom_pos[g], model.geom_size[g]
             rot = np.zeros(9)
             mujoco.mju_quat2Mat(rot, model.geom_quat[g])
             r = rot.reshape(3, 3)
-            # Cell centres in the box frame (boxes here are only yawed).
+            # Grid points in the box frame (boxes here are only yawed).
             dx, dy = gx - pos[0], gy - pos[1]
-            lx = r[0, 0] * dx + r[1, 0] * dy
-            ly = r[0, 1] * dx + r[1, 1] * dy
-            inside = (np.abs(lx) <= size[0]) & (np.abs(ly) <= size[1])
+            lx = np.abs(r[0, 0] * dx + r[1, 0] * dy)
+            ly = np.abs(r[0, 1] * dx + r[1, 1] * dy)
+            inside = (lx <= size[0]) & (ly <= size[1])
             h = np.where(inside, np.maximum(h, pos[2] + size[2]), h)
         self.h = h
 
     def sample(self, px, py):
-        """Bilinear heights at world points; NaN outside the grid."""
+        """Bilinear heights at world points, as the harness's map samples them (a weight of
+        1e-9 or less is the rounding of a point on a grid line and is left out); NaN outside
+        the grid or next to an unknown point."""
         fx, fy = (px - self.x0) / self.RES, (py - self.y0) / self.RES
-        i0, j0 = np.floor(fx).astype(int), np.floor(fy).astype(int)
-        ok = (i0 >= 0) & (j0 >= 0) & (i0 < self.h.shape[0] - 1) & (j0 < self.h.shape[1] - 1)
-        i0, j0 = np.clip(i0, 0, self.h.shape[0] - 2), np.clip(j0, 0, self.h.shape[1] - 2)
-        tx, ty = fx - i0, fy - j0
-        v = (self.h[i0, j0] * (1 - tx) * (1 - ty) + self.h[i0 + 1, j0] * tx * (1 - ty)
-             + self.h[i0, j0 + 1] * (1 - tx) * ty + self.h[i0 + 1, j0 + 1] * tx * ty)
-        return np.where(ok, v, np.nan)
+        i0, j0 = np.floor(fx), np.floor(fy)
+        ti, tj = fx - i0, fy - j0
+        total, unknown = np.zeros(np.shape(fx)), np.zeros(np.shape(fx), dtype=bool)
+        for di, wi in ((0, 1 - ti), (1, ti)):
+            for dj, wj in ((0, 1 - tj), (1, tj)):
+                w = wi * wj
+                used = w > 1e-9
+                i, j = i0 + di, j0 + dj
+                inside = (i >= 0) & (j >= 0) & (i < self.h.shape[0]) & (j < self.h.shape[1])
+                hv = self.h[np.clip(i, 0, self.h.shape[0] - 1).astype(int), np.clip(j, 0, self.h.shape[1] - 1).astype(int)]
+                unknown |= used & ~(inside & np.isfinite(hv))
+                total = total + np.where(used, w * hv, 0.0)
+        return np.where(unknown, np.nan, total)
 
 
 MAP_ROWS, MAP_COLS, MAP_RES, MAP_LOOK_AHEAD = 80, 64, 0.02, 0.25

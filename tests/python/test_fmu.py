@@ -1,7 +1,12 @@
-"""The FMU in fmpy: validation, simulation without a plant, and the Python closed loop."""
+"""The FMU in fmpy: validation, simulation without a plant, the Python closed loop and its
+map against the Rust harness's, and batches on Dask."""
+import json
+import os
 import pathlib
+import shutil
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -11,11 +16,20 @@ from fmpy.validation import validate_fmu
 from hyq_vfa import closed_loop
 
 FMU = closed_loop.DEFAULT_FMU
+ROOT = closed_loop.ROOT
 
 
 @pytest.fixture(scope="module", autouse=True)
 def packaged():
+    """The packaged FMU holds the library cargo built last and the current resources."""
     assert FMU.is_file(), f"{FMU} missing: scripts/test.sh builds and packages it first"
+    current = {"binaries/linux64/hyq_vfa.so": ROOT / "target" / "release" / "libhyq_vfa.so",
+               "resources/hyq.urdf": ROOT / "models" / "hyq" / "hyq.urdf",
+               "resources/cnn.safetensors": ROOT / "models" / "cnn" / "cnn.safetensors"}
+    with zipfile.ZipFile(FMU) as z:
+        for name, path in current.items():
+            assert path.is_file() and z.read(name) == path.read_bytes(), \
+                f"{FMU}'s {name} is not {path}: run `./target/release/hyq package` (scripts/test.sh does)"
 
 
 def test_fmpy_validate_reports_no_problem():
@@ -62,12 +76,41 @@ def test_python_closed_loop_stands():
     assert r["roll_max_deg"] < 1 and r["pitch_max_deg"] < 1
 
 
-def test_python_terrain_matches_the_rust_harness_scan():
+def rust_map_windows(tmp_path) -> dict:
+    """The maps the Rust harness sends the FMU at a few poses on the gap course, written by
+    the Rust test harness/tests/map_windows.rs (built by `cargo test --release --workspace`)."""
+    cargo = shutil.which("cargo")
+    assert cargo, "comparing with the Rust harness's map needs cargo on PATH"
+    out = tmp_path / "windows.json"
+    r = subprocess.run([cargo, "test", "--release", "--workspace", "--test", "map_windows", "-q"], cwd=ROOT,
+                       env=dict(os.environ, HYQ_MAP_WINDOWS=str(out)), capture_output=True, text=True)
+    assert r.returncode == 0 and out.is_file(), r.stdout + r.stderr
+    return json.loads(out.read_text())
+
+
+def test_python_map_equals_the_rust_harness_map(tmp_path):
+    rust = rust_map_windows(tmp_path)
+    plant = closed_loop.Plant(rust["scene"])
+    terrain = closed_loop.Terrain(plant.model)
+    assert len(rust["windows"]) >= 4
+    for w in rust["windows"]:
+        theirs = np.array(w["inputs"], dtype=float)
+        ours = np.array(closed_loop.robot_map(terrain, w["position"], w["orientation"]))
+        # Origin and yaw, then every height, box edges included: grid points on an edge
+        # are settled by the same MuJoCo ray on both sides; the rest is rounding.
+        assert np.abs(ours[:3] - theirs[:3]).max() < 1e-12, w["position"]
+        assert np.isfinite(ours).all() and np.isfinite(theirs).all()
+        assert np.abs(ours[3:] - theirs[3:]).max() < 1e-9, w["position"]
+        # The windows hold the obstacles' tops and the ground.
+        assert (np.abs(ours[3:] - 0.15) < 1e-9).sum() > 64 and (np.abs(ours[3:]) < 1e-9).sum() > 64
+
+
+def test_python_terrain_has_the_gap_courses_heights():
     plant = closed_loop.Plant("gap")
     t = closed_loop.Terrain(plant.model)
-    # Pallet top 0.15 m, gap to the ground, beam top 0.15 m (scenes/gap.xml).
-    h = t.sample(np.array([1.5, 1.95, 2.15, 3.0]), np.array([0.0, 0.0, 0.0, 0.0]))
-    assert np.allclose(h, [0.15, 0.0, 0.15, 0.0], atol=1e-9)
+    # Pallet top 0.15 m, gap to the ground, beam top 0.15 m (scenes/gap.xml); NaN off the grid.
+    h = t.sample(np.array([1.5, 1.95, 2.15, 3.0, 20.0]), np.array([0.0, 0.0, 0.0, 0.0, 0.0]))
+    assert np.allclose(h[:4], [0.15, 0.0, 0.15, 0.0], atol=1e-9) and np.isnan(h[4])
 
 
 def test_python_closed_loop_trots_onto_the_pallet_with_corrections():
@@ -84,19 +127,43 @@ def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
 
     args = {"scene": "flat", "vx": 0.5, "duration": 2.0, "correction": 0, "push": None, "timeout": 300,
             "out": str(tmp_path)}
-    rows = batch.run_batch([0, 1], args, dask="local", workers=2)
-    assert [r["seed"] for r in rows] == [0, 1]
-    assert all(not r.get("failure") and not r["fell"] for r in rows), rows
+    # Seed -1 is a trial the command line refuses; the good trials around it still run.
+    rows = batch.run_batch([0, -1, 1], args, dask="local", workers=2)
+    assert [r["seed"] for r in rows] == [-1, 0, 1]
+    assert "-1" in rows[0]["failure"], rows[0]
+    assert all(not r.get("failure") and not r["fell"] for r in rows[1:]), rows
+    s = batch.summarize(rows)
+    assert (s["trials"], s["failures"], s["falls"]) == (3, 1, 1), s
     # Reproducible: a trial is the same run as that seed's row of `hyq run --seeds`.
     out = tmp_path / "seeds"
     subprocess.run([str(batch.HYQ), "run", "--seeds", "2", "--vx", "0.5", "--duration", "2", "--out", str(out), "--json"],
                    check=True, capture_output=True, cwd=batch.ROOT)
-    import json
     rows_cli = [json.loads(l) for l in (out / "runs.jsonl").read_text().splitlines()]
-    assert [r["speed_mean"] for r in rows_cli] == [r["speed_mean"] for r in rows]
-    bad = dict(args, scene="no_such_scene")
-    rows = batch.run_batch([3], bad, workers=1)
-    assert rows[0]["failure"] and "no scene file" in rows[0]["failure"]
+    assert [r["speed_mean"] for r in rows_cli] == [r["speed_mean"] for r in rows[1:]]
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    from dask.distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
+    yield cluster.scheduler_address
+    cluster.close()
+
+
+def test_bad_trials_on_a_dask_scheduler_are_rows_with_the_reason(tmp_path, dask_cluster):
+    from hyq_vfa import batch
+
+    args = {"scene": "no_such_scene", "vx": 0.5, "duration": 2.0, "correction": 0, "push": None, "timeout": 300,
+            "out": str(tmp_path)}
+    rows = batch.run_batch([3, 4], args, dask=dask_cluster, workers=2)
+    assert [r["seed"] for r in rows] == [3, 4]
+    assert all("no scene file" in r["failure"] for r in rows), rows
+    # Arguments the trial cannot even turn into a command: a failed row on the worker, on
+    # the local pool alike, never an exception that ends the batch.
+    broken = {k: v for k, v in args.items() if k != "out"}
+    for rows in (batch.run_batch([5], broken, dask=dask_cluster), batch.run_batch([5], broken)):
+        assert rows == [{"seed": 5, "failure": "KeyError: 'out'"}]
     assert batch.summarize(rows)["failures"] == 1
 
 

@@ -20,6 +20,11 @@ fn status(r: FmiResult) -> Fmi2Status {
     }
 }
 
+/// What a caught panic said.
+fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
+    panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned()).unwrap_or_default()
+}
+
 /// Run `f` on the instance behind `c`; a panic becomes fmi2Error with a log line.
 fn with<M: Model>(c: Fmi2Component, function: &str, f: impl FnOnce(&mut Instance<M>) -> FmiResult) -> Fmi2Status {
     if c.is_null() {
@@ -31,13 +36,8 @@ fn with<M: Model>(c: Fmi2Component, function: &str, f: impl FnOnce(&mut Instance
     match result {
         Ok(r) => status(r),
         Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_default();
             let inst = unsafe { &mut *(c as *mut Instance<M>) };
-            inst.fail(&format!("{function}: internal error (panic: {what})"));
+            inst.fail(&format!("{function}: internal error (panic: {})", panic_text(&*panic)));
             Fmi2Status::Error
         }
     }
@@ -119,7 +119,16 @@ pub unsafe fn instantiate<M: Model>(
             Err(e) => fail(&format!("fmi2Instantiate: {e}")),
         }
     }));
-    result.unwrap_or(std::ptr::null_mut())
+    result.unwrap_or_else(|panic| {
+        // The importer still learns why it got NULL, if it gave a logger to tell.
+        let _ = catch_unwind(AssertUnwindSafe(|| {
+            if !functions.is_null() {
+                let name = CString::new(str_arg(name).unwrap_or_default()).unwrap_or_default();
+                emit(&*functions, &name, Fmi2Status::Error, Category::Error, &format!("fmi2Instantiate: internal error (panic: {})", panic_text(&*panic)));
+            }
+        }));
+        std::ptr::null_mut()
+    })
 }
 
 /// # Safety
@@ -173,7 +182,11 @@ pub fn reset<M: Model>(c: Fmi2Component) -> Fmi2Status {
 }
 
 fn null_arg<M: Model>(i: &mut Instance<M>, function: &str) -> Logged {
-    i.logger.error(&format!("{function}: a value or value-reference array is NULL"));
+    null_pointer(i, function, "a value or value-reference array")
+}
+
+fn null_pointer<M: Model>(i: &mut Instance<M>, function: &str, what: &str) -> Logged {
+    i.logger.error(&format!("{function}: {what} is NULL"));
     Logged
 }
 
@@ -247,7 +260,7 @@ pub fn strings<M: Model>(c: Fmi2Component, function: &str, n: usize) -> Fmi2Stat
 pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
     with::<M>(c, "fmi2GetFMUstate", |i| {
         if state.is_null() {
-            return Err(null_arg(i, "fmi2GetFMUstate"));
+            return Err(null_pointer(i, "fmi2GetFMUstate", "the FMU state pointer"));
         }
         let snap = i.snapshot()?;
         let old = *state as *mut Snapshot<M>;
@@ -266,7 +279,7 @@ pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState
 pub unsafe fn set_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuState) -> Fmi2Status {
     with::<M>(c, "fmi2SetFMUstate", |i| {
         if state.is_null() {
-            return Err(null_arg(i, "fmi2SetFMUstate"));
+            return Err(null_pointer(i, "fmi2SetFMUstate", "the FMU state"));
         }
         i.restore(&*(state as *const Snapshot<M>))
     })
@@ -288,8 +301,11 @@ pub unsafe fn free_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuStat
 /// FMI 2.0 contract.
 pub unsafe fn serialized_size<M: Model>(c: Fmi2Component, state: Fmi2FmuState, size: *mut usize) -> Fmi2Status {
     with::<M>(c, "fmi2SerializedFMUstateSize", |i| {
-        if state.is_null() || size.is_null() {
-            return Err(null_arg(i, "fmi2SerializedFMUstateSize"));
+        if state.is_null() {
+            return Err(null_pointer(i, "fmi2SerializedFMUstateSize", "the FMU state"));
+        }
+        if size.is_null() {
+            return Err(null_pointer(i, "fmi2SerializedFMUstateSize", "the size pointer"));
         }
         *size = i.serialize(&*(state as *const Snapshot<M>))?.len();
         Ok(())
@@ -300,8 +316,11 @@ pub unsafe fn serialized_size<M: Model>(c: Fmi2Component, state: Fmi2FmuState, s
 /// FMI 2.0 contract.
 pub unsafe fn serialize<M: Model>(c: Fmi2Component, state: Fmi2FmuState, bytes: *mut Fmi2Byte, size: usize) -> Fmi2Status {
     with::<M>(c, "fmi2SerializeFMUstate", |i| {
-        if state.is_null() || bytes.is_null() {
-            return Err(null_arg(i, "fmi2SerializeFMUstate"));
+        if state.is_null() {
+            return Err(null_pointer(i, "fmi2SerializeFMUstate", "the FMU state"));
+        }
+        if bytes.is_null() {
+            return Err(null_pointer(i, "fmi2SerializeFMUstate", "the byte buffer"));
         }
         let data = i.serialize(&*(state as *const Snapshot<M>))?;
         if data.len() > size {
@@ -318,10 +337,10 @@ pub unsafe fn serialize<M: Model>(c: Fmi2Component, state: Fmi2FmuState, bytes: 
 pub unsafe fn deserialize<M: Model>(c: Fmi2Component, bytes: *const Fmi2Byte, size: usize, state: *mut Fmi2FmuState) -> Fmi2Status {
     with::<M>(c, "fmi2DeSerializeFMUstate", |i| {
         let Some(data) = slice(bytes as *const u8, size) else {
-            return Err(null_arg(i, "fmi2DeSerializeFMUstate"));
+            return Err(null_pointer(i, "fmi2DeSerializeFMUstate", "the byte buffer"));
         };
         if state.is_null() {
-            return Err(null_arg(i, "fmi2DeSerializeFMUstate"));
+            return Err(null_pointer(i, "fmi2DeSerializeFMUstate", "the FMU state pointer"));
         }
         let snap = i.deserialize(data)?;
         let old = *state as *mut Snapshot<M>;

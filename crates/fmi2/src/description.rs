@@ -165,10 +165,38 @@ mod tests {
         for other in [&renamed, &swapped, &caus] {
             assert_ne!(other.guid(), g);
         }
-        // A description text is not part of the interface.
+        // And a type, a variability.
+        let mut typed = a.clone();
+        typed.variables[1].var_type = VarType::Integer;
+        let mut tunable = a.clone();
+        tunable.variables[1].variability = Variability::Discrete;
+        assert_ne!(typed.guid(), g);
+        assert_ne!(tunable.guid(), g);
+        // A description text, a unit or a start value is not part of the interface.
         let mut doc = a.clone();
         doc.variables[0].description = "changed".into();
+        doc.variables[0].unit = Some("m");
+        doc.variables[0].start = Some(1.0);
         assert_eq!(doc.guid(), g);
+    }
+
+    #[test]
+    fn the_xml_writes_the_guid_and_every_variable() {
+        let mut b = var("b", 0, Causality::Output);
+        b.var_type = VarType::Boolean;
+        let mut p = var("p<&>", 1, Causality::Parameter);
+        p.variability = Variability::Fixed;
+        p.start = Some(0.5);
+        let d = description(vec![var("a", 0, Causality::Input), b, p]);
+        let x = crate::xml(&d);
+        assert!(x.contains(&format!(" guid=\"{}\" ", d.guid())), "{x}");
+        assert!(x.contains(r#"<ScalarVariable name="a" valueReference="0" description="" causality="input" variability="continuous"><Real/></ScalarVariable>"#), "{x}");
+        assert!(x.contains(r#"name="b" valueReference="0" description="" causality="output" variability="continuous" initial="calculated"><Boolean/>"#), "{x}");
+        assert!(x.contains(r#"name="p&lt;&amp;&gt;" valueReference="1" description="" causality="parameter" variability="fixed"><Real start="0.5"/>"#), "{x}");
+        // The only output is the second variable: it is both an output and an initial unknown.
+        let structure = &x[x.find("<ModelStructure>").unwrap()..];
+        assert_eq!(structure.matches(r#"<Unknown index="2"/>"#).count(), 2, "{structure}");
+        assert_eq!(structure.matches("<Unknown ").count(), 2, "{structure}");
     }
 
     #[test]
@@ -176,5 +204,12 @@ mod tests {
         assert!(description(vec![var("a", 0, Causality::Input), var("b", 1, Causality::Output)]).check().is_ok());
         assert!(description(vec![var("a", 0, Causality::Input), var("b", 2, Causality::Output)]).check().is_err());
         assert!(description(vec![var("a", 0, Causality::Input), var("a", 1, Causality::Output)]).check().is_err());
+        // Density is per type: every type counts from 0.
+        let mut flag = var("flag", 0, Causality::Input);
+        flag.var_type = VarType::Boolean;
+        assert!(description(vec![var("a", 0, Causality::Input), flag.clone(), var("b", 1, Causality::Output)]).check().is_ok());
+        flag.vr = 1;
+        let e = description(vec![var("a", 0, Causality::Input), flag]).check().unwrap_err();
+        assert!(e.contains("Boolean value references are not dense"), "{e}");
     }
 }

@@ -1,0 +1,111 @@
+//! The command line as a user runs it (target/release/hyq, on the FMU under test): `hyq
+//! demo`, `hyq templates collect` and `hyq bench`, each small, write the files and JSON
+//! they promise; a `hyq run` batch survives a trial that panics.
+
+mod common;
+
+use hyq_training::templates::dataset::TemplateSet;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn hyq(args: &[&str], cwd: &Path) -> Output {
+    // The `hyq` of this build: cargo builds it for the integration tests.
+    let out = Command::new(env!("CARGO_BIN_EXE_hyq"))
+        .args(args)
+        .env("HYQ_FMU", common::fmu_path())
+        .current_dir(cwd)
+        .output()
+        .expect("hyq runs");
+    assert!(out.status.success(), "hyq {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+fn json(text: &[u8]) -> serde_json::Value {
+    let s = String::from_utf8_lossy(text);
+    serde_json::from_str(s.lines().last().unwrap_or_default()).unwrap_or_else(|e| panic!("{e}: {s}"))
+}
+
+#[test]
+fn demo_writes_its_table_json_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let o = hyq(&["demo", "--seeds", "1", "--duration", "3", "--out", out.to_str().unwrap()], dir.path());
+    let text = String::from_utf8_lossy(&o.stdout);
+    let modes = ["off", "heuristic", "cnn"];
+    let results: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let rows = results.as_array().unwrap();
+    assert_eq!(rows.iter().map(|r| r["correction"].as_str().unwrap()).collect::<Vec<_>>(), modes);
+    let table = std::fs::read_to_string(out.join("results.md")).unwrap();
+    for (mode, r) in modes.iter().zip(rows) {
+        let s = &r["summary"];
+        assert_eq!((s["runs"].as_u64(), s["failures"].as_u64(), s["scene"].as_str()), (Some(1), Some(0), Some("gap")), "{mode}: {s}");
+        assert!(s["speed_mean"].as_f64().unwrap() > 0.2, "{mode}: it trotted forward: {s}");
+        assert!(table.contains(&format!("| {mode} | 1 |")), "{table}");
+        assert!(text.contains(&format!("| {mode} | 1 |")), "the table is printed: {text}");
+        // Seed 0 of each mode keeps its log and plots.
+        for f in ["log.csv", "trunk_height.png", "speed.png", "feet_side.png"] {
+            let p = out.join(mode).join(f);
+            assert!(std::fs::metadata(&p).map(|m| m.len() > 0).unwrap_or(false), "{} is missing", p.display());
+        }
+    }
+    let csv = std::fs::read_to_string(out.join("off/log.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().starts_with("time,base_x"), "CSV header");
+    assert_eq!(csv.lines().count(), 3001, "a row per 1 ms step of 3 s, and the header");
+    assert!(std::fs::metadata(out.join("crossed.png")).unwrap().len() > 0);
+}
+
+#[test]
+fn templates_collect_writes_the_templates_it_met() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sim.safetensors");
+    let fmu = common::fmu_path();
+    hyq(&["templates", "collect", "--count", "30", "--seed", "7", "--duration", "3", "--fmu", fmu.to_str().unwrap(), "--out", out.to_str().unwrap()], dir.path());
+    let set = TemplateSet::read(&out).unwrap();
+    assert_eq!(set.len(), 30);
+    assert_eq!(set.terrain.as_ref().map(Vec::len), Some(30), "a terrain kind per template");
+    let collection: serde_json::Value = serde_json::from_str(&set.metadata["collection"]).unwrap();
+    assert_eq!((collection["count"].as_u64(), collection["seed"].as_u64()), (Some(30), Some(7)));
+    // Templates cut from a map of real terrain: most cells known, heights finite.
+    for t in &set.templates {
+        let known: Vec<f64> = hyq_foothold::Cell::all().filter_map(|c| t.height(c)).collect();
+        assert!(known.len() > 200 && known.iter().all(|h| h.is_finite() && h.abs() < 1.0), "{} known cells", known.len());
+    }
+    // The same seed collects the same templates.
+    let again = dir.path().join("again.safetensors");
+    hyq(&["templates", "collect", "--count", "30", "--seed", "7", "--duration", "3", "--fmu", fmu.to_str().unwrap(), "--out", again.to_str().unwrap()], dir.path());
+    let again = TemplateSet::read(&again).unwrap();
+    assert_eq!(again.metadata, set.metadata);
+    let differ: Vec<usize> = (0..30).filter(|&n| again.templates[n] != set.templates[n]).collect();
+    assert!(differ.is_empty(), "templates {differ:?} differ");
+}
+
+#[test]
+fn bench_reports_both_evaluators_as_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = hyq(&["bench", "--count", "40", "--repeat", "1", "--json"], dir.path());
+    let j = json(&o.stdout);
+    assert_eq!(j["count"].as_u64(), Some(40), "{j}");
+    for key in ["heuristic_us_min", "heuristic_us_median", "heuristic_us_max", "cnn_us_median", "cnn_us_p99", "speedup_median"] {
+        let v = j[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {j}"));
+        assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+    }
+    assert!(j["heuristic_us_min"].as_f64() <= j["heuristic_us_median"].as_f64() && j["heuristic_us_median"].as_f64() <= j["heuristic_us_max"].as_f64());
+    assert!(!j["cnn_arch"].as_str().unwrap_or_default().is_empty(), "{j}");
+}
+
+#[test]
+fn a_batch_turns_a_panicking_trial_into_a_failure_row() {
+    // A duration too long to reserve the trace for panics inside the run (capacity
+    // overflow: the one panic found reachable from the command line, a bug of its own);
+    // the batch catches it per trial and still writes its rows and summary.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("batch");
+    let o = hyq(&["run", "--seeds", "2", "--duration", "1e20", "--json", "--out", out.to_str().unwrap()], dir.path());
+    let summary = json(&o.stdout);
+    assert_eq!((summary["runs"].as_u64(), summary["failures"].as_u64(), summary["falls"].as_u64()), (Some(2), Some(2), Some(2)), "{summary}");
+    let rows: Vec<serde_json::Value> = std::fs::read_to_string(out.join("runs.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(rows.len(), 2);
+    for (seed, r) in rows.iter().enumerate() {
+        assert_eq!((r["seed"].as_u64(), r["failure"].as_str()), (Some(seed as u64), Some("the trial panicked")), "{r}");
+    }
+}
