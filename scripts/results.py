@@ -202,6 +202,47 @@ def batch(out: pathlib.Path) -> str:
                     [[s["trials"], crossed, s["falls"], s["failures"], f(s["speed_mean"])]]))
 
 
+def swing(out: pathlib.Path) -> str:
+    d = out / "swing"
+    diffs = [(label, load(d / f"diff_{n}.json")) for label, n in
+             [("2,000 generated (bench)", "bench"), ("held-out half", "heldout"), ("fresh simulation, seed 99", "fresh99")]]
+    if not any(x for _, x in diffs):
+        return missing("swing")
+    text = ("The heuristics judge the paper's nominal swing (an arc with its apex at mid-swing) by default; "
+            "`--judged-swing flown` makes them judge the swing the controller flies (`hyq_locomotion::swing`). "
+            "Label differences (`scripts/label_diff.py`):\n\n")
+    rows = []
+    for label, x in diffs:
+        if x is None:
+            continue
+        pc = x["per_criterion"]
+        rows.append([label, x["templates"], f(pc["frontal_collision"]["a_pct"], 2) + " -> " + f(pc["frontal_collision"]["b_pct"], 2),
+                     f(pc["frontal_collision"]["differs_pct"], 2), f(x["safe_differs_pct"], 2), f(x["optimal_differs_pct"], 2)])
+    text += table(["templates", "count", "frontal collision cells, arc -> flown (%)", "frontal verdict differs (%)",
+                   "safe verdict differs (%)", "optimal cell differs (%)"], rows)
+    rows = []
+    for label, n in [("off", "gap_arc_m0"), ("heuristics, arc", "gap_arc_m2"), ("heuristics, flown", "gap_flown_m2"),
+                     ("CNN, arc (shipped)", "gap_arc_m1"), ("CNN trained on flown labels", "gap_flown_m1")]:
+        s = load(d / f"{n}.json")
+        if s is not None:
+            rows.append(batch_row(label, s))
+    if rows:
+        text += ("\nThe gap course, `hyq run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=M`, "
+                 "with the shipped FMU and with one packaged with the flown network (`hyq package --weights`):\n\n"
+                 + table(["judge"] + BATCH_HEADER[1:], rows))
+    rows = []
+    for label, n in [("flown network, its held-out half", "eval_flown_heldout"), ("flown network, fresh seed 99", "eval_flown_fresh99"),
+                     ("shipped (arc) network, fresh seed 99", "eval_arc_fresh99")]:
+        e = load(d / f"{n}.json")
+        if e is not None:
+            st = e["sets"][0]
+            rows.append([label, st["count"], f(st["optimal_pct"], 2), f(st["safe_pct"], 2)])
+    if rows:
+        text += ("\nA network trained the shipped way on flown labels (`hyq dataset/train --judged-swing flown`), "
+                 "each judged against labels of its own swing:\n\n" + table(["network, templates", "count", "optimal %", "safe %"], rows))
+    return text
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo),
     ("The trot, blind", trot),
@@ -211,6 +252,7 @@ SECTIONS = [
     ("Time per template", bench),
     ("fmi2DoStep cost", dostep),
     ("Monte-Carlo batch on Dask", batch),
+    ("Which swing the heuristics judge", swing),
 ]
 
 

@@ -6,8 +6,9 @@
 #   bash scripts/results.sh              # everything (about 15 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Sections: machine demo trot stand templates evaluate bench dostep batch. Timing
-# sections (bench, dostep) want an otherwise idle machine.
+# Sections: machine demo trot stand templates evaluate bench dostep batch, and swing
+# (about 30 min, trains a network; not in the default list). Timing sections (bench,
+# dostep) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -89,11 +90,39 @@ batch() {
     --dask local --workers 2 --out "$out/batch" --json > "$out/batch.json"
 }
 
+swing() {
+  say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
+  local d="$out/swing"; mkdir -p "$d"
+  "$hyq" templates generate --count 2000 --seed 1 --out "$d/bench.safetensors"
+  [ -f target/cnn/dataset/test.safetensors ] || "$hyq" evaluate --json > /dev/null
+  [ -f "$d/fresh99.safetensors" ] || "$hyq" templates collect --count 3000 --seed 99 --out "$d/fresh99.safetensors"
+  for set in bench fresh99; do
+    for s in arc flown; do
+      "$hyq" templates label "$d/$set.safetensors" --judged-swing "$s" --out "$d/${set}_$s.safetensors" --json > /dev/null
+    done
+    .venv/bin/python scripts/label_diff.py "$d/${set}_arc.safetensors" "$d/${set}_flown.safetensors" > "$d/diff_$set.json"
+  done
+  "$hyq" templates label target/cnn/dataset/test.safetensors --judged-swing flown --out "$d/heldout_flown.safetensors" --json > /dev/null
+  .venv/bin/python scripts/label_diff.py target/cnn/dataset/test.safetensors "$d/heldout_flown.safetensors" > "$d/diff_heldout.json"
+  "$hyq" dataset --artificial 40000 --collected target/cnn/collected.safetensors --seed 1 --judged-swing flown --out "$d/ds_flown" --json > "$d/ds_flown.json"
+  "$hyq" train --data "$d/ds_flown" --seed 1 --arch g,8k1,8k1,c --epochs 60 --judged-swing flown --out "$d/flown/cnn.safetensors" --json > "$d/train_flown.json"
+  "$hyq" evaluate --weights "$d/flown/cnn.safetensors" --data "$d/ds_flown" --json > "$d/eval_flown_heldout.json"
+  "$hyq" evaluate --weights "$d/flown/cnn.safetensors" --templates "$d/fresh99.safetensors" --json > "$d/eval_flown_fresh99.json"
+  "$hyq" evaluate --templates "$d/fresh99.safetensors" --json > "$d/eval_arc_fresh99.json"
+  "$hyq" package --weights "$d/flown/cnn.safetensors" --out "$d/hyq_vfa_flown.fmu" --quiet
+  "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=0 --json --out "$d/gap_arc_m0" > "$d/gap_arc_m0.json"
+  for m in 1 2; do
+    "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=$m --json --out "$d/gap_arc_m$m" > "$d/gap_arc_m$m.json"
+    "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=$m --fmu "$d/hyq_vfa_flown.fmu" --json \
+      --out "$d/gap_flown_m$m" > "$d/gap_flown_m$m.json"
+  done
+}
+
 sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing) "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done
