@@ -64,7 +64,7 @@ pub struct CnnTiming {
     pub speedup_median: f64,
     /// Four legs at the CNN's p99, against the 4 ms command period, %.
     pub four_legs_p99_pct_of_4ms: f64,
-    /// The SIMD path the CPU runs ("avx512f", "avx2+fma" or "portable").
+    /// The SIMD path the CPU runs ("avx2+fma" or "portable").
     pub simd: String,
 }
 
@@ -90,9 +90,6 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 pub fn simd_path() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return "avx512f";
-        }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             return "avx2+fma";
         }

@@ -52,9 +52,9 @@
 //! **Cost.** Loading reads and checks the file (allocates; done once at instantiation).
 //! [`Cnn::scores`] and [`Cnn::best`] allocate nothing and cannot panic: the buffers live
 //! in a [`CnnScratch`] of fixed size. The inner loops run 16 lanes per template row or 8
-//! channels per cell; they are compiled three times (AVX-512F, AVX2 + FMA, portable) and
-//! the widest one the CPU has is picked at run time (`is_x86_feature_detected!`), so the
-//! binary runs on any x86-64.
+//! channels per cell; they are compiled twice (AVX2 + FMA, portable) and the AVX2 path is
+//! picked at run time where the CPU has it (`is_x86_feature_detected!`), so the binary runs
+//! on any x86-64. There is no AVX-512 path: none of our machines could test one.
 
 mod full;
 mod pointwise;
@@ -353,7 +353,7 @@ mod tests {
     #[test]
     fn the_full_pass_is_the_definition_on_every_path() {
         let table = Arc::new(ClearanceTable::new(&heuristic()));
-        // One block and several, 8- and 16-channel AVX-512 blocks, with and without the planes and the criteria head.
+        // One block and several, narrow and wide layers, with and without the planes and the criteria head.
         for (k, arch) in ["4k1", "6k1,5k1", "8k1,3k1,4k1", "4k1,c", "g,4k1,c", "g,8k1,8k1,c", "g,16k1,c", "g,32k1,4k1,c"].into_iter().enumerate() {
             let parsed = parse_arch(arch).unwrap();
             let tensors = random_tensors(&parsed, 3 + k as u64);

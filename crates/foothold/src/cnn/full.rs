@@ -73,10 +73,6 @@ struct Blocked {
     cout: usize,
     /// [cout / BLOCK][cin][BLOCK] for [`conv`] and [`conv_avx2`] (see [`blocked`]).
     narrow: Vec<f32>,
-    /// [cout / wide][cin][wide] for [`conv_avx512`].
-    wide_weights: Vec<f32>,
-    /// Output channels per block of [`conv_avx512`]: 8 or 16.
-    wide: usize,
     bias: Vec<f32>,
 }
 
@@ -110,10 +106,7 @@ impl FullPass {
         let layers = w
             .layers
             .iter()
-            .map(|l| {
-                let wide = if l.cout <= 8 { 8 } else { 16 };
-                Blocked { cin: l.cin, cout: l.cout, narrow: blocked(l, BLOCK), wide_weights: blocked(l, wide), wide, bias: l.bias.clone() }
-            })
+            .map(|l| Blocked { cin: l.cin, cout: l.cout, narrow: blocked(l, BLOCK), bias: l.bias.clone() })
             .collect();
         FullPass { layers, bias_map: w.bias_map.clone(), clearance, criteria }
     }
@@ -124,39 +117,28 @@ impl FullPass {
     pub(super) fn scores(&self, t: &Template, table: Option<&ClearanceTable>, disk: &[(i32, i32)], scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has AVX-512F.
-                return unsafe { self.forward_avx512(t, table, disk, scratch, out) };
-            }
             if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 // SAFETY: the CPU has AVX2 and FMA.
                 return unsafe { self.forward_avx2(t, table, disk, scratch, out) };
             }
         }
-        self.forward::<false, false>(t, table, disk, scratch, out)
+        self.forward::<false>(t, table, disk, scratch, out)
     }
 
     /// [`Self::scores`] on the portable path (no SIMD beyond the baseline target's), for tests.
     pub(super) fn scores_portable(&self, t: &Template, table: Option<&ClearanceTable>, disk: &[(i32, i32)], scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
-        self.forward::<false, false>(t, table, disk, scratch, out)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn forward_avx512(&self, t: &Template, table: Option<&ClearanceTable>, disk: &[(i32, i32)], scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
-        self.forward::<true, true>(t, table, disk, scratch, out)
+        self.forward::<false>(t, table, disk, scratch, out)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn forward_avx2(&self, t: &Template, table: Option<&ClearanceTable>, disk: &[(i32, i32)], scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
-        self.forward::<true, false>(t, table, disk, scratch, out)
+        self.forward::<true>(t, table, disk, scratch, out)
     }
 
-    /// The pass; `FMA`: fused multiply-add and AVX2 (only where the CPU has them);
-    /// `WIDE`: AVX-512F.
+    /// The pass; `FMA`: fused multiply-add and AVX2 (only where the CPU has them).
     #[inline(always)]
-    fn forward<const FMA: bool, const WIDE: bool>(&self, t: &Template, table: Option<&ClearanceTable>, disk: &[(i32, i32)], scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
+    fn forward<const FMA: bool>(&self, t: &Template, table: Option<&ClearanceTable>, disk: &[(i32, i32)], scratch: &mut CnnScratch, out: &mut [f32; TEMPLATE_CELLS]) {
         let mut features = [0.0f32; INPUT_CHANNELS * TEMPLATE_CELLS];
         input_features(t, &mut features);
         let (a, b) = (&mut scratch.a[..], &mut scratch.b[..]);
@@ -176,16 +158,8 @@ impl FullPass {
         for (i, layer) in self.layers.iter().enumerate() {
             let map = if i == 0 { self.bias_map.get(kind * layer.cout * TEMPLATE_CELLS..(kind + 1) * layer.cout * TEMPLATE_CELLS) } else { None };
             #[cfg(target_arch = "x86_64")]
-            if WIDE {
-                // SAFETY: WIDE is set only by the AVX-512F entry point.
-                unsafe {
-                    match layer.wide {
-                        8 => conv_avx512::<8>(layer, map, src, dst, i != last),
-                        _ => conv_avx512::<16>(layer, map, src, dst, i != last),
-                    }
-                }
-            } else if FMA {
-                // SAFETY: FMA is set only by the AVX2+FMA and AVX-512F entry points.
+            if FMA {
+                // SAFETY: FMA is set only by the AVX2+FMA entry point.
                 unsafe { conv_avx2(layer, map, src, dst, i != last) };
             } else {
                 conv(layer, map, src, dst, i != last);
@@ -218,14 +192,6 @@ impl FullPass {
         // No margin set: the cell alone.
         let disk = if disk.is_empty() { &[(0, 0)][..] } else { disk };
         let mut safe = [[f32::INFINITY; LANES]; N];
-        #[cfg(target_arch = "x86_64")]
-        if WIDE {
-            // SAFETY: WIDE is set only by the AVX-512F entry point.
-            unsafe { erode_avx512(&pp, disk, &mut safe) };
-        } else {
-            erode(&pp, disk, &mut safe);
-        }
-        #[cfg(not(target_arch = "x86_64"))]
         erode(&pp, disk, &mut safe);
         let mirror = !t.leg.is_left();
         for (v, dst) in safe.iter().zip(out.chunks_exact_mut(N)) {
@@ -264,79 +230,12 @@ fn erode(pp: &Passes, disk: &[(i32, i32)], safe: &mut Rows) {
     }
 }
 
-/// [`erode`] with one zmm register per row.
-///
-/// # Safety
-/// The CPU has AVX-512F. (Offsets beyond MAX_MARGIN are skipped, so every load is inside `pp`.)
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn erode_avx512(pp: &Passes, disk: &[(i32, i32)], safe: &mut Rows) {
-    use std::arch::x86_64::*;
-    let reach = MAX_MARGIN as i32;
-    if disk.iter().any(|(dr, dc)| dr.abs() > reach || dc.abs() > reach) {
-        return erode(pp, disk, safe);
-    }
-    for (y, v) in safe.iter_mut().enumerate() {
-        let mut m = _mm512_set1_ps(f32::INFINITY);
-        for &(dr, dc) in disk {
-            let row = pp.as_ptr().add((reach + y as i32 + dr) as usize) as *const f32;
-            m = _mm512_min_ps(m, _mm512_loadu_ps(row.add((reach + dc) as usize)));
-        }
-        _mm512_storeu_ps(v.as_mut_ptr(), m);
-    }
-}
-
 /// Planes of 15 x 15 into the planes `first..` of `dst` (the 16th lanes untouched).
 fn into_planes(planes: &[f32], dst: &mut [f32], first: usize) {
     for (c, plane) in planes.chunks_exact(TEMPLATE_CELLS).enumerate() {
         let Some(d) = dst.get_mut((first + c) * PLANE..(first + c + 1) * PLANE) else { return };
         for (row, src) in d.chunks_exact_mut(LANES).zip(plane.chunks_exact(N)) {
             row[..N].copy_from_slice(src);
-        }
-    }
-}
-
-/// [`conv`] for AVX-512F: B output channels (8 or 16) of one row in B zmm registers, each
-/// input row loaded once for all of them.
-///
-/// # Safety
-/// The CPU has AVX-512F. (Sizes are checked here: a layer that does not fit returns.)
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn conv_avx512<const B: usize>(l: &Blocked, map: Option<&[f32]>, input: &[f32], output: &mut [f32], relu: bool) {
-    use std::arch::x86_64::*;
-    let blocks = l.cout.div_ceil(B);
-    // Every load below stays inside these bounds.
-    if l.wide != B || input.len() < l.cin * PLANE || output.len() < l.cout * PLANE || l.wide_weights.len() < blocks * l.cin * B || l.bias.len() < l.cout {
-        return;
-    }
-    if map.is_some_and(|m| m.len() < l.cout * TEMPLATE_CELLS) {
-        return;
-    }
-    const ROW_MASK: __mmask16 = (1 << N) - 1;
-    for blk in 0..blocks {
-        let channels = (l.cout - blk * B).min(B);
-        for y in 0..N {
-            let mut acc = [_mm512_setzero_ps(); B];
-            for (b, a) in acc.iter_mut().enumerate().take(channels) {
-                let co = blk * B + b;
-                *a = match map {
-                    Some(m) => _mm512_maskz_loadu_ps(ROW_MASK, m.as_ptr().add(co * TEMPLATE_CELLS + y * N)),
-                    None => _mm512_set1_ps(*l.bias.get_unchecked(co)),
-                };
-            }
-            let mut wp = l.wide_weights.as_ptr().add(blk * l.cin * B);
-            for ci in 0..l.cin {
-                let src = _mm512_loadu_ps(input.as_ptr().add(ci * PLANE + y * LANES));
-                for (b, a) in acc.iter_mut().enumerate() {
-                    *a = _mm512_fmadd_ps(_mm512_set1_ps(*wp.add(b)), src, *a);
-                }
-                wp = wp.add(B);
-            }
-            for (b, a) in acc.iter().enumerate().take(channels) {
-                let v = if relu { _mm512_max_ps(*a, _mm512_setzero_ps()) } else { *a };
-                _mm512_mask_storeu_ps(output.as_mut_ptr().add((blk * B + b) * PLANE + y * LANES), ROW_MASK, v);
-            }
         }
     }
 }

@@ -301,8 +301,8 @@ impl Pointwise {
     /// exactly when the network reads them; `order`: per side every cell in order of preference.
     pub(super) fn choose(&self, t: &Template, table: Option<&ClearanceTable>, threshold: f32, order: &[[Cell; TEMPLATE_CELLS]; 2]) -> Option<Cell> {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") || (std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")) {
-            // SAFETY: the CPU has AVX2 and FMA (every AVX-512F CPU has both); the full
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX2 and FMA; the full
             // pass fuses its multiply-adds on these CPUs too.
             return unsafe { self.choose_fma(t, table, threshold, order) };
         }
