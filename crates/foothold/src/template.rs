@@ -28,7 +28,7 @@ pub const CELL_SIZE: f64 = 0.02;
 /// Row and column of the centre cell.
 pub const CENTRE: usize = TEMPLATE_SIZE / 2;
 
-/// A leg, in the order used everywhere (model_description::LEGS).
+/// A leg, in the order used everywhere (`hyq_robot::legs::LEGS`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Leg {
     LF = 0,
