@@ -6,14 +6,15 @@
 #   bash scripts/results.sh              # everything (about 15 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Sections: machine demo trot stand templates evaluate bench dostep batch, and swing
-# (about 30 min, trains a network; not in the default list). Timing sections (bench,
+# Sections: machine demo trot stand templates evaluate bench dostep batch, and the opt-in
+# camera (about 1 h) and swing (about 30 min, trains a network). Timing sections (bench,
 # dostep) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh
-hyq=./target/release/hyq
+# HYQ_BIN / HYQ_FMU run a copy of the binary and FMU (so a rebuild cannot change a long run).
+hyq=${HYQ_BIN:-./target/release/hyq}
 out=out/results
 mkdir -p "$out" docs/results
 say() { printf '\033[1m[results]\033[0m %s\n' "$*" >&2; }
@@ -90,6 +91,16 @@ batch() {
     --dask local --workers 2 --out "$out/batch" --json > "$out/batch.json"
 }
 
+camera() {
+  say "camera: the gap course mapped by the robot's camera, 50 seeds per mode; noise and drift scaled (about 1 h on 2 cores)"
+  local d="$out/camera"; mkdir -p "$d"
+  "$hyq" demo --seeds 50 --out "$d/exact" > "$d/exact.txt"
+  for nd in 1,1 2,1 1,2 2,2 0,1 4,1 1,0 1,4; do
+    local n=${nd%,*} k=${nd#*,}
+    "$hyq" demo --seeds 50 --perception camera --perception-noise "$n" --drift "$k" --out "$d/n${n}_d${k}" > "$d/n${n}_d${k}.txt"
+  done
+}
+
 swing() {
   say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
   local d="$out/swing"; mkdir -p "$d"
@@ -122,7 +133,10 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|swing)
+      "$s"
+      # The commit each section's figures come from (sections are rerun one by one).
+      echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done
