@@ -13,7 +13,8 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh
-# HYQ_BIN / HYQ_FMU run a copy of the binary and FMU (so a rebuild cannot change a long run).
+# HYQ_BIN / HYQ_FMU run a copy of the binary and FMU (so a rebuild cannot change a long run;
+# run a copy of this script too: bash reads a script as it runs it).
 hyq=${HYQ_BIN:-./target/release/hyq}
 out=out/results
 mkdir -p "$out" docs/results
@@ -134,9 +135,9 @@ sections=("$@")
 for s in "${sections[@]}"; do
   case "$s" in
     machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|swing)
-      "$s"
       # The commit each section's figures come from (sections are rerun one by one).
-      echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit" ;;
+      echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
+      "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done
