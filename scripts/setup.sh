@@ -8,8 +8,9 @@ cd "$root"
 
 log() { printf '\033[1m[setup %s]\033[0m %s\n' "$(date +%T)" "$*" >&2; }
 
-# Debian packages: fontconfig/freetype for the plots' text, DejaVu fonts.
-apt_packages=(libfontconfig1-dev libfreetype-dev fonts-dejavu-core pkg-config)
+# Debian packages: fontconfig/freetype for the plots' text, DejaVu fonts; Mesa's EGL for
+# MuJoCo's offscreen renderer (the videos), no display needed.
+apt_packages=(libfontconfig1-dev libfreetype-dev fonts-dejavu-core pkg-config libegl1 libegl-mesa0 libgl1-mesa-dri)
 missing=()
 for p in "${apt_packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

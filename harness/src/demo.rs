@@ -34,6 +34,9 @@ pub struct DemoArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub perception: PerceptionArgs,
+    /// Skip the videos (seed 0 of each correction mode, <out>/<mode>/video.mp4).
+    #[arg(long)]
+    pub no_video: bool,
 }
 
 /// The correction modes the FMU offers: (name, correction.mode).
@@ -68,6 +71,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             settle: None,
             parameters: vec![("correction.mode".into(), *mode)],
             perception: a.perception.clone(),
+            video: !a.no_video,
         })
         .collect();
     let bar = ProgressBar::new(jobs.len() as u64);
@@ -75,7 +79,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let results: Vec<(usize, RunSummary)> = jobs
         .par_iter()
         .map(|&(m, seed)| {
-            // Seed 0 of each mode keeps its log and plots.
+            // Seed 0 of each mode keeps its log, plots and video.
             let dir = (seed == 0).then(|| args[m].out.clone());
             let r = trial(&args[m], &fmu, seed, dir.as_deref());
             bar.inc(1);

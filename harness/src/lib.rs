@@ -2,6 +2,8 @@
 //! command line does.
 
 pub mod bench;
+pub mod camera_frame;
 pub mod demo;
+pub mod map_figure;
 pub mod package;
 pub mod run;

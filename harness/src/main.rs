@@ -1,7 +1,7 @@
 //! `hyq`: run the hyq_vfa FMU against MuJoCo HyQ, package it, and work with templates.
 
 use clap::{Parser, Subcommand};
-use hyq::{bench, demo, package, run};
+use hyq::{bench, camera_frame, demo, package, run};
 use hyq_training::{cnn, templates};
 
 #[derive(Parser, Debug)]
@@ -21,6 +21,8 @@ enum Command {
     Run(run::RunArgs),
     /// The gap-crossing demo: blind against corrected footholds, table and plots.
     Demo(demo::DemoArgs),
+    /// One frame of HyQ's depth camera in a scene, as a PNG depth image.
+    Camera(camera_frame::CameraArgs),
     /// Build the .fmu from the release library.
     Package(package::PackageArgs),
     /// Generate, label and show terrain templates.
@@ -47,6 +49,7 @@ fn main() {
     let result = match cli.command {
         Command::Run(a) => run::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Camera(a) => camera_frame::run(a),
         Command::Package(a) => package::run(a),
         Command::Templates(c) => templates::run(c),
         Command::Bench(a) => bench::run(a),

@@ -1,7 +1,8 @@
 //! `hyq run`: closed-loop runs of the FMU against MuJoCo HyQ in a scene: one run
 //! (CSV log, plots, summary) or a batch over seeds in parallel (table, --json).
 
-use hyq_sim::closed_loop::{self, LoopConfig, Push, Sample, Trace};
+use crate::map_figure::MapFigure;
+use hyq_sim::closed_loop::{self, LoopConfig, Push, Sample, TimeSplit, Trace};
 use fmi2_import::Fmu;
 use hyq_sim::perception::{CameraSetup, PerceptionMode};
 use hyq_sim::plant::{scene_path, Plant};
@@ -63,6 +64,11 @@ pub struct RunArgs {
     /// Set an FMU parameter by name before initialisation: NAME=VALUE (repeatable).
     #[arg(long = "set", value_parser = parse_parameter)]
     pub parameters: Vec<(String, f64)>,
+    /// Render the run (the first seed of a batch) as video.mp4 in its output folder:
+    /// MuJoCo's offscreen renderer over the log, a chase camera with the depth camera's
+    /// view inset (python -m hyq_vfa.video, in the set-up's .venv).
+    #[arg(long)]
+    pub video: bool,
     #[command(flatten)]
     pub perception: PerceptionArgs,
 }
@@ -153,6 +159,8 @@ pub struct RunSummary {
     pub speed_mean: f64,
     pub lateral_speed_mean: f64,
     pub realtime_factor: f64,
+    /// Where the loop's wall time went, s.
+    pub time_split: TimeSplit,
     /// With the camera: RMS height error of the known cells of the swing legs' templates
     /// (around their nominal footholds, every 20 ms of swing, after settling), against
     /// the exact terrain, m.
@@ -219,6 +227,7 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
         speed_mean: settled.iter().map(|s| s.velocity_h[0]).sum::<f64>() / n,
         lateral_speed_mean: settled.iter().map(|s| s.velocity_h[1]).sum::<f64>() / n,
         realtime_factor: simulated / trace.wall_seconds.max(1e-9),
+        time_split: trace.time,
         map_rmse_m: trace.map_quality(settle).map(|q| q.rmse_m),
         unknown_share: trace.map_quality(settle).map(|q| q.unknown_share),
     }
@@ -241,6 +250,14 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         }
     }
     let csv = out.map(|o| o.join("log.csv"));
+    let camera = matches!(args.perception.perception, PerceptionKind::Camera);
+    let x_end = plant.obstacle_end_x().map(|e| e + 0.5).unwrap_or((args.vx.abs() * args.duration).clamp(1.0, 10.0));
+    let mut figure = out.filter(|_| args.trotting()).map(|_| MapFigure::new(&plant, camera, x_end));
+    let mut observe = |s: &hyq_sim::plant::PlantState, d: &closed_loop::Diagnostics| {
+        if let Some(f) = figure.as_mut() {
+            f.observe(s, d);
+        }
+    };
     let mut inst = fmu.instantiate(&format!("hyq-{seed}"), false)?;
     let mut cfg = LoopConfig {
         duration: args.duration,
@@ -250,7 +267,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         stop_at: None,
         parameters: &args.parameters,
         csv: csv.as_deref(),
-        observer: None,
+        observer: Some(&mut observe),
     };
     let trace = closed_loop::run_with(fmu, &mut inst, &mut plant, &mut cfg, &args.perception.mode(seed))?;
     let summary = summarize(args, seed, &trace, plant.obstacle_end_x());
@@ -266,8 +283,47 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         if let Err(e) = plots(args, &trace, &profile, o) {
             eprintln!("seed {seed}: plots not written: {e:#}");
         }
+        if let Some(f) = figure.as_ref() {
+            let source = if camera { "the map HyQ built with its camera" } else { "the exact terrain" };
+            let title = format!("Scene {}, {source}: footholds nominal (hollow) and corrected (filled), feet paths", args.scene);
+            if let Err(e) = f.draw(&o.join("map_top.png"), &title, &trace) {
+                eprintln!("seed {seed}: map figure not written: {e:#}");
+            }
+        }
+        if args.video {
+            // A video that cannot be made loses the video, not the trial.
+            if let Err(e) = video(args, o) {
+                eprintln!("seed {seed}: video not written: {e:#}");
+            }
+        }
     }
     Ok(summary)
+}
+
+/// `out`/video.mp4 from `out`/log.csv, by the Python renderer of the set-up's venv.
+fn video(args: &RunArgs, out: &Path) -> Result<()> {
+    let python = hyq_sim::paths::root().join(".venv/bin/python");
+    anyhow::ensure!(python.is_file(), "no {} (run scripts/setup.sh)", python.display());
+    let mode = args.parameters.iter().find(|(n, _)| n == "correction.mode").map(|p| p.1);
+    let correction = match mode {
+        Some(m) if m == 0.0 => "no correction",
+        Some(m) if m == 2.0 => "heuristics",
+        _ => "CNN",
+    };
+    let seen = match args.perception.perception {
+        PerceptionKind::Exact => "exact map",
+        PerceptionKind::Camera => "camera map",
+    };
+    let title = format!("HyQ, scene {}, {correction}, {seen}", args.scene);
+    let status = std::process::Command::new(&python)
+        .args(["-m", "hyq_vfa.video"])
+        .arg(out.join("log.csv"))
+        .args(["--scene", &args.scene, "--title", &title, "--out"])
+        .arg(out.join("video.mp4"))
+        .stdout(std::process::Stdio::null())
+        .status()?;
+    anyhow::ensure!(status.success(), "the renderer failed ({status})");
+    Ok(())
 }
 
 /// One trial of a batch: whatever goes wrong (an error, even a panic) is that trial's
@@ -339,7 +395,9 @@ pub fn run(args: RunArgs) -> Result<()> {
     let results: Vec<RunSummary> = seeds
         .par_iter()
         .map(|&seed| {
-            let r = trial(&args, &fmu, seed, Some(&args.out.join(format!("seed{seed}"))));
+            // Only the first seed renders a video.
+            let one = RunArgs { video: args.video && seed == first, ..args.clone() };
+            let r = trial(&one, &fmu, seed, Some(&args.out.join(format!("seed{seed}"))));
             bar.inc(1);
             r
         })
@@ -377,6 +435,7 @@ pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
         speed_mean: f64::NAN,
         lateral_speed_mean: f64::NAN,
         realtime_factor: 0.0,
+        time_split: TimeSplit::default(),
         map_rmse_m: None,
         unknown_share: None,
     }

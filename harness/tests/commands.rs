@@ -42,8 +42,8 @@ fn demo_writes_its_table_json_and_plots() {
         assert!(s["speed_mean"].as_f64().unwrap() > 0.2, "{mode}: it trotted forward: {s}");
         assert!(table.contains(&format!("| {mode} | 1 |")), "{table}");
         assert!(text.contains(&format!("| {mode} | 1 |")), "the table is printed: {text}");
-        // Seed 0 of each mode keeps its log and plots.
-        for f in ["log.csv", "trunk_height.png", "speed.png", "feet_side.png"] {
+        // Seed 0 of each mode keeps its log, plots, map figure and video.
+        for f in ["log.csv", "trunk_height.png", "speed.png", "feet_side.png", "map_top.png", "video.mp4"] {
             let p = out.join(mode).join(f);
             assert!(std::fs::metadata(&p).map(|m| m.len() > 0).unwrap_or(false), "{} is missing", p.display());
         }
@@ -52,6 +52,19 @@ fn demo_writes_its_table_json_and_plots() {
     assert!(csv.lines().next().unwrap().starts_with("time,base_x"), "CSV header");
     assert_eq!(csv.lines().count(), 3001, "a row per 1 ms step of 3 s, and the header");
     assert!(std::fs::metadata(out.join("crossed.png")).unwrap().len() > 0);
+}
+
+#[test]
+fn camera_writes_a_depth_image_and_its_statistics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("camera");
+    let o = hyq(&["camera", "--scene", "gap", "--subsample", "4", "--json", "--out", out.to_str().unwrap()], dir.path());
+    let stats = json(&o.stdout);
+    let share = |k: &str| stats[k].as_f64().unwrap();
+    assert_eq!((stats["columns"].as_u64(), stats["rows"].as_u64()), (Some(160), Some(120)), "{stats}");
+    assert!((share("terrain_share") + share("robot_share") + share("missing_share") - 1.0).abs() < 1e-9, "{stats}");
+    assert!(share("terrain_share") > 0.5, "standing, the camera sees the course ahead: {stats}");
+    assert!(std::fs::metadata(out.join("depth.png")).unwrap().len() > 0);
 }
 
 #[test]

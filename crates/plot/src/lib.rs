@@ -104,3 +104,115 @@ pub fn bars(path: &Path, title: &str, y_label: &str, values: &[(String, f64)], c
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
 }
+
+/// Heights on a regular grid: `values[i * ny + j]` at (x0 + i res, y0 + j res); NaN is
+/// unknown.
+pub struct Raster {
+    pub x0: f64,
+    pub y0: f64,
+    pub res: f64,
+    pub nx: usize,
+    pub ny: usize,
+    pub values: Vec<f64>,
+}
+
+/// Points drawn as circles, filled or hollow.
+pub struct Marks<'a> {
+    pub name: &'a str,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub filled: bool,
+}
+
+/// A blue-to-yellow ramp for t in [0, 1] (viridis' end points and middle).
+fn ramp(t: f64) -> RGBColor {
+    let stops = [(68.0, 1.0, 84.0), (33.0, 145.0, 140.0), (253.0, 231.0, 37.0)];
+    let t = t.clamp(0.0, 1.0) * 2.0;
+    let (i, f) = if t >= 1.0 { (1, t - 1.0) } else { (0, t) };
+    let (a, b) = (stops[i], stops[i + 1]);
+    let mix = |p: f64, q: f64| (p + (q - p) * f).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// A top view of a height map (unknown cells grey), with paths and marks over it, x to
+/// the right, and the height scale in the title.
+pub fn heightmap(path: &Path, title: &str, raster: &Raster, paths: &[Series], marks: &[Marks]) -> Result<()> {
+    let r = raster;
+    let (x1, y1) = (r.x0 + r.nx as f64 * r.res, r.y0 + r.ny as f64 * r.res);
+    let known = r.values.iter().copied().filter(|v| v.is_finite());
+    let (lo, hi) = known.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = if lo <= hi { (lo, hi.max(lo + 1e-3)) } else { (0.0, 1.0) };
+    let width = 1400u32;
+    let height = ((width as f64 - 80.0) * (y1 - r.y0) / (x1 - r.x0)).clamp(150.0, 900.0) as u32 + 110;
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let caption = format!("{title} (height {lo:.2} m dark to {hi:.2} m bright; grey: unknown)");
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(50)
+        .build_cartesian_2d(r.x0..x1, r.y0..y1)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().disable_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(|e| anyhow!("{e}"))?;
+    let cells = (0..r.nx).flat_map(|i| (0..r.ny).map(move |j| (i, j)));
+    chart
+        .draw_series(cells.map(|(i, j)| {
+            let v = r.values[i * r.ny + j];
+            let color = if v.is_finite() { ramp((v - lo) / (hi - lo)) } else { RGBColor(200, 200, 200) };
+            let (x, y) = (r.x0 + i as f64 * r.res, r.y0 + j as f64 * r.res);
+            Rectangle::new([(x, y), (x + r.res, y + r.res)], color.filled())
+        }))
+        .map_err(|e| anyhow!("{e}"))?;
+    for s in paths {
+        let c = s.color;
+        chart
+            .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(1)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    for m in marks {
+        let style = if m.filled { m.color.filled() } else { m.color.stroke_width(2) };
+        chart
+            .draw_series(m.points.iter().map(|&p| Circle::new(p, 4, style)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(m.name)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, style));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// An image of `values` (row-major, `cols` wide; NaN black, pixels `marked` red), the
+/// ramp from `lo` to `hi`, each value a `scale` x `scale` block.
+pub fn image(path: &Path, title: &str, values: &[f64], marked: &[bool], cols: usize, (lo, hi): (f64, f64), scale: u32) -> Result<()> {
+    let rows = values.len() / cols.max(1);
+    let (w, h) = (cols as u32 * scale, rows as u32 * scale);
+    let root = BitMapBackend::new(path, (w + 20, h + 50)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(title, ("sans-serif", 18)).map_err(|e| anyhow!("{e}"))?;
+    for (i, v) in values.iter().enumerate() {
+        let (r, c) = ((i / cols) as i32, (i % cols) as i32);
+        let color = if marked.get(i).copied().unwrap_or(false) {
+            RGBColor(214, 39, 40)
+        } else if v.is_finite() {
+            ramp((v - lo) / (hi - lo).max(1e-9))
+        } else {
+            BLACK
+        };
+        let s = scale as i32;
+        body.draw(&Rectangle::new([(10 + c * s, r * s), (10 + (c + 1) * s, (r + 1) * s)], color.filled()))
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}

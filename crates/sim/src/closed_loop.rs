@@ -2,7 +2,7 @@
 //! physics step per FMU step, logged to CSV.
 
 use fmi2_import::{Fmu, Instance, ScalarType};
-use crate::perception::{Perception, PerceptionMode, MAP_PERIOD_STEPS};
+use crate::perception::{CameraMapping, Perception, PerceptionMode, MAP_PERIOD_STEPS};
 use hyq_foothold::map::ElevationMap;
 use hyq_foothold::{Cell, Leg, Template};
 use crate::plant::{heading, roll_pitch, Plant, PlantState};
@@ -121,6 +121,8 @@ pub struct Trace {
     /// The run ended early: the FMU or the plant failed (message).
     pub failure: Option<String>,
     pub wall_seconds: f64,
+    /// Where the wall time went.
+    pub time: TimeSplit,
     pub trunk_height_target: f64,
     /// With the camera: how close the map was to the terrain where the FMU judged
     /// footholds, one record per map period ([`Trace::map_quality`] sums them).
@@ -145,6 +147,23 @@ impl Trace {
             cells,
         })
     }
+}
+
+/// The loop's wall time by stage, s (what is left of `wall_seconds` is the loop's own
+/// bookkeeping: the trace, the audit, the observer, the log).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TimeSplit {
+    /// The camera's rays and noise (zero with the exact map).
+    pub camera_s: f64,
+    /// Fusing and clearing the camera's returns in the elevation grid, with the pose
+    /// estimate.
+    pub mapping_s: f64,
+    /// Filling and sending the FMU's map window.
+    pub window_s: f64,
+    /// The FMU: inputs, doStep, outputs.
+    pub fmu_s: f64,
+    /// MuJoCo's step and reading the plant's state.
+    pub physics_s: f64,
 }
 
 /// The map's error in the templates of the swing legs' nominal footholds, against the
@@ -225,6 +244,8 @@ pub struct Diagnostics<'a> {
     pub names: &'a [String],
     pub values: &'a [f64],
     pub map: ElevationMap<'a, f64>,
+    /// The camera and the robot's own map, when the camera makes the map.
+    pub camera: Option<&'a CameraMapping>,
 }
 
 impl Diagnostics<'_> {
@@ -286,7 +307,7 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     let mut target = [0.0];
     inst.get_real(&[io.trunk_height], &mut target)?;
     let steps = (cfg.duration / dt).round() as usize;
-    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None };
+    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, time: TimeSplit::default(), trunk_height_target: target[0], map_audit: None };
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
     let wall = std::time::Instant::now();
@@ -303,18 +324,26 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
             trace.failure = Some(e.to_string());
             break;
         }
+        let mut clock = std::time::Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = std::time::Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
         if k % MAP_PERIOD_STEPS == 0 {
             if let Err(e) = perception.update(inst, &s) {
                 trace.failure = Some(e.to_string());
                 break;
             }
         }
+        lap(&mut trace.time.window_s);
         let stepped = inst
             .set_real(&io.state, &state_vector(&s))
             .and_then(|_| inst.set_boolean(&io.contact, &s.contact))
             .and_then(|_| inst.do_step(t, dt))
             .and_then(|_| inst.get_real(&io.torque, &mut tau))
             .and_then(|_| inst.get_real(&io.diagnostics, &mut diag));
+        lap(&mut trace.time.fmu_s);
         if let Err(e) = stepped {
             trace.failure = Some(e.to_string());
             break;
@@ -327,16 +356,18 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
             }
         }
         if let Some(obs) = cfg.observer.as_mut() {
-            obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag, map: perception.map() });
+            obs(&s, &Diagnostics { names: &io.diagnostic_names, values: &diag, map: perception.map(), camera: perception.camera() });
         }
         if let Some(w) = csv.as_mut() {
             write_row(w, &s, &tau, &diag)?;
         }
-        if let Err(e) = plant.step() {
+        let stepped = plant.step();
+        s = plant.state();
+        lap(&mut trace.time.physics_s);
+        if let Err(e) = stepped {
             trace.failure = Some(e.to_string());
             break;
         }
-        s = plant.state();
         let (roll, pitch) = roll_pitch(&s.orientation);
         let ground = plant.terrain_height_below(s.position).unwrap_or(0.0);
         let yaw = heading(&s.orientation);
@@ -345,6 +376,9 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
         trace.samples.push(Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() });
     }
     trace.wall_seconds = wall.elapsed().as_secs_f64();
+    if let Some(c) = perception.camera() {
+        (trace.time.camera_s, trace.time.mapping_s) = c.seconds();
+    }
     trace.map_audit = audit.map(|a| a.records);
     if let Some(mut w) = csv {
         w.flush()?;

@@ -98,6 +98,8 @@ pub struct CameraMapping {
     estimator: PoseEstimator,
     grid: ElevationGrid,
     rng: ChaCha8Rng,
+    /// Wall time in the camera (rays, noise) and in the mapping (estimate, fusion), s.
+    seconds: (f64, f64),
 }
 
 impl CameraMapping {
@@ -107,24 +109,30 @@ impl CameraMapping {
             estimator: PoseEstimator::new(setup.drift.clone(), setup.seed)?,
             grid: ElevationGrid::new(setup.mapping.clone())?,
             rng: seeded(setup.seed, Stream::Camera),
+            seconds: (0.0, 0.0),
         })
     }
 
     /// Follow one physics step of the true state `s`; when a frame is due, take it and
     /// fuse it. True when a frame was taken.
     pub fn sense(&mut self, plant: &mut Plant, s: &PlantState) -> Result<bool> {
+        let start = std::time::Instant::now();
         self.estimator.update(s);
-        if !self.camera.due(s.time) {
-            return Ok(false);
+        let due = self.camera.due(s.time);
+        self.seconds.1 += start.elapsed().as_secs_f64();
+        if due {
+            self.capture(plant, s)?;
         }
-        self.capture(plant, s)?;
-        Ok(true)
+        Ok(due)
     }
 
     /// Take a frame now and fuse it: rays first clear what they pass below, then the
     /// terrain returns are fused (the robot's own returns only clear).
     pub fn capture(&mut self, plant: &mut Plant, s: &PlantState) -> Result<()> {
+        let start = std::time::Instant::now();
         self.camera.capture(plant, &mut self.rng)?;
+        let taken = std::time::Instant::now();
+        self.seconds.0 += (taken - start).as_secs_f64();
         let (trunk, _) = self.estimator.estimate(s);
         self.grid.begin_frame([trunk[0], trunk[1]]);
         let origin = self.estimator.to_odometry(self.camera.origin());
@@ -138,7 +146,14 @@ impl CameraMapping {
                 self.grid.fuse(self.estimator.to_odometry(p), variance);
             }
         }
+        self.seconds.1 += taken.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// Wall time so far in the camera (rays, noise) and in the mapping (estimate,
+    /// fusion, clearing), s.
+    pub fn seconds(&self) -> (f64, f64) {
+        self.seconds
     }
 
     /// The height the robot believes the terrain has at world (x, y), world z: the grid
