@@ -243,16 +243,147 @@ def swing(out: pathlib.Path) -> str:
     return text
 
 
+CAMERA_CONFIGS = [("n1_d1", 1, 1), ("n2_d1", 2, 1), ("n1_d2", 1, 2), ("n2_d2", 2, 2),
+                  ("n0_d1", 0, 1), ("n4_d1", 4, 1), ("n1_d0", 1, 0), ("n1_d4", 1, 4)]
+MODES = [("off", "off"), ("heuristic", "heuristics"), ("cnn", "CNN")]
+
+
+def camera(out: pathlib.Path) -> str:
+    d = out / "camera"
+    runs = {name: load(d / name / "results.json") for name, *_ in [("exact",)] + CAMERA_CONFIGS}
+    if not any(runs.values()):
+        return missing("camera")
+    text = ("`hyq demo --seeds 50 --perception camera --perception-noise K --drift K'` (the map HyQ builds with its "
+            "depth camera, placed with its drifting pose estimate; K, K' are multiples of the nominal sensor noise "
+            "and drift, README \"Perception\"), against `hyq demo --seeds 50` (the exact map): the gap course at "
+            "0.5 m/s for 15 s, seeds 0-49 (the same start poses in every row). Map error and unknown share are "
+            "over the swing legs' templates (`map_rmse_m`, `unknown_share`).\n\n")
+    rows = []
+    for name, n, k in [("exact", None, None)] + CAMERA_CONFIGS:
+        r = runs.get(name)
+        if r is None:
+            continue
+        label = "exact map" if n is None else f"camera, noise x{n}, drift x{k}"
+        for key, mode in MODES:
+            s = next((x["summary"] for x in r if x["correction"] == key), None)
+            if s is None:
+                continue
+            rmse = s.get("map_rmse_m_mean")
+            unknown = s.get("unknown_share_mean")
+            rows.append([label, mode, f'{s["crossed"]}/{s["runs"]}', s["falls"] - s["failures"], s["failures"],
+                         f(s["roll_max_deg"], 1), "-" if rmse is None else f(rmse * 1000, 1),
+                         "-" if unknown is None else f(unknown * 100, 1)])
+    text += table(["map", "correction", "crossed", "falls", "failed to run", "roll max (deg)", "map RMSE (mm)",
+                   "unknown template cells (%)"], rows)
+    text += curves(runs)
+    return text
+
+
+def curves(runs: dict) -> str:
+    """Success against the noise scale (drift x1) and the drift scale (noise x1), per mode."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def rate(name, key):
+        r = runs.get(name)
+        s = r and next((x["summary"] for x in r if x["correction"] == key), None)
+        return None if not s else 100.0 * s["crossed"] / max(s["runs"], 1)
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    drawn = False
+    for ax, axis, label in [(axes[0], 1, "sensor noise (x nominal), drift x1"), (axes[1], 2, "pose drift (x nominal), noise x1")]:
+        for key, mode in MODES:
+            pts = sorted((c[axis], rate(c[0], key)) for c in CAMERA_CONFIGS
+                         if c[3 - axis] == 1 and rate(c[0], key) is not None)
+            if pts:
+                drawn = True
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=mode)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("runs that crossed (%)")
+    axes[0].legend()
+    fig.suptitle("The gap course with the camera's map, 50 seeds per point")
+    fig.tight_layout()
+    if not drawn:
+        plt.close(fig)
+        return ""
+    fig.savefig("docs/results/camera_noise_drift.png", dpi=110)
+    plt.close(fig)
+    return "\n![success against noise and drift](results/camera_noise_drift.png)\n"
+
+
+def camera_figures(out: pathlib.Path) -> str:
+    d = out / "camera_figures"
+    depth = load(d / "depth.json")
+    runs = [(mode, load(d / f"m{m}.json")) for m, mode in [(0, "no correction"), (2, "heuristics"), (1, "CNN")]]
+    if depth is None and not any(r for _, r in runs):
+        return missing("camera_figures")
+    text = ""
+    if depth is not None:
+        text += (f"`hyq camera --scene gap --x 0`: one frame of the depth camera ({depth['columns']} x {depth['rows']} "
+                 f"rays, the sensor's full grid; the loop casts one ray per 12 x 12 pixels) from the start pose: "
+                 f"{100 * depth['terrain_share']:.1f} % terrain, {100 * depth['robot_share']:.1f} % the robot, "
+                 f"{100 * depth['missing_share']:.1f} % no return (grazing angles, depth edges, out of range).\n\n"
+                 "![depth image](results/camera_depth.png)\n\n")
+    rows = [[mode, r["crossed"], f(r["roll_max_deg"], 1), f(r["map_rmse_m"] * 1000, 1), f(r["unknown_share"] * 100, 1)]
+            for mode, r in runs if r is not None]
+    if rows:
+        text += ("`hyq run --scene gap --vx 0.5 --duration 15 --seed 0 --perception camera --set correction.mode=M --video`: "
+                 "the paper's Fig. 4 for our robot, the map it built (read through its pose estimate), each foot's "
+                 "nominal (hollow) and corrected (filled) footholds at touchdown and the feet's paths; and a video "
+                 "of the CNN's run (chase camera, the depth camera's view inset; MuJoCo's offscreen renderer).\n\n"
+                 + table(["correction", "crossed", "roll max (deg)", "map RMSE (mm)", "unknown template cells (%)"], rows))
+        for m, mode in [(1, "CNN"), (0, "no correction")]:
+            if (pathlib.Path("docs/results") / f"camera_map_m{m}.png").exists():
+                text += f"\n{mode}: ![map {mode}](results/camera_map_m{m}.png)\n"
+        if (pathlib.Path("docs/results") / "camera_cnn_seed0.mp4").exists():
+            text += "\nVideo: [results/camera_cnn_seed0.mp4](results/camera_cnn_seed0.mp4)\n"
+    return text
+
+
+def camera_speed(out: pathlib.Path) -> str:
+    d = out / "camera_speed"
+    def rows_of(name):
+        p = d / f"{name}.jsonl"
+        return [json.loads(line) for line in p.read_text().splitlines() if line.strip()] if p.exists() else []
+    exact, cam = rows_of("exact"), rows_of("camera")
+    if not exact and not cam:
+        return missing("camera_speed")
+    text = ("`hyq run --scene gap --vx 0.5 --duration 10 --seed 0 [--perception camera] --json`, 3 runs each, one "
+            "core: the real-time factor (simulated over wall time) and where the loop's wall time went "
+            "(`time_split`, medians over the runs, ms per simulated second; the rest is the loop's own "
+            "bookkeeping: the trace, the map audit, the log).\n\n")
+    rows = []
+    parts = ["camera_s", "mapping_s", "window_s", "fmu_s", "physics_s"]
+    for label, runs in [("exact map", exact), ("camera", cam)]:
+        if not runs:
+            continue
+        med = lambda g: statistics.median(g(r) for r in runs)
+        wall = med(lambda r: r["simulated"] / r["realtime_factor"])
+        per = lambda x: f(1000 * x / runs[0]["simulated"], 1)
+        split = [per(med(lambda r, k=k: r["time_split"][k])) for k in parts]
+        other = wall - sum(med(lambda r, k=k: r["time_split"][k]) for k in parts)
+        rows.append([label, f(med(lambda r: r["realtime_factor"]), 1), per(wall)] + split + [per(other)])
+    text += table(["map", "real-time factor", "wall (ms/s)", "camera rays, noise", "mapping", "map window",
+                   "FMU", "MuJoCo step", "rest"], rows)
+    return text
+
+
+# (title, renderer, the section of scripts/results.sh that makes its files)
 SECTIONS = [
-    ("The gap course (the main job)", demo),
-    ("The trot, blind", trot),
-    ("Standing and speed", stand),
-    ("Templates and heuristics", templates),
-    ("The CNN's accuracy", evaluate),
-    ("Time per template", bench),
-    ("fmi2DoStep cost", dostep),
-    ("Monte-Carlo batch on Dask", batch),
-    ("Which swing the heuristics judge", swing),
+    ("The gap course (the main job)", demo, "demo"),
+    ("The gap course with the robot's own map", camera, "camera"),
+    ("What the camera sees and the map HyQ builds", camera_figures, "camera_figures"),
+    ("Speed with the camera", camera_speed, "camera_speed"),
+    ("The trot, blind", trot, "trot"),
+    ("Standing and speed", stand, "stand"),
+    ("Templates and heuristics", templates, "templates"),
+    ("The CNN's accuracy", evaluate, "evaluate"),
+    ("Time per template", bench, "bench"),
+    ("fmi2DoStep cost", dostep, "dostep"),
+    ("Monte-Carlo batch on Dask", batch, "batch"),
+    ("Which swing the heuristics judge", swing, "swing"),
 ]
 
 
@@ -263,8 +394,11 @@ def main(argv: list[str]) -> int:
              "page from their output (`scripts/results.py`); edit neither by hand. The README says what each "
              "command does.\n",
              machine(out)]
-    for title, render in SECTIONS:
+    for title, render, section in SECTIONS:
         parts.append(f"## {title}\n")
+        commit = out / f"{section}.commit"
+        if commit.exists():
+            parts.append(f"*`results.sh {section}` ran at commit `{commit.read_text().strip()}`.*\n")
         parts.append(render(out))
     sys.stdout.write("\n".join(parts))
     return 0

@@ -3,12 +3,12 @@
 # keeps their raw output under out/results/, and renders the tables (scripts/results.py)
 # with the plots copied to docs/results/.
 #
-#   bash scripts/results.sh              # everything (about 15 min on 2 cores)
+#   bash scripts/results.sh              # the default sections (about 20 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Sections: machine demo trot stand templates evaluate bench dostep batch, and the opt-in
-# camera (about 1 h) and swing (about 30 min, trains a network). Timing sections (bench,
-# dostep) want an otherwise idle machine.
+# Default sections: machine demo trot stand templates evaluate bench dostep batch
+# camera_figures camera_speed. Opt-in: camera (about 1 h) and swing (about 30 min, trains a
+# network). Timing sections (bench, dostep, camera_speed) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -102,6 +102,29 @@ camera() {
   done
 }
 
+camera_figures() {
+  say "camera_figures: the map HyQ builds of the gap course, one depth frame, a video per mode (seed 0)"
+  local d="$out/camera_figures"; mkdir -p "$d"
+  "$hyq" camera --scene gap --x 0 --json --out "$d/depth" > "$d/depth.json"
+  cp "$d/depth/depth.png" docs/results/camera_depth.png
+  for m in 0 2 1; do
+    "$hyq" run --scene gap --vx 0.5 --duration 15 --seed 0 --perception camera --set correction.mode=$m --video --json \
+      --out "$d/m$m" > "$d/m$m.json"
+    cp "$d/m$m/map_top.png" "docs/results/camera_map_m$m.png"
+  done
+  cp "$d/m1/video.mp4" docs/results/camera_cnn_seed0.mp4
+}
+
+camera_speed() {
+  say "camera_speed: a 10 s gap trial with the exact map and with the camera, 3 runs each (wants an idle machine)"
+  local d="$out/camera_speed"; mkdir -p "$d"
+  rm -f "$d"/*.jsonl
+  for _ in 1 2 3; do
+    "$hyq" run --scene gap --vx 0.5 --duration 10 --seed 0 --json --out "$d/exact" >> "$d/exact.jsonl"
+    "$hyq" run --scene gap --vx 0.5 --duration 10 --seed 0 --perception camera --json --out "$d/camera" >> "$d/camera.jsonl"
+  done
+}
+
 swing() {
   say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
   local d="$out/swing"; mkdir -p "$d"
@@ -131,10 +154,10 @@ swing() {
 }
 
 sections=("$@")
-[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
+[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch camera_figures camera_speed)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|swing)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|camera_figures|camera_speed|swing)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;
