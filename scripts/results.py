@@ -371,11 +371,27 @@ def camera_speed(out: pathlib.Path) -> str:
 
 
 # (title, renderer, the section of scripts/results.sh that makes its files)
+def depth_source(out: pathlib.Path) -> str:
+    x = load(out / "depth_source.json")
+    if x is None:
+        return missing("depth_source")
+    return ("`python scripts/depth_source.py --repeats 50`: the camera's depth from `mj_multiRay` (the rays the loop "
+            f"casts) against MuJoCo's offscreen depth rendering ({x['renderer']}, software: no GPU here), median ms "
+            "per frame from the start pose of the gap course. The loop casts rays: cheaper at its 53 x 40 grid, and "
+            "each ray names the geom it hit, which tells the robot's own legs from the terrain without a second "
+            "(segmentation) pass; the renderer needs a GL context the FMU and the parallel trials would have to "
+            "carry.\n\n"
+            + table(["grid", "mj_multiRay (ms)", "offscreen depth render (ms)"],
+                    [[f"{c} x {r}", f(x[f"multiray_{c}x{r}_ms"], 2), f(x[f"render_{c}x{r}_ms"], 2)]
+                     for c, r in [(53, 40), (640, 480)]]))
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo, "demo"),
     ("The gap course with the robot's own map", camera, "camera"),
     ("What the camera sees and the map HyQ builds", camera_figures, "camera_figures"),
     ("Speed with the camera", camera_speed, "camera_speed"),
+    ("Depth by rays or by rendering", depth_source, "depth_source"),
     ("The trot, blind", trot, "trot"),
     ("Standing and speed", stand, "stand"),
     ("Templates and heuristics", templates, "templates"),

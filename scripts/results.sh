@@ -7,8 +7,8 @@
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
 # Default sections: machine demo trot stand templates evaluate bench dostep batch
-# camera_figures camera_speed. Opt-in: camera (about 1 h) and swing (about 30 min, trains a
-# network). Timing sections (bench, dostep, camera_speed) want an otherwise idle machine.
+# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h) and swing (about 30 min, trains a
+# network). Timing sections (bench, dostep, camera_speed, depth_source) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -115,6 +115,11 @@ camera_figures() {
   cp "$d/m1/video.mp4" docs/results/camera_cnn_seed0.mp4
 }
 
+depth_source() {
+  say "depth_source: mj_multiRay against MuJoCo's offscreen depth rendering"
+  .venv/bin/python scripts/depth_source.py --repeats 50 > "$out/depth_source.json"
+}
+
 camera_speed() {
   say "camera_speed: a 10 s gap trial with the exact map and with the camera, 3 runs each (wants an idle machine)"
   local d="$out/camera_speed"; mkdir -p "$d"
@@ -154,10 +159,10 @@ swing() {
 }
 
 sections=("$@")
-[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch camera_figures camera_speed)
+[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|camera_figures|camera_speed|swing)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|camera_figures|camera_speed|depth_source|swing)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;
