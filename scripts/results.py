@@ -275,6 +275,8 @@ def camera(out: pathlib.Path) -> str:
                          "-" if unknown is None else f(unknown * 100, 1)])
     text += table(["map", "correction", "crossed", "falls", "failed to run", "roll max (deg)", "map RMSE (mm)",
                    "unknown template cells (%)"], rows)
+    text += ("\nWithout correction the controller does not use the map, so `off` runs once, at the nominal camera "
+             "(`--modes heuristic,cnn` elsewhere).\n")
     text += curves(runs)
     return text
 

@@ -95,10 +95,17 @@ batch() {
 camera() {
   say "camera: the gap course mapped by the robot's camera, 50 seeds per mode; noise and drift scaled (about 1 h on 2 cores)"
   local d="$out/camera"; mkdir -p "$d"
-  "$hyq" demo --seeds 50 --out "$d/exact" > "$d/exact.txt"
-  for nd in 1,1 2,1 1,2 2,2 0,1 4,1 1,0 1,4; do
-    local n=${nd%,*} k=${nd#*,}
-    "$hyq" demo --seeds 50 --perception camera --perception-noise "$n" --drift "$k" --out "$d/n${n}_d${k}" > "$d/n${n}_d${k}.txt"
+  # CAMERA_CONFIGS="2,1 1,2" reruns only those (noise,drift) rows; "exact" is the exact map.
+  for nd in ${CAMERA_CONFIGS:-exact 1,1 2,1 1,2 2,2 0,1 4,1 1,0 1,4}; do
+    if [ "$nd" = exact ]; then
+      "$hyq" demo --seeds 50 --no-video --out "$d/exact" > "$d/exact.txt"
+      continue
+    fi
+    local n=${nd%,*} k=${nd#*,} modes=heuristic,cnn
+    # Without correction the map is unused: 'off' runs once, at the nominal camera.
+    [ "$nd" = 1,1 ] && modes=off,heuristic,cnn
+    "$hyq" demo --seeds 50 --modes "$modes" --no-video --perception camera --perception-noise "$n" --drift "$k" \
+      --out "$d/n${n}_d${k}" > "$d/n${n}_d${k}.txt"
   done
 }
 

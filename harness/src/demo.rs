@@ -34,6 +34,11 @@ pub struct DemoArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub perception: PerceptionArgs,
+    /// The correction modes to run, of off, heuristic, cnn [default: all the FMU offers].
+    /// Without correction the map is not used: `off` needs no rerun when only the map
+    /// changes.
+    #[arg(long, value_delimiter = ',')]
+    pub modes: Vec<String>,
     /// Skip the videos (seed 0 of each correction mode, <out>/<mode>/video.mp4).
     #[arg(long)]
     pub no_video: bool,
@@ -51,7 +56,13 @@ fn modes(fmu: &Fmu) -> Vec<(&'static str, f64)> {
 pub fn run(a: DemoArgs) -> Result<()> {
     let fmu = Fmu::load(&crate::run::fmu_path(&a.fmu))?;
     std::fs::create_dir_all(&a.out)?;
-    let modes = modes(&fmu);
+    let mut modes = modes(&fmu);
+    if !a.modes.is_empty() {
+        if let Some(bad) = a.modes.iter().find(|m| !modes.iter().any(|(n, _)| n == m)) {
+            anyhow::bail!("--modes: this FMU has no mode '{bad}' (it has {:?})", modes.iter().map(|m| m.0).collect::<Vec<_>>());
+        }
+        modes.retain(|(n, _)| a.modes.iter().any(|m| m == n));
+    }
     let jobs: Vec<(usize, u64)> = (0..modes.len()).flat_map(|m| (0..a.seeds).map(move |s| (m, s))).collect();
     let args: Vec<RunArgs> = modes
         .iter()
