@@ -60,7 +60,9 @@ def demo(out: pathlib.Path) -> str:
         return missing("demo")
     rows = [batch_row(r["correction"], r["summary"]) for r in d]
     s = d[0]["summary"]
-    text = (f"`hyq demo --seeds {s['runs']}` (what `scripts/demo.sh` runs): the {s['scene']} course "
+    seen = ("the map HyQ builds with its depth camera (the default; the exact map's figures are in the next "
+            "section)" if s.get("map_rmse_m_mean") is not None else "the exact map")
+    text = (f"`hyq demo --seeds {s['runs']}` (what `scripts/demo.sh` runs), with {seen}: the {s['scene']} course "
             "(15 cm pallet of 90 cm, 10 cm gap, 15 cm beam of 30 cm, across the path), trot at "
             f"{s['command'][0]} m/s for 15 s; seeds perturb the start (x, y within 2 cm, yaw within 3 deg). "
             "A fall is the trunk below 0.3 m over the terrain or tilted past 45 deg; the maxima include "

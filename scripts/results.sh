@@ -44,7 +44,8 @@ demo() {
 trot() {
   say "trot: the blind trot's batches"
   local d="$out/trot"; mkdir -p "$d"
-  row() { local name=$1; shift; "$hyq" run "$@" --set correction.mode=0 --out "$d/$name" --json > "$d/$name.json"; echo "$name|$*" >> "$d/index.txt"; }
+  # Blind: the map is unused, so the exact one (no camera to simulate).
+  row() { local name=$1; shift; "$hyq" run "$@" --set correction.mode=0 --perception exact --out "$d/$name" --json > "$d/$name.json"; echo "$name|$*" >> "$d/index.txt"; }
   rm -f "$d/index.txt"
   row flat_0.5 --scene flat --vx 0.5 --duration 20 --seeds 20
   row flat_0 --scene flat --trot --duration 20 --seeds 10
@@ -57,9 +58,9 @@ trot() {
 
 stand() {
   say "stand"
-  "$hyq" run --scene flat --duration 10 --json --out "$out/stand" > "$out/stand.json"
-  "$hyq" run --scene flat --duration 6 --push 2,0,300,0,0.1 --json --out "$out/stand_push" > "$out/stand_push.json"
-  "$hyq" run --scene gap --vx 0.5 --duration 10 --json --out "$out/gap_one" > "$out/gap_one.json"
+  "$hyq" run --scene flat --duration 10 --perception exact --json --out "$out/stand" > "$out/stand.json"
+  "$hyq" run --scene flat --duration 6 --push 2,0,300,0,0.1 --perception exact --json --out "$out/stand_push" > "$out/stand_push.json"
+  "$hyq" run --scene gap --vx 0.5 --duration 10 --perception exact --json --out "$out/gap_one" > "$out/gap_one.json"
 }
 
 templates() {
@@ -98,7 +99,7 @@ camera() {
   # CAMERA_CONFIGS="2,1 1,2" reruns only those (noise,drift) rows; "exact" is the exact map.
   for nd in ${CAMERA_CONFIGS:-exact 1,1 2,1 1,2 2,2 0,1 4,1 1,0 1,4}; do
     if [ "$nd" = exact ]; then
-      "$hyq" demo --seeds 50 --no-video --out "$d/exact" > "$d/exact.txt"
+      "$hyq" demo --seeds 50 --no-video --perception exact --out "$d/exact" > "$d/exact.txt"
       continue
     fi
     local n=${nd%,*} k=${nd#*,} modes=heuristic,cnn
@@ -132,7 +133,7 @@ camera_speed() {
   local d="$out/camera_speed"; mkdir -p "$d"
   rm -f "$d"/*.jsonl
   for _ in 1 2 3; do
-    "$hyq" run --scene gap --vx 0.5 --duration 10 --seed 0 --json --out "$d/exact" >> "$d/exact.jsonl"
+    "$hyq" run --scene gap --vx 0.5 --duration 10 --seed 0 --perception exact --json --out "$d/exact" >> "$d/exact.jsonl"
     "$hyq" run --scene gap --vx 0.5 --duration 10 --seed 0 --perception camera --json --out "$d/camera" >> "$d/camera.jsonl"
   done
 }
@@ -157,10 +158,10 @@ swing() {
   "$hyq" evaluate --weights "$d/flown/cnn.safetensors" --templates "$d/fresh99.safetensors" --json > "$d/eval_flown_fresh99.json"
   "$hyq" evaluate --templates "$d/fresh99.safetensors" --json > "$d/eval_arc_fresh99.json"
   "$hyq" package --weights "$d/flown/cnn.safetensors" --out "$d/hyq_vfa_flown.fmu" --quiet
-  "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=0 --json --out "$d/gap_arc_m0" > "$d/gap_arc_m0.json"
+  "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=0 --perception exact --json --out "$d/gap_arc_m0" > "$d/gap_arc_m0.json"
   for m in 1 2; do
-    "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=$m --json --out "$d/gap_arc_m$m" > "$d/gap_arc_m$m.json"
-    "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=$m --fmu "$d/hyq_vfa_flown.fmu" --json \
+    "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=$m --perception exact --json --out "$d/gap_arc_m$m" > "$d/gap_arc_m$m.json"
+    "$hyq" run --scene gap --vx 0.5 --duration 15 --seeds 20 --set correction.mode=$m --perception exact --fmu "$d/hyq_vfa_flown.fmu" --json \
       --out "$d/gap_flown_m$m" > "$d/gap_flown_m$m.json"
   done
 }

@@ -76,18 +76,19 @@ pub struct RunArgs {
 /// Where the FMU's elevation map comes from.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum PerceptionKind {
-    /// The exact terrain, scanned once.
-    #[default]
+    /// The exact terrain, scanned once (for ablations).
     Exact,
     /// A depth camera on the trunk and the map the robot builds from it, placed with a
     /// drifting pose estimate.
+    #[default]
     Camera,
 }
 
 #[derive(Args, Debug, Clone)]
 pub struct PerceptionArgs {
-    /// The map's source: the exact terrain, or the depth camera and the robot's own map.
-    #[arg(long, value_enum, default_value_t = PerceptionKind::Exact)]
+    /// The map's source: the depth camera and the robot's own map (the default: the
+    /// robot sees), or the exact terrain (for ablations).
+    #[arg(long, value_enum, default_value_t = PerceptionKind::Camera)]
     pub perception: PerceptionKind,
     /// Camera noise as a multiple of the nominal sensor model (0: a perfect sensor);
     /// with --perception camera. Seeded by the run's seed.
