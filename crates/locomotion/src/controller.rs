@@ -53,6 +53,20 @@ pub struct FootholdQuery {
     pub progress: f64,
     /// The swing began this tick.
     pub new_swing: bool,
+    /// The swing's target filter as it stands, its natural frequency (rad/s), and the
+    /// swing time left (s): where a target would take the foot ([`FootholdQuery::landing`]).
+    pub filter: TargetFilter,
+    pub bandwidth: f64,
+    pub remaining: f64,
+}
+
+impl FootholdQuery {
+    /// Where the foot sets down if the swing aims at `target` from now on: the filtered
+    /// target at the end of the swing (from 90 % of the swing on, the reference is the
+    /// filtered target itself).
+    pub fn landing(&self, target: &Vector3<f64>) -> Vector3<f64> {
+        self.filter.position_after(target, self.bandwidth, self.remaining)
+    }
 }
 
 /// Moves nominal footholds to better ones (the vision side plugs in here); the
@@ -256,6 +270,9 @@ impl Locomotion {
                         yaw: s.yaw(),
                         progress,
                         new_swing: new_swing[leg],
+                        filter: l.target,
+                        bandwidth: p.swing.target_bandwidth,
+                        remaining: (1.0 - progress) * swing_time,
                     };
                     out.target[leg] = adjuster.adjust(&query);
                 }

@@ -58,6 +58,17 @@ impl TargetFilter {
         self.position = x.into();
         self.velocity = v.into();
     }
+
+    /// Where the filter will be `horizon` seconds from now if the target stays at
+    /// `target`: the critically damped response, error e(t) = (e0 + (v0 + w e0) t) e^(-w t).
+    /// (The 1 ms semi-implicit steps of [`Self::track`] follow it to about w dt = 6 % of
+    /// the error at any time.)
+    pub fn position_after(&self, target: &Vector3<f64>, bandwidth: f64, horizon: f64) -> Vector3<f64> {
+        let (w, t) = (bandwidth, horizon.max(0.0));
+        let e0 = Vector3::from(self.position) - target;
+        let v0 = Vector3::from(self.velocity);
+        target + (e0 + (v0 + e0 * w) * t) * (-w * t).exp()
+    }
 }
 
 /// Minimum-jerk blend from 0 to 1 and its derivative.
@@ -164,6 +175,22 @@ mod tests {
             last_v = v;
         }
         assert!((Vector3::from(f.position) - jumped).norm() < 0.01);
+    }
+
+    #[test]
+    fn the_predicted_position_is_where_the_filter_gets() {
+        let mut f = TargetFilter::start(&Vector3::new(0.2, 0.0, 0.0));
+        let target = Vector3::new(0.44, -0.03, 0.15);
+        f.track(&Vector3::new(0.1, 0.1, 0.0), 60.0, 0.01);
+        for horizon in [0.0, 0.02, 0.036, 0.08, 0.2] {
+            let predicted = f.position_after(&target, 60.0, horizon);
+            let mut g = f;
+            for _ in 0..(horizon / 0.001).round() as usize {
+                g.track(&target, 60.0, 0.001);
+            }
+            let error = (Vector3::from(g.position) - target).norm().max(1e-3);
+            assert!((predicted - Vector3::from(g.position)).norm() < 0.1 * error, "horizon {horizon}: {predicted} vs {:?}", g.position);
+        }
     }
 
     #[test]
