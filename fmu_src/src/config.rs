@@ -25,6 +25,19 @@ pub const CORRECTION_PERIOD: f64 = 0.004;
 /// Share of the swing after which no new correction starts, 1. Chosen here: in the last
 /// 15 % the foot is about to land, and a new target would move it while it sets down.
 pub const CORRECTION_LAST_PROGRESS: f64 = 0.85;
+/// Hysteresis of the choice, m: a swing leaves the safe cell it aims at for another only if
+/// that one is nearer the nominal foothold by more than this. Chosen here: two 2 cm cells.
+/// As the nominal foothold drifts (a few mm per 4 ms evaluation), cells on both sides of an
+/// obstacle trade places in the preference order by a cell at a time; two cells is the
+/// smallest margin such a tie never crosses from one evaluation to the next, and small
+/// against the 14 cm reach of a template, so a clearly better cell still wins.
+pub const CORRECTION_HYSTERESIS: f64 = 0.04;
+/// Late-swing limit, m: a switch is made only if the foot, following the filtered target,
+/// would set down within this of the new cell's centre (and on a safe cell). Chosen here:
+/// half a 2 cm cell, so the foot lands in the cell it was sent to. With the filter's
+/// 60 rad/s, a 24 cm switch (across the 10 cm gap) is refused after 66 % of the 0.24 s
+/// swing, a 4 cm one after 81 %.
+pub const CORRECTION_LANDING_TOLERANCE: f64 = 0.01;
 
 // Swing.
 

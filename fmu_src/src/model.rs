@@ -47,7 +47,13 @@ struct ControllerState {
 
 /// The correction's timing (config.rs) for a robot's foot radius.
 const CORRECTOR: fn(f64) -> CorrectorParams =
-    |foot_radius| CorrectorParams { period: config::CORRECTION_PERIOD, last_progress: config::CORRECTION_LAST_PROGRESS, foot_radius };
+    |foot_radius| CorrectorParams {
+        period: config::CORRECTION_PERIOD,
+        last_progress: config::CORRECTION_LAST_PROGRESS,
+        foot_radius,
+        hysteresis: config::CORRECTION_HYSTERESIS,
+        landing_tolerance: config::CORRECTION_LANDING_TOLERANCE,
+    };
 
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
     let i = vr as usize;
@@ -151,6 +157,9 @@ impl HyqModel {
             io.real[c] = shift.x;
             io.real[c + 1] = shift.y;
             io.boolean[boolean::SAFE as usize + leg] = mode == Mode::Off || st.corrector.legs[leg].safe;
+            // Mode 0 never evaluates: its count stays at the last corrected swing's; report none.
+            let switches = if mode == Mode::Off || out.stance[leg] { 0 } else { st.corrector.legs[leg].switches };
+            io.real[real::SWITCHES as usize + leg] = switches as f64;
         }
         if let Some(j) = out.torque.iter().position(|t| !t.is_finite()) {
             return Err(format!("controller produced a non-finite torque on joint {}", hyq_robot::legs::joint_name(j)));

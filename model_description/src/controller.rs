@@ -75,7 +75,9 @@ pub mod real {
     pub const CORRECTION: u32 = FOOTHOLD_CORRECTED + 3 * N_LEGS as u32;
     /// correction.evaluation_time: time spent evaluating templates in the last doStep, s.
     pub const EVALUATION_TIME: u32 = CORRECTION + 2 * N_LEGS as u32;
-    pub const COUNT: u32 = EVALUATION_TIME + 1;
+    /// leg.<leg>.correction.switches: target switches in the current swing (a count).
+    pub const SWITCHES: u32 = EVALUATION_TIME + 1;
+    pub const COUNT: u32 = SWITCHES + N_LEGS as u32;
 }
 
 /// Value references of Integer variables.
@@ -265,6 +267,10 @@ pub fn variables() -> Vec<Variable> {
     }
     t.real_output(EVALUATION_TIME, "correction.evaluation_time".into(), Some("s"),
         "Wall-clock time spent evaluating templates (CNN or heuristics) in the last doStep".into());
+    for (l, leg) in LEGS.iter().enumerate() {
+        t.real_output(SWITCHES + l as u32, format!("leg.{leg}.correction.switches"), None,
+            format!("Target switches of {leg}'s current swing: the corrector left the cell it aimed at for another (0 in stance and with correction off)"));
+    }
     assert_eq!(t.vars.iter().filter(|v| v.var_type == VarType::Real).count() as u32, real::COUNT);
     t.push(VarType::Integer, integer::CORRECTION_MODE, "correction.mode".into(), Causality::Parameter, Variability::Tunable,
         Some(1.0), None, "Foothold correction: 0 off (nominal footholds), 1 CNN, 2 heuristics (the reference, slower)".into());

@@ -2,11 +2,18 @@
 //! around the nominal foothold is cut from the elevation map and evaluated (CNN or
 //! heuristics); the swing then aims at the chosen cell. Plugs into the locomotion
 //! controller as its [`FootholdAdjuster`]. Allocation-free.
+//!
+//! Continuous, not indecisive: a swing keeps the world point it aims at while that cell
+//! stays safe, unless another safe cell is nearer the nominal foothold by more than the
+//! hysteresis; a choice within one cell of it is the same foothold refined. A switch is
+//! made only if the foot, following the filtered target, would land within the landing
+//! tolerance of the new cell and on a safe cell, so that late in the swing the target
+//! moves no further than the foot can follow.
 
 use super::cnn::{Cnn, CnnScratch};
 use super::heuristics::Heuristic;
 use super::map::ElevationMap;
-use super::template::{Cell, Leg, Template};
+use super::template::{Cell, Leg, Template, TEMPLATE_CELLS};
 
 use hyq_locomotion::controller::{FootholdAdjuster, FootholdQuery};
 use hyq_robot::legs::N_LEGS;
@@ -36,11 +43,18 @@ impl Mode {
 pub trait CellChooser {
     /// The chosen cell, or None if the template has no safe cell.
     fn choose(&mut self, template: &Template) -> Option<Cell>;
+    /// Every cell's verdict, safe or not (index `row * 15 + col`): what the corrector asks
+    /// when the chosen cell is not the one its swing already aims at.
+    fn safe_cells(&mut self, template: &Template, safe: &mut [bool; TEMPLATE_CELLS]);
 }
 
 impl CellChooser for &Heuristic {
     fn choose(&mut self, template: &Template) -> Option<Cell> {
         self.evaluate(template).optimal
+    }
+
+    fn safe_cells(&mut self, template: &Template, safe: &mut [bool; TEMPLATE_CELLS]) {
+        *safe = self.evaluate(template).safe;
     }
 }
 
@@ -54,18 +68,33 @@ impl CellChooser for CnnChooser<'_> {
     fn choose(&mut self, template: &Template) -> Option<Cell> {
         self.cnn.best(template, self.scratch)
     }
+
+    fn safe_cells(&mut self, template: &Template, safe: &mut [bool; TEMPLATE_CELLS]) {
+        let mut scores = [0.0; TEMPLATE_CELLS];
+        self.cnn.scores(template, self.scratch, &mut scores);
+        for (s, v) in safe.iter_mut().zip(scores) {
+            *s = v > self.cnn.threshold();
+        }
+    }
 }
 
-/// The last correction of one leg (part of the FMU state).
+/// The correction of one leg in the current swing (part of the FMU state).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LegCorrection {
-    /// Corrected minus nominal foothold, horizontal frame, m.
+    /// Corrected minus nominal foothold at the last evaluation, horizontal frame, m.
     pub offset: [f64; 2],
     /// Height of the chosen cell above the lift-off ground, m (None: keep the nominal height).
     pub height: Option<f64>,
     pub safe: bool,
     /// Time of the next evaluation, s.
     pub next_evaluation: f64,
+    /// Where the swing aims, world x, y, m: the chosen cell's centre when it was chosen,
+    /// kept there while that cell stays the choice (None: the nominal foothold).
+    pub target: Option<[f64; 2]>,
+    /// The swing has been evaluated once: later changes of target are switches.
+    pub aimed: bool,
+    /// Target switches in this swing.
+    pub switches: u32,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -80,6 +109,13 @@ pub struct CorrectorParams {
     /// No new correction after this share of the swing: the foot is about to land.
     pub last_progress: f64,
     pub foot_radius: f64,
+    /// Another safe cell replaces the one the swing aims at only when it is nearer the
+    /// nominal foothold by more than this, m (hysteresis).
+    pub hysteresis: f64,
+    /// A switch is made only if the foot, following the filtered target, would land within
+    /// this of the new target, m: late in the swing the target moves no further than the
+    /// foot can follow.
+    pub landing_tolerance: f64,
 }
 
 /// One tick of correction: the map, the evaluator and the state it updates.
@@ -93,28 +129,129 @@ pub struct Correcting<'a, C: CellChooser> {
     pub evaluation_seconds: f64,
 }
 
+/// What an evaluation decided for a swing that already aims somewhere.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Decision {
+    /// Keep aiming at the same world point: its cell of the new template (None: the
+    /// point lies outside it; the height stays).
+    Keep(Option<Cell>),
+    /// Aim at a cell of the new template (None: the nominal foothold); `switch` when it is
+    /// another foothold, not the same one refined as the nominal foothold moves.
+    Aim { cell: Option<Cell>, switch: bool },
+}
+
+/// Whether two cells are the same foothold refined: at most one cell apart either way.
+fn neighbours(a: Cell, b: Cell) -> bool {
+    a.row.abs_diff(b.row) <= 1 && a.col.abs_diff(b.col) <= 1
+}
+
+/// The decision on a new template, with the chooser's `best` cell, for a swing that aims
+/// at `aimed` (None: the nominal foothold): the target's cell of this template (None
+/// when it lies outside) and its distance from the nominal foothold, m. `landing` maps a candidate cell (None: nominal) to the cell of this template the
+/// foot would set down in, and whether it gets within the tolerance of it.
+fn decide(
+    chooser: &mut impl CellChooser,
+    params: &CorrectorParams,
+    template: &Template,
+    aimed: Option<(Option<Cell>, f64)>,
+    best: Option<Cell>,
+    landing: &dyn Fn(Option<Cell>) -> (Option<Cell>, bool),
+) -> Decision {
+    let (aiming, kept, kept_distance) = match aimed {
+        Some((cell, distance)) => (true, cell, distance),
+        None => (false, None, 0.0),
+    };
+    if let (Some(k), Some(b)) = (kept, best) {
+        if neighbours(k, b) {
+            return Decision::Aim { cell: best, switch: false };
+        }
+    }
+    if !aiming && best.is_none() {
+        return Decision::Aim { cell: None, switch: false };
+    }
+    let mut safe = [false; TEMPLATE_CELLS];
+    chooser.safe_cells(template, &mut safe);
+    let kept_safe = aiming && kept.is_some_and(|k| safe[k.index()]);
+    let better = best.is_some_and(|b| b.position().norm() + params.hysteresis < kept_distance);
+    if kept_safe && !better {
+        return Decision::Keep(kept);
+    }
+    // Switch only if the foot gets there, and (when anything is safe) lands on a safe cell.
+    let (lands_in, follows) = landing(best);
+    let lands_safe = best.is_none() || lands_in.is_some_and(|c| safe[c.index()]);
+    if follows && lands_safe {
+        Decision::Aim { cell: best, switch: true }
+    } else {
+        // Stay: at the point aimed at, or at the nominal foothold.
+        if aiming {
+            Decision::Keep(kept)
+        } else {
+            Decision::Aim { cell: None, switch: false }
+        }
+    }
+}
+
 impl<C: CellChooser> FootholdAdjuster for Correcting<'_, C> {
     fn adjust(&mut self, q: &FootholdQuery) -> Vector3<f64> {
-        let lc = &mut self.state.legs[q.leg];
         if q.new_swing {
-            *lc = LegCorrection { next_evaluation: self.time, ..Default::default() };
+            self.state.legs[q.leg] = LegCorrection { next_evaluation: self.time, ..Default::default() };
         }
+        let lc = self.state.legs[q.leg];
+        let rotation = Rotation2::new(q.yaw);
+        let nominal = Vector2::new(q.nominal.x, q.nominal.y);
+        let to_world = |c: Cell| nominal + rotation * c.position();
+        let to_cell = |p: Vector2<f64>| {
+            let d = rotation.inverse() * (p - nominal);
+            Cell::at(d.x, d.y)
+        };
+        let params = self.params;
+        let height_z = |h: Option<f64>| h.map_or(q.nominal.z, |h| q.ground + h + params.foot_radius);
+        let mut lc = lc;
         if let (Some(map), Some(leg)) = (self.map.as_ref(), Leg::from_index(q.leg)) {
             // A microsecond of slack: the FMU's clock is a sum of steps, not exact.
-            if self.time + 1e-6 >= lc.next_evaluation && q.progress <= self.params.last_progress {
-                lc.next_evaluation = self.time + self.params.period;
+            if self.time + 1e-6 >= lc.next_evaluation && q.progress <= params.last_progress {
+                lc.next_evaluation = self.time + params.period;
                 let template = Template::extract(map, leg, [q.nominal.x, q.nominal.y], q.yaw, q.ground);
                 let started = std::time::Instant::now();
-                let choice = self.chooser.choose(&template);
+                let best = self.chooser.choose(&template);
+                let decision = if !lc.aimed {
+                    Decision::Aim { cell: best, switch: false }
+                } else {
+                    let aimed = lc.target.map(Vector2::from).map(|t| (to_cell(t), (t - nominal).norm()));
+                    let landing = |cell: Option<Cell>| {
+                        let goal = match cell {
+                            Some(c) => {
+                                let p = to_world(c);
+                                Vector3::new(p.x, p.y, height_z(template.height(c)))
+                            }
+                            None => q.nominal,
+                        };
+                        let at = q.landing(&goal);
+                        (to_cell(Vector2::new(at.x, at.y)), (at.xy() - goal.xy()).norm() <= params.landing_tolerance)
+                    };
+                    decide(&mut self.chooser, &params, &template, aimed, best, &landing)
+                };
                 self.evaluation_seconds += started.elapsed().as_secs_f64();
-                lc.safe = choice.is_some();
-                // No safe cell: keep the nominal foothold, height included (the paper's fallback).
-                lc.offset = choice.map_or([0.0; 2], |c| c.position().into());
-                lc.height = choice.and_then(|c| template.height(c));
+                lc.aimed = true;
+                lc.safe = best.is_some();
+                match decision {
+                    Decision::Keep(Some(k)) => lc.height = template.height(k),
+                    Decision::Keep(None) => {}
+                    Decision::Aim { cell, switch } => {
+                        lc.switches += switch as u32;
+                        lc.target = cell.map(|c| to_world(c).into());
+                        // No safe cell: keep the nominal foothold, height included (the paper's fallback).
+                        lc.height = cell.and_then(|c| template.height(c));
+                    }
+                }
+                lc.offset = lc.target.map_or([0.0; 2], |t| (rotation.inverse() * (Vector2::from(t) - nominal)).into());
             }
         }
-        let shift = Rotation2::new(q.yaw) * Vector2::from(lc.offset);
-        let z = lc.height.map_or(q.nominal.z, |h| q.ground + h + self.params.foot_radius);
-        Vector3::new(q.nominal.x + shift.x, q.nominal.y + shift.y, z)
+        self.state.legs[q.leg] = lc;
+        let z = height_z(lc.height);
+        match lc.target {
+            Some(t) => Vector3::new(t[0], t[1], z),
+            None => Vector3::new(q.nominal.x, q.nominal.y, z),
+        }
     }
 }
