@@ -65,6 +65,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             json: false,
             fmu: a.fmu.clone(),
             out: a.out.join(name),
+            no_logs: false,
             settle: None,
             parameters: vec![("correction.mode".into(), *mode)],
             perception: a.perception.clone(),

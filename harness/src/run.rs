@@ -2,6 +2,7 @@
 //! (CSV log, plots, summary) or a batch over seeds in parallel (table, --json).
 
 use hyq_sim::closed_loop::{self, LoopConfig, Push, Sample, Trace};
+use hyq_sim::landing::SwingStats;
 use fmi2_import::Fmu;
 use hyq_sim::perception::{CameraSetup, PerceptionMode};
 use hyq_sim::plant::{scene_path, Plant};
@@ -56,6 +57,10 @@ pub struct RunArgs {
     /// Output folder for CSV logs and plots.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
+    /// With --seeds: no CSV log and plots per seed, only runs.jsonl and summary.json
+    /// (about 10 MB and a few tenths of a second less per run).
+    #[arg(long)]
+    pub no_logs: bool,
     /// Metrics ignore the first SETTLE seconds (drop, start of the gait). Default: 1 s
     /// standing, 2 s trotting.
     #[arg(long)]
@@ -161,6 +166,64 @@ pub struct RunSummary {
     /// With the camera: share of those template cells the map did not know.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unknown_share: Option<f64>,
+    #[serde(flatten)]
+    pub swings: SwingSummary,
+}
+
+/// The swings that touched down after settling: how often their target switched and
+/// how far from it they landed (`hyq_sim::landing`).
+#[derive(Serialize, Debug, Clone, Default)]
+pub struct SwingSummary {
+    pub swings: usize,
+    /// The FMU's count of target switches per swing (absent when the FMU has no such output).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub switches_per_swing_mean: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub switches_per_swing_max: Option<f64>,
+    /// Per swing, jumps of the correction by more than 4 cm in one step (any FMU).
+    pub jumps_per_swing_mean: f64,
+    pub jumps_per_swing_max: f64,
+    /// Horizontal distance from the foot at touchdown to the swing's last target, m.
+    pub landing_error_mean_m: f64,
+    pub landing_error_max_m: f64,
+}
+
+impl SwingSummary {
+    fn of(s: &SwingStats) -> Self {
+        let n = s.swings as f64;
+        // No swing: the statistics are unknown (NaN), not zero.
+        let per = |sum: f64| if s.swings == 0 { f64::NAN } else { sum / n };
+        SwingSummary {
+            swings: s.swings,
+            switches_per_swing_mean: s.switches_sum.map(per),
+            switches_per_swing_max: s.switches_max,
+            jumps_per_swing_mean: per(s.jumps_sum as f64),
+            jumps_per_swing_max: if s.swings == 0 { f64::NAN } else { s.jumps_max as f64 },
+            landing_error_mean_m: per(s.landing_error_sum),
+            landing_error_max_m: if s.swings == 0 { f64::NAN } else { s.landing_error_max },
+        }
+    }
+
+    /// The swings of several runs pooled: means weighted by their swings.
+    fn pooled(runs: &[&RunSummary]) -> Self {
+        let with: Vec<&SwingSummary> = runs.iter().map(|r| &r.swings).filter(|s| s.swings > 0).collect();
+        let n: usize = with.iter().map(|s| s.swings).sum();
+        if n == 0 {
+            return SwingSummary::of(&SwingStats::default());
+        }
+        let mean = |f: &dyn Fn(&SwingSummary) -> f64| with.iter().map(|s| f(s) * s.swings as f64).sum::<f64>() / n as f64;
+        let max = |f: &dyn Fn(&SwingSummary) -> f64| with.iter().map(|s| f(s)).fold(f64::NEG_INFINITY, f64::max);
+        let counted = with.iter().all(|s| s.switches_per_swing_mean.is_some());
+        SwingSummary {
+            swings: n,
+            switches_per_swing_mean: counted.then(|| mean(&|s| s.switches_per_swing_mean.unwrap_or(f64::NAN))),
+            switches_per_swing_max: counted.then(|| max(&|s| s.switches_per_swing_max.unwrap_or(f64::NAN))),
+            jumps_per_swing_mean: mean(&|s| s.jumps_per_swing_mean),
+            jumps_per_swing_max: max(&|s| s.jumps_per_swing_max),
+            landing_error_mean_m: mean(&|s| s.landing_error_mean_m),
+            landing_error_max_m: max(&|s| s.landing_error_max_m),
+        }
+    }
 }
 
 /// Aggregate of a batch (the --json object with --seeds > 1).
@@ -185,6 +248,9 @@ pub struct BatchSummary {
     pub map_rmse_m_mean: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unknown_share_mean: Option<f64>,
+    /// Every run's settled swings pooled.
+    #[serde(flatten)]
+    pub swings: SwingSummary,
     pub seeds: Vec<u64>,
 }
 
@@ -221,6 +287,7 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
         realtime_factor: simulated / trace.wall_seconds.max(1e-9),
         map_rmse_m: trace.map_quality(settle).map(|q| q.rmse_m),
         unknown_share: trace.map_quality(settle).map(|q| q.unknown_share),
+        swings: SwingSummary::of(&SwingStats::of(&trace.swings, settle)),
     }
 }
 
@@ -339,7 +406,8 @@ pub fn run(args: RunArgs) -> Result<()> {
     let results: Vec<RunSummary> = seeds
         .par_iter()
         .map(|&seed| {
-            let r = trial(&args, &fmu, seed, Some(&args.out.join(format!("seed{seed}"))));
+            let logs = (!args.no_logs).then(|| args.out.join(format!("seed{seed}")));
+            let r = trial(&args, &fmu, seed, logs.as_deref());
             bar.inc(1);
             r
         })
@@ -379,6 +447,7 @@ pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
         realtime_factor: 0.0,
         map_rmse_m: None,
         unknown_share: None,
+        swings: SwingSummary::of(&SwingStats::default()),
     }
 }
 
@@ -405,6 +474,7 @@ pub fn aggregate(args: &RunArgs, r: &[RunSummary]) -> BatchSummary {
         realtime_factor_mean: mean(&|x| x.realtime_factor),
         map_rmse_m_mean: optional_mean(&ok, |x| x.map_rmse_m),
         unknown_share_mean: optional_mean(&ok, |x| x.unknown_share),
+        swings: SwingSummary::pooled(&ok),
         seeds: r.iter().map(|x| x.seed).collect(),
     }
 }
@@ -430,6 +500,14 @@ fn print_run(args: &RunArgs, s: &RunSummary) {
     if args.trotting() {
         println!("{:<28} {:.3} / {:.3} m/s", "speed forward / lateral", s.speed_mean, s.lateral_speed_mean);
     }
+    let w = &s.swings;
+    let switches = match (w.switches_per_swing_mean, w.switches_per_swing_max) {
+        (Some(mean), Some(max)) => format!("{mean:.2} / {max:.0}"),
+        _ => "- (the FMU does not count them)".into(),
+    };
+    println!("{:<28} {} ({} swings)", "switches per swing mean/max", switches, w.swings);
+    println!("{:<28} {:.2} / {:.0}", "jumps per swing mean/max", w.jumps_per_swing_mean, w.jumps_per_swing_max);
+    println!("{:<28} {:.1} / {:.1} mm", "landing error mean/max", w.landing_error_mean_m * 1000.0, w.landing_error_max_m * 1000.0);
     println!("{:<28} {:.1}", "real-time factor", s.realtime_factor);
     if let (Some(rmse), Some(unknown)) = (s.map_rmse_m, s.unknown_share) {
         println!("{:<28} {:.1} mm / {:.1} %", "map RMSE / unknown cells", rmse * 1000.0, unknown * 100.0);
@@ -451,5 +529,11 @@ fn print_batch(r: &[RunSummary], b: &BatchSummary) {
         "runs {}  falls {}  crossed {}  speed mean {:.3} m/s  speed error max {:.1} %  height dev max {:.4} m  roll max {:.2} deg  pitch max {:.2} deg",
         b.runs, b.falls, b.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into()), b.speed_mean, b.speed_error_max_pct,
         b.trunk_height_dev_max, b.roll_max_deg, b.pitch_max_deg
+    );
+    let w = &b.swings;
+    let switches = w.switches_per_swing_mean.zip(w.switches_per_swing_max).map_or("-".into(), |(m, x)| format!("{m:.2} / {x:.0}"));
+    println!(
+        "swings {}  switches per swing mean/max {}  jumps per swing mean/max {:.2} / {:.0}  landing error mean/max {:.1} / {:.1} mm",
+        w.swings, switches, w.jumps_per_swing_mean, w.jumps_per_swing_max, w.landing_error_mean_m * 1000.0, w.landing_error_max_m * 1000.0
     );
 }

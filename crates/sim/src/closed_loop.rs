@@ -5,6 +5,7 @@ use fmi2_import::{Fmu, Instance, ScalarType};
 use crate::perception::{Perception, PerceptionMode, MAP_PERIOD_STEPS};
 use hyq_foothold::map::ElevationMap;
 use hyq_foothold::{Cell, Leg, Template};
+use crate::landing::{SwingAudit, SwingRecord};
 use crate::plant::{heading, roll_pitch, Plant, PlantState};
 use anyhow::{Context, Result};
 use hyq_robot::legs::{joint_name, LEGS, N_JOINTS};
@@ -125,6 +126,8 @@ pub struct Trace {
     /// With the camera: how close the map was to the terrain where the FMU judged
     /// footholds, one record per map period ([`Trace::map_quality`] sums them).
     pub map_audit: Option<Vec<MapAudit>>,
+    /// Every swing that touched down: its target switches and landing error.
+    pub swings: Vec<SwingRecord>,
 }
 
 impl Trace {
@@ -285,8 +288,12 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     inst.exit_initialization_mode()?;
     let mut target = [0.0];
     inst.get_real(&[io.trunk_height], &mut target)?;
+    let mut duty_factor = [0.0];
+    inst.get_real(&[fmu.description.vr("gait.duty_factor", ScalarType::Real)?], &mut duty_factor)?;
+    let mut swings = SwingAudit::new(fmu, &io.diagnostic_names, duty_factor[0])?;
+    let mut stance = [true; LEGS.len()];
     let steps = (cfg.duration / dt).round() as usize;
-    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None };
+    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None, swings: Vec::new() };
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
     let wall = std::time::Instant::now();
@@ -314,11 +321,13 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
             .and_then(|_| inst.set_boolean(&io.contact, &s.contact))
             .and_then(|_| inst.do_step(t, dt))
             .and_then(|_| inst.get_real(&io.torque, &mut tau))
-            .and_then(|_| inst.get_real(&io.diagnostics, &mut diag));
+            .and_then(|_| inst.get_real(&io.diagnostics, &mut diag))
+            .and_then(|_| inst.get_boolean(swings.stance_vrs(), &mut stance));
         if let Err(e) = stepped {
             trace.failure = Some(e.to_string());
             break;
         }
+        swings.observe(t, &stance, &plant.feet(), &diag);
         plant.set_torques(&tau);
         if let Some(a) = audit.as_mut().filter(|_| k % MAP_PERIOD_STEPS == 0) {
             if let Err(e) = a.observe(inst, &s, &diag, &perception.map(), &perception.terrain()) {
@@ -346,6 +355,7 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     }
     trace.wall_seconds = wall.elapsed().as_secs_f64();
     trace.map_audit = audit.map(|a| a.records);
+    trace.swings = swings.records;
     if let Some(mut w) = csv {
         w.flush()?;
     }
