@@ -6,8 +6,9 @@
 #   bash scripts/results.sh              # everything (about 15 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Sections: machine demo trot stand templates evaluate bench dostep batch, and swing
-# (about 30 min, trains a network; not in the default list). Timing sections (bench,
+# Sections: machine demo trot stand templates evaluate bench dostep batch, swing
+# (about 30 min, trains a network) and flipflop (about 30 min per FMU); the last two are not
+# in the default list. Timing sections (bench,
 # dostep) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -118,11 +119,46 @@ swing() {
   done
 }
 
+# The corrector's hysteresis and safe landing (issue 19): every row run with the FMU of this
+# checkout ("after") and, when FLIPFLOP_BEFORE_FMU names one (an FMU built before the change),
+# with that one too ("before"; its outputs are kept in out/results/flipflop/before, so later
+# renders reuse them); FLIPFLOP_SKIP_AFTER=1 runs only those. FLIPFLOP_ROWS=gap,flat,... reruns
+# only those rows.
+flipflop() {
+  say "flipflop: target switches and landing errors, gap 500 seeds, other scenes 100, camera 50 (about 30 min per FMU on one core)"
+  local d="$out/flipflop"; mkdir -p "$d"
+  local rows="${FLIPFLOP_ROWS:-gap,flat,step,camera,camera_noise2}"
+  ff_row() {
+    local tag=$1 fmu=$2 name=$3; shift 3
+    case ",$rows," in *",${name%_m[0-9]},"*) ;; *) return 0 ;; esac
+    mkdir -p "$d/$tag"
+    HYQ_FMU="$fmu" "$hyq" run "$@" --no-logs --json --out "$d/$tag/$name" > "$d/$tag/$name.json"
+    grep -v "^$name|" "$d/$tag/index.txt" 2>/dev/null > "$d/$tag/index.new" || true
+    echo "$name|$*" >> "$d/$tag/index.new"; mv "$d/$tag/index.new" "$d/$tag/index.txt"
+  }
+  ff_all() {
+    local tag=$1 fmu=$2
+    for m in 1 2; do
+      ff_row "$tag" "$fmu" "gap_m$m" --scene gap --vx 0.5 --duration 10 --seeds 500 --seed 1000 --set correction.mode=$m
+      ff_row "$tag" "$fmu" "flat_m$m" --scene flat --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
+      ff_row "$tag" "$fmu" "step_m$m" --scene step --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
+      ff_row "$tag" "$fmu" "camera_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m --perception camera
+      ff_row "$tag" "$fmu" "camera_noise2_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m \
+        --perception camera --perception-noise 2
+    done
+  }
+  if [ -n "${FLIPFLOP_BEFORE_FMU:-}" ]; then
+    ff_all before "$FLIPFLOP_BEFORE_FMU"
+    echo "${FLIPFLOP_BEFORE_COMMIT:-unknown}" > "$d/before/commit.txt"
+  fi
+  [ -n "${FLIPFLOP_SKIP_AFTER:-}" ] || ff_all after "${FLIPFLOP_AFTER_FMU:-$root/target/fmu/hyq_vfa.fmu}"
+}
+
 sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing|flipflop) "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done
