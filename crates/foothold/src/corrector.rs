@@ -5,13 +5,14 @@
 //!
 //! Continuous, not indecisive: a swing keeps the world point it aims at while that cell
 //! stays safe, unless another safe cell is nearer the nominal foothold by more than the
-//! hysteresis; a choice within one cell of it is the same foothold refined. A switch is
+//! hysteresis; a choice within one cell of it, or a move to a safe neighbour when its own
+//! cell turns unsafe, is the same foothold refined, not a switch. A switch is
 //! made only if the foot, following the filtered target, would land within the landing
 //! tolerance of the new cell and on a safe cell, so that late in the swing the target
 //! moves no further than the foot can follow.
 
 use super::cnn::{Cnn, CnnScratch};
-use super::heuristics::Heuristic;
+use super::heuristics::{preference, Heuristic};
 use super::map::ElevationMap;
 use super::template::{Cell, Leg, Template, TEMPLATE_CELLS};
 
@@ -171,10 +172,17 @@ fn decide(
     }
     let mut safe = [false; TEMPLATE_CELLS];
     chooser.safe_cells(template, &mut safe);
-    let kept_safe = aiming && kept.is_some_and(|k| safe[k.index()]);
+    // The kept point's cell, or failing that a safe neighbour: the template is cut around a
+    // nominal foothold that moves, so the cell nearest the kept point samples the terrain up
+    // to half a cell off it, and a cell chosen at the edge of the safe region can flicker.
+    let held = kept.filter(|_| aiming).and_then(|k| {
+        let safe_at = |c: &Cell| safe[c.index()];
+        let around = (k.row.saturating_sub(1)..=k.row + 1).flat_map(|row| (k.col.saturating_sub(1)..=k.col + 1).filter_map(move |col| Cell::new(row, col)));
+        Some(k).filter(safe_at).or_else(|| around.filter(safe_at).min_by_key(|c| (c.row.abs_diff(k.row) + c.col.abs_diff(k.col), preference(template.leg, *c))))
+    });
     let better = best.is_some_and(|b| b.position().norm() + params.hysteresis < kept_distance);
-    if kept_safe && !better {
-        return Decision::Keep(kept);
+    if let Some(h) = held.filter(|_| !better) {
+        return if Some(h) == kept { Decision::Keep(kept) } else { Decision::Aim { cell: Some(h), switch: false } };
     }
     // Switch only if the foot gets there, and (when anything is safe) lands on a safe cell.
     let (lands_in, follows) = landing(best);
@@ -252,6 +260,103 @@ impl<C: CellChooser> FootholdAdjuster for Correcting<'_, C> {
         match lc.target {
             Some(t) => Vector3::new(t[0], t[1], z),
             None => Vector3::new(q.nominal.x, q.nominal.y, z),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::heuristics::tests::heuristic;
+    use hyq_locomotion::swing::TargetFilter;
+
+    /// Map cells of 1 cm, x 0..1 m, y -0.3..0.3 m; ground at 0 with a 10 cm trench across
+    /// the path, 30 cm deep, centred on x = 0.5 m (cells 45..=55), unless `filled`.
+    fn trench(filled: bool) -> Vec<f64> {
+        let (rows, cols) = (101, 61);
+        (0..rows * cols).map(|k| if !filled && (45..=55).contains(&(k / cols)) { -0.3 } else { 0.0 }).collect()
+    }
+
+    fn map(heights: &[f64]) -> ElevationMap<'_, f64> {
+        ElevationMap::new([0.0, -0.3], 0.0, 0.01, 101, 61, heights).unwrap()
+    }
+
+    const PARAMS: CorrectorParams =
+        CorrectorParams { period: 0.004, last_progress: 0.85, foot_radius: 0.02, hysteresis: 0.04, landing_tolerance: 0.01 };
+    const SWING: f64 = 0.24;
+    const BANDWIDTH: f64 = 60.0;
+
+    /// One swing of LF at 1 ms ticks, the nominal foothold at `nominal_x(progress)`: the
+    /// targets the corrector returned, and its state after. `heights(progress)` is the map.
+    fn swing(heuristic: &Heuristic, nominal_x: &dyn Fn(f64) -> f64, heights: &dyn Fn(f64) -> &'static [f64]) -> (Vec<Vector3<f64>>, LegCorrection) {
+        let mut state = CorrectorState::default();
+        let mut filter = TargetFilter::start(&Vector3::new(nominal_x(0.0) - 0.3, 0.0, 0.02));
+        let mut targets = Vec::new();
+        let ticks = (SWING / 0.001) as usize;
+        for k in 0..ticks {
+            let progress = k as f64 / ticks as f64;
+            let q = FootholdQuery {
+                leg: Leg::LF.index(),
+                nominal: Vector3::new(nominal_x(progress), 0.0, 0.02),
+                ground: 0.0,
+                yaw: 0.0,
+                progress,
+                new_swing: k == 0,
+                filter,
+                bandwidth: BANDWIDTH,
+                remaining: (1.0 - progress) * SWING,
+            };
+            let mut c = Correcting { params: PARAMS, map: Some(map(heights(progress))), chooser: heuristic, state: &mut state, time: k as f64 * 0.001, evaluation_seconds: 0.0 };
+            let target = c.adjust(&q);
+            filter.track(&target, BANDWIDTH, 0.001);
+            targets.push(target);
+        }
+        (targets, state.legs[Leg::LF.index()])
+    }
+
+    fn leaked(v: Vec<f64>) -> &'static [f64] {
+        Box::leak(v.into_boxed_slice())
+    }
+
+    #[test]
+    fn two_equal_cells_across_a_gap_give_one_switch_at_most() {
+        let h = heuristic();
+        let gap = leaked(trench(false));
+        // The nominal foothold wanders across the trench's middle, 16 crossings in the swing.
+        let nominal = |s: f64| 0.5 + 0.006 * (s * 8.0 * std::f64::consts::TAU).sin();
+        // Choosing afresh every 4 ms (the corrector before the hysteresis) flips sides.
+        let mut sides = Vec::new();
+        for k in (0..60).map(|k| k as f64 / 60.0 * PARAMS.last_progress) {
+            let t = Template::extract(&map(gap), Leg::LF, [nominal(k), 0.0], 0.0, 0.0);
+            let cell = (&h).choose(&t).expect("cells on both sides of the trench are safe");
+            sides.push(nominal(k) + cell.position().x > 0.5);
+        }
+        let flips = sides.windows(2).filter(|w| w[0] != w[1]).count();
+        assert!(flips >= 4, "the fresh choice should flip between the sides, flipped {flips} times");
+        let (targets, lc) = swing(&h, &nominal, &|_| gap);
+        assert!(lc.switches <= 1, "{} switches", lc.switches);
+        let jumps = targets.windows(2).filter(|w| (w[1].xy() - w[0].xy()).norm() > 0.04).count();
+        assert!(jumps <= 1, "{jumps} jumps of the target");
+        // It aims off the trench, at a cell whose centre the foot reaches.
+        let last = targets.last().unwrap();
+        assert!((last.x - 0.5).abs() > 0.05 + 0.02, "aims at x = {}", last.x);
+    }
+
+    #[test]
+    fn a_late_switch_that_the_foot_cannot_follow_is_not_made() {
+        let h = heuristic();
+        let (gap, filled) = (leaked(trench(false)), leaked(trench(true)));
+        // The trench turns out filled (a map update) at progress `at`: the nominal cell is now
+        // the best, far nearer than the kept one. Early the swing takes it; late it may not.
+        for (at, switched) in [(0.3, true), (0.8, false)] {
+            let (targets, lc) = swing(&h, &|_| 0.5, &|s| if s < at { gap } else { filled });
+            assert_eq!(lc.switches == 1, switched, "filled at {at}: {} switches", lc.switches);
+            let last = targets.last().unwrap();
+            if switched {
+                assert!((last.x - 0.5).abs() < 0.011, "filled at {at}: aims at x = {}", last.x);
+            } else {
+                assert!((last.x - 0.5).abs() > 0.07, "filled at {at}: aims at x = {}", last.x);
+            }
         }
     }
 }
