@@ -125,26 +125,30 @@ swing() {
 # renders reuse them); FLIPFLOP_SKIP_AFTER=1 runs only those. FLIPFLOP_ROWS=gap,flat,... reruns
 # only those rows.
 flipflop() {
-  say "flipflop: target switches and landing errors, gap 500 seeds, other scenes 100, camera 50 (about 30 min per FMU on one core)"
+  say "flipflop: target switches and landing errors, gap 500 seeds, other scenes 100, camera 50 (about 45 min per FMU on one idle core; the heuristics are the slower)"
   local d="$out/flipflop"; mkdir -p "$d"
   local rows="${FLIPFLOP_ROWS:-gap,flat,step,camera,camera_noise2}"
   ff_row() {
     local tag=$1 fmu=$2 name=$3; shift 3
-    case ",$rows," in *",${name%_m[0-9]},"*) ;; *) return 0 ;; esac
+    case ",$rows," in *",${name%%_m[0-9]*},"*) ;; *) return 0 ;; esac
     mkdir -p "$d/$tag"
     HYQ_FMU="$fmu" "$hyq" run "$@" --no-logs --json --out "$d/$tag/$name" > "$d/$tag/$name.json"
     grep -v "^$name|" "$d/$tag/index.txt" 2>/dev/null > "$d/$tag/index.new" || true
     echo "$name|$*" >> "$d/$tag/index.new"; mv "$d/$tag/index.new" "$d/$tag/index.txt"
   }
   ff_all() {
+    # The gap's 500 seeds in batches of 100 (results.py pools them), so that a run cut
+    # short keeps what it finished; the CNN (the default) first, then the heuristics.
     local tag=$1 fmu=$2
     for m in 1 2; do
-      ff_row "$tag" "$fmu" "gap_m$m" --scene gap --vx 0.5 --duration 10 --seeds 500 --seed 1000 --set correction.mode=$m
-      ff_row "$tag" "$fmu" "flat_m$m" --scene flat --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
-      ff_row "$tag" "$fmu" "step_m$m" --scene step --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
+      for first in 1000 1100 1200 1300 1400; do
+        ff_row "$tag" "$fmu" "gap_m${m}_$first" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed $first --set correction.mode=$m
+      done
       ff_row "$tag" "$fmu" "camera_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m --perception camera
       ff_row "$tag" "$fmu" "camera_noise2_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m \
         --perception camera --perception-noise 2
+      ff_row "$tag" "$fmu" "flat_m$m" --scene flat --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
+      ff_row "$tag" "$fmu" "step_m$m" --scene step --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
     done
   }
   if [ -n "${FLIPFLOP_BEFORE_FMU:-}" ]; then
