@@ -243,6 +243,76 @@ def swing(out: pathlib.Path) -> str:
     return text
 
 
+FLIPFLOP_ROWS = [("gap", "gap course, exact map"), ("camera", "gap course, camera"),
+                 ("camera_noise2", "gap course, camera at twice the noise"), ("flat", "flat"), ("step", "step")]
+
+
+def flipflop_runs(d: pathlib.Path, group: str, mode: int) -> tuple[list[dict], list[str]]:
+    """The runs of one row (its batches pooled) and their commands, from index.txt."""
+    index = d / "index.txt"
+    runs, commands = [], []
+    if not index.exists():
+        return runs, commands
+    for line in index.read_text().splitlines():
+        name, args = line.split("|", 1)
+        if name.split("_m")[0] != group or f"correction.mode={mode}" not in args:
+            continue
+        p = d / name / "runs.jsonl"
+        if p.exists():
+            runs += [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+            commands.append(args)
+    return runs, commands
+
+
+def flipflop_row(label: str, runs: list[dict]) -> list:
+    ok = [r for r in runs if r.get("failure") is None]
+    standing = [r for r in ok if not r["fell"] and r.get("swings")]
+    swings = sum(r["swings"] for r in standing)
+    pooled = lambda k: sum((r.get(k) or 0.0) * r["swings"] for r in standing) / swings if swings else None
+    top = lambda k: max((r[k] for r in standing if r.get(k) is not None), default=None)
+    crossed = [r for r in runs if r.get("crossed") is not None]
+    counted = all(r.get("switches_per_swing_mean") is not None for r in standing)
+    return [label, len(runs), sum(r["fell"] for r in runs), f"{sum(bool(r['crossed']) for r in crossed)}/{len(crossed)}" if crossed else "-",
+            sum(1 for r in ok if r["roll_max_deg"] is None or r["roll_max_deg"] >= 10.0),
+            f(max((r["roll_max_deg"] for r in ok if r["roll_max_deg"] is not None), default=None), 2),
+            f(pooled("switches_per_swing_mean"), 3) if counted else "-", f(top("switches_per_swing_max"), 0) if counted else "-",
+            f(pooled("jumps_per_swing_mean"), 3), f(top("jumps_per_swing_max"), 0),
+            f((pooled("landing_error_mean_m") or 0) * 1000, 1) if swings else "-", f((top("landing_error_max_m") or 0) * 1000, 1) if swings else "-"]
+
+
+def flipflop(out: pathlib.Path) -> str:
+    d = out / "flipflop"
+    if not (d / "after" / "index.txt").exists() and not (d / "before" / "index.txt").exists():
+        return missing("flipflop")
+    commit = (d / "before" / "commit.txt").read_text().strip() if (d / "before" / "commit.txt").exists() else "unknown"
+    text = ("A swing keeps the cell it aims at while that cell stays safe, unless another safe cell is nearer the "
+            "nominal foothold by more than 4 cm, and switches only if the filtered target would set the foot within "
+            "1 cm of the new cell and on a safe cell (README, \"Foothold correction\"). *Before*: the FMU built at "
+            f"commit `{commit[:12]}` (each 4 ms evaluation chose afresh); *after*: this checkout's. Each row is "
+            "`hyq run ... --duration 10 --vx 0.5 --no-logs --json` with the seeds and options given below it; the gap's "
+            "500 seeds ran as five batches of 100 (`--seeds 100 --seed 1000`, `1100`, ... `1400`), pooled here. "
+            "Metrics after the first 2 s. Roll >= 10 deg counts runs (fallen or not) that tilted that far. "
+            "Switches: the FMU's `leg.<LEG>.correction.switches` at touchdown (the before FMU has no such output); "
+            "jumps: changes of the correction (corrected minus nominal foothold) by more than 4 cm in one 1 ms step, "
+            "from the outputs of either FMU; landing error: horizontal distance from the foot at touchdown to the "
+            "target its swing last had. Switches, jumps and landing errors are pooled over the swings of the runs "
+            "that did not fall (a fallen robot's feet land anywhere).\n\n")
+    header = ["", "runs", "falls", "crossed", "roll >= 10 deg", "roll max (deg)", "switches / swing", "switches max",
+              "jumps / swing", "jumps max", "landing error mean (mm)", "landing error max (mm)"]
+    rows, commands = [], []
+    for group, label in FLIPFLOP_ROWS:
+        for mode, evaluator in [(1, "CNN"), (2, "heuristics")]:
+            for tag in ["before", "after"]:
+                runs, cmds = flipflop_runs(d / tag, group, mode)
+                if runs:
+                    rows.append(flipflop_row(f"{label}, {evaluator}, {tag}", runs))
+                    if tag == "after" or not commands or cmds[0] not in commands:
+                        commands += [c for c in cmds if c not in commands]
+    text += table(header, rows)
+    text += "\nCommands (with `HYQ_FMU` set to the before or after FMU):\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
+    return text
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo),
     ("The trot, blind", trot),
@@ -253,6 +323,7 @@ SECTIONS = [
     ("fmi2DoStep cost", dostep),
     ("Monte-Carlo batch on Dask", batch),
     ("Which swing the heuristics judge", swing),
+    ("Continuous correction without flip-flopping", flipflop),
 ]
 
 
