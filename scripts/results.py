@@ -280,6 +280,32 @@ def flipflop_row(label: str, runs: list[dict]) -> list:
             f((pooled("landing_error_mean_m") or 0) * 1000, 1) if swings else "-", f((top("landing_error_max_m") or 0) * 1000, 1) if swings else "-"]
 
 
+def flipflop_plot(rows: list[list], path: pathlib.Path) -> bool:
+    """Jumps per swing and runs tilted past 10 deg, before against after, per row of the table."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    labels = sorted({r[0].rsplit(", ", 1)[0] for r in rows}, key=[r[0].rsplit(", ", 1)[0] for r in rows].index)
+    value = lambda label, tag, col: next((float(r[col]) for r in rows if r[0] == f"{label}, {tag}" and r[col] != "-"), 0.0)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 0.5 * len(labels) + 1.8))
+    for ax, col, title in [(axes[0], 8, "jumps of the correction > 4 cm per swing"), (axes[1], 4, "runs with roll >= 10 deg")]:
+        y = range(len(labels))
+        for k, (tag, colour) in enumerate([("before", "#d62728"), ("after", "#1f77b4")]):
+            ax.barh([i + 0.4 * k - 0.2 for i in y], [value(l, tag, col) for l in labels], height=0.4, color=colour, label=tag)
+        ax.set_yticks(list(y), labels, fontsize=8)
+        ax.invert_yaxis()
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
 def flipflop(out: pathlib.Path) -> str:
     d = out / "flipflop"
     if not (d / "after" / "index.txt").exists() and not (d / "before" / "index.txt").exists():
@@ -309,6 +335,8 @@ def flipflop(out: pathlib.Path) -> str:
                     if tag == "after" or not commands or cmds[0] not in commands:
                         commands += [c for c in cmds if c not in commands]
     text += table(header, rows)
+    if flipflop_plot(rows, pathlib.Path("docs/results") / "flipflop.png"):
+        text += "\n![switches and tilts before and after](results/flipflop.png)\n"
     text += "\nCommands (with `HYQ_FMU` set to the before or after FMU):\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
     return text
 

@@ -122,8 +122,8 @@ swing() {
 # The corrector's hysteresis and safe landing (issue 19): every row run with the FMU of this
 # checkout ("after") and, when FLIPFLOP_BEFORE_FMU names one (an FMU built before the change),
 # with that one too ("before"; its outputs are kept in out/results/flipflop/before, so later
-# renders reuse them); FLIPFLOP_SKIP_AFTER=1 runs only those. FLIPFLOP_ROWS=gap,flat,... reruns
-# only those rows.
+# renders reuse them); FLIPFLOP_SKIP_AFTER=1 runs only those. FLIPFLOP_ROWS=gap,flat,... runs
+# only those rows; rows already run are kept unless FLIPFLOP_REDO=1.
 flipflop() {
   say "flipflop: target switches and landing errors, gap 500 seeds, other scenes 100, camera 50 (about 45 min per FMU on one idle core; the heuristics are the slower)"
   local d="$out/flipflop"; mkdir -p "$d"
@@ -131,6 +131,8 @@ flipflop() {
   ff_row() {
     local tag=$1 fmu=$2 name=$3; shift 3
     case ",$rows," in *",${name%%_m[0-9]*},"*) ;; *) return 0 ;; esac
+    # A row already run is kept (FLIPFLOP_REDO=1 runs it again).
+    [ -n "${FLIPFLOP_REDO:-}" ] || [ ! -s "$d/$tag/$name/runs.jsonl" ] || return 0
     mkdir -p "$d/$tag"
     HYQ_FMU="$fmu" "$hyq" run "$@" --no-logs --json --out "$d/$tag/$name" > "$d/$tag/$name.json"
     grep -v "^$name|" "$d/$tag/index.txt" 2>/dev/null > "$d/$tag/index.new" || true
@@ -138,18 +140,22 @@ flipflop() {
   }
   ff_all() {
     # The gap's 500 seeds in batches of 100 (results.py pools them), so that a run cut
-    # short keeps what it finished; the CNN (the default) first, then the heuristics.
-    local tag=$1 fmu=$2
+    # short keeps what it finished: the CNN's (the default) first, one batch of the
+    # heuristics' (three times slower), the other scenes, then the heuristics' other batches.
+    local tag=$1 fmu=$2 m first
+    gap() { ff_row "$tag" "$fmu" "gap_m$1_$2" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed "$2" --set correction.mode="$1"; }
+    for first in 1000 1100 1200 1300 1400; do gap 1 $first; done
+    gap 2 1000
     for m in 1 2; do
-      for first in 1000 1100 1200 1300 1400; do
-        ff_row "$tag" "$fmu" "gap_m${m}_$first" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed $first --set correction.mode=$m
-      done
       ff_row "$tag" "$fmu" "camera_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m --perception camera
       ff_row "$tag" "$fmu" "camera_noise2_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m \
         --perception camera --perception-noise 2
+    done
+    for m in 1 2; do
       ff_row "$tag" "$fmu" "flat_m$m" --scene flat --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
       ff_row "$tag" "$fmu" "step_m$m" --scene step --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m
     done
+    for first in 1100 1200 1300 1400; do gap 2 $first; done
   }
   if [ -n "${FLIPFLOP_BEFORE_FMU:-}" ]; then
     ff_all before "$FLIPFLOP_BEFORE_FMU"
