@@ -26,8 +26,9 @@ fn gap_run(mode: u32, seed: u64) -> RunSummary {
 #[test]
 fn seed_1002_crosses_the_gap_and_lands_where_it_was_sent() {
     // Before the hysteresis this run fell with the CNN (the foot landed on the gap's edge).
-    // Measured since: both modes cross with roll 2.2 deg, 0.13 switches per swing (at most 3,
-    // where a kept cell turned unsafe), landing 13 mm from the target on average, 27 mm at most.
+    // Measured since: both modes cross with roll 2.2 deg; 0.09 (CNN) and 0.06 (heuristics)
+    // switches per swing, at most 3 and 1 (where a kept cell turned unsafe); feet land 12 mm
+    // from their target on average, 27 mm at most.
     let runs: Vec<(u32, RunSummary)> = [1, 2].into_par_iter().map(|m| (m, gap_run(m, 1002))).collect();
     for (mode, r) in &runs {
         assert!(r.failure.is_none(), "mode {mode}: {:?}", r.failure);
