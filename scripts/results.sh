@@ -7,8 +7,9 @@
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
 # Default sections: machine demo trot stand templates evaluate bench dostep batch
-# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h) and swing (about 30 min, trains a
-# network). Timing sections (bench, dostep, camera_speed, depth_source) want an otherwise idle machine.
+# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), swing (about 30 min,
+# trains a network) and flipflop (about 45 min per FMU). Timing sections (bench, dostep,
+# camera_speed, depth_source) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -166,11 +167,56 @@ swing() {
   done
 }
 
+# The corrector's hysteresis and safe landing (issue 19): every row run with the FMU of this
+# checkout ("after") and, when FLIPFLOP_BEFORE_FMU names one (an FMU built before the change),
+# with that one too ("before"; its outputs are kept in out/results/flipflop/before, so later
+# renders reuse them); FLIPFLOP_SKIP_AFTER=1 runs only those. FLIPFLOP_ROWS=gap,flat,... runs
+# only those rows; rows already run are kept unless FLIPFLOP_REDO=1.
+flipflop() {
+  say "flipflop: target switches and landing errors, gap 500 seeds, other scenes 100, camera 50 (about 45 min per FMU on one idle core; the heuristics are the slower)"
+  local d="$out/flipflop"; mkdir -p "$d"
+  local rows="${FLIPFLOP_ROWS:-gap,flat,step,camera,camera_noise2}"
+  ff_row() {
+    local tag=$1 fmu=$2 name=$3; shift 3
+    case ",$rows," in *",${name%%_m[0-9]*},"*) ;; *) return 0 ;; esac
+    # A row already run is kept (FLIPFLOP_REDO=1 runs it again).
+    [ -n "${FLIPFLOP_REDO:-}" ] || [ ! -s "$d/$tag/$name/runs.jsonl" ] || return 0
+    mkdir -p "$d/$tag"
+    HYQ_FMU="$fmu" "$hyq" run "$@" --no-logs --json --out "$d/$tag/$name" > "$d/$tag/$name.json"
+    grep -v "^$name|" "$d/$tag/index.txt" 2>/dev/null > "$d/$tag/index.new" || true
+    echo "$name|$*" >> "$d/$tag/index.new"; mv "$d/$tag/index.new" "$d/$tag/index.txt"
+  }
+  ff_all() {
+    # The gap's 500 seeds in batches of 100 (results.py pools them), so that a run cut
+    # short keeps what it finished: the CNN's (the default) first, one batch of the
+    # heuristics' (three times slower), the other scenes, then the heuristics' other batches.
+    local tag=$1 fmu=$2 m first
+    gap() { ff_row "$tag" "$fmu" "gap_m$1_$2" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed "$2" --set correction.mode="$1" --perception exact; }
+    for first in 1000 1100 1200 1300 1400; do gap 1 $first; done
+    gap 2 1000
+    for m in 1 2; do
+      ff_row "$tag" "$fmu" "camera_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m --perception camera
+      ff_row "$tag" "$fmu" "camera_noise2_m$m" --scene gap --vx 0.5 --duration 10 --seeds 50 --seed 1000 --set correction.mode=$m \
+        --perception camera --perception-noise 2
+    done
+    for m in 1 2; do
+      ff_row "$tag" "$fmu" "flat_m$m" --scene flat --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m --perception exact
+      ff_row "$tag" "$fmu" "step_m$m" --scene step --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m --perception exact
+    done
+    for first in 1100 1200 1300 1400; do gap 2 $first; done
+  }
+  if [ -n "${FLIPFLOP_BEFORE_FMU:-}" ]; then
+    ff_all before "$FLIPFLOP_BEFORE_FMU"
+    echo "${FLIPFLOP_BEFORE_COMMIT:-unknown}" > "$d/before/commit.txt"
+  fi
+  [ -n "${FLIPFLOP_SKIP_AFTER:-}" ] || ff_all after "${FLIPFLOP_AFTER_FMU:-$root/target/fmu/hyq_vfa.fmu}"
+}
+
 sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|camera_figures|camera_speed|depth_source|swing)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|camera_figures|camera_speed|depth_source|swing|flipflop)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;
