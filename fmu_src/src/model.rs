@@ -248,8 +248,8 @@ impl Model for HyqModel {
         Ok(())
     }
 
-    fn save(&self) -> Vec<u8> {
-        postcard::to_allocvec(&self.state).unwrap_or_default()
+    fn save(&self) -> Result<Vec<u8>, String> {
+        postcard::to_allocvec(&self.state).map_err(|e| format!("controller state does not encode: {e}"))
     }
 
     fn restore(&self, bytes: &[u8]) -> Result<Self, String> {
@@ -299,7 +299,7 @@ mod tests {
         let heuristic = model.heuristic.as_ref().expect("built at initialisation").params().swing;
         let table = model.cnn.as_ref().and_then(|c| c.clearance()).expect("the shipped network reads the planes").judged_swing();
         // A restored state keeps the heuristics it was built with.
-        let restored = model.restore(&model.save()).unwrap();
+        let restored = model.restore(&model.save().unwrap()).unwrap();
         assert_eq!(restored.heuristic.as_ref().map(|h| h.params().swing), Some(heuristic));
         (heuristic, table)
     }

@@ -188,9 +188,9 @@ pub struct BatchSummary {
     pub seeds: Vec<u64>,
 }
 
-/// A fall: the trunk below 0.3 m over the terrain or tilted past 45 degrees.
+/// A fall ([`Sample::fallen`]) at any time of the run.
 pub fn fallen(trace: &Trace) -> bool {
-    trace.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
+    trace.samples.iter().any(Sample::fallen)
 }
 
 pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<f64>) -> RunSummary {

@@ -224,17 +224,19 @@ fn bad_step_sizes_are_refused_and_change_nothing() {
 }
 
 #[test]
-fn a_communication_point_off_the_fmu_time_is_a_warning() {
+fn a_communication_point_off_the_fmu_time_is_refused() {
     let fmu = common::load();
     let mut i = ready(fmu);
-    i.set_debug_logging(true, &["logStatusWarning"]).unwrap();
     i.do_step(0.0, DT).unwrap();
-    // The importer accepts fmi2Warning; the FMU says why.
-    i.do_step(0.5, DT).unwrap();
+    let before = drive::outputs(&i);
+    let e = i.do_step(0.5, DT).unwrap_err().to_string();
     let m = i.messages();
     let w = m.last().unwrap();
-    assert_eq!((w.status, w.category.as_str()), (Fmi2Status::Warning as i32, "logStatusWarning"));
+    assert_eq!((w.status, w.category.as_str()), (Fmi2Status::Error as i32, "logStatusError"), "{e}");
     assert!(w.message.contains("communication point 0.5 differs from the FMU time 0.001"), "{}", w.message);
+    // Refused, not failed: nothing changed, and the step from the FMU's own time goes on.
+    assert_eq!(drive::outputs(&i), before);
+    i.do_step(DT, DT).unwrap();
 }
 
 #[test]

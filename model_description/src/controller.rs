@@ -121,13 +121,18 @@ pub const UNITS: &[Unit] = &[
     ("N.m.s/rad", [1, 2, -1, -1]),
 ];
 
-struct Table {
-    vars: Vec<Variable>,
+pub(crate) struct Table {
+    pub(crate) vars: Vec<Variable>,
 }
 
 impl Table {
+    /// The value reference the next variable of type `t` gets.
+    pub(crate) fn next_vr(&self, t: VarType) -> u32 {
+        self.vars.iter().filter(|v| v.var_type == t).count() as u32
+    }
+
     #[allow(clippy::too_many_arguments)]
-    fn push(
+    pub(crate) fn push(
         &mut self,
         var_type: VarType,
         vr: u32,
@@ -138,16 +143,16 @@ impl Table {
         unit: Option<&'static str>,
         description: String,
     ) {
-        let next = self.vars.iter().filter(|v| v.var_type == var_type).count() as u32;
+        let next = self.next_vr(var_type);
         assert_eq!(vr, next, "layout constant out of order at {name}");
         self.vars.push(Variable { name, var_type, vr, causality, variability, start, unit, description, accepts_nan: false });
     }
 
-    fn real_input(&mut self, vr: u32, name: String, start: f64, unit: Option<&'static str>, desc: String) {
+    pub(crate) fn real_input(&mut self, vr: u32, name: String, start: f64, unit: Option<&'static str>, desc: String) {
         self.push(VarType::Real, vr, name, Causality::Input, Variability::Continuous, Some(start), unit, desc);
     }
 
-    fn real_parameter(&mut self, vr: u32, name: String, start: f64, unit: &'static str, desc: String) {
+    pub(crate) fn real_parameter(&mut self, vr: u32, name: String, start: f64, unit: &'static str, desc: String) {
         self.push(VarType::Real, vr, name, Causality::Parameter, Variability::Fixed, Some(start), Some(unit), desc);
     }
 
@@ -156,12 +161,12 @@ impl Table {
         self.push(VarType::Real, vr, name.into(), Causality::Parameter, Variability::Tunable, Some(start), unit, desc.into());
     }
 
-    fn real_output(&mut self, vr: u32, name: String, unit: Option<&'static str>, desc: String) {
+    pub(crate) fn real_output(&mut self, vr: u32, name: String, unit: Option<&'static str>, desc: String) {
         self.push(VarType::Real, vr, name, Causality::Output, Variability::Continuous, None, unit, desc);
     }
 }
 
-const XYZ: [&str; 3] = ["x", "y", "z"];
+pub(crate) const XYZ: [&str; 3] = ["x", "y", "z"];
 
 /// The complete variable table, in value-reference order per type.
 pub fn variables() -> Vec<Variable> {

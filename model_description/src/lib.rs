@@ -3,6 +3,9 @@
 //! `fmi2::xml` writes modelDescription.xml from them; the FMUs take their value
 //! references from here; importers find variables by name.
 //!
-//! - [`controller`]: `hyq_vfa.fmu`, the foothold-correcting controller.
+//! - [`controller`]: `hyq_vfa.fmu`, the foothold-correcting controller;
+//! - [`plant`]: `hyq_plant.fmu`, MuJoCo HyQ with the terrain and the perception, whose
+//!   inputs and outputs are the controller's outputs and inputs, by name.
 
 pub mod controller;
+pub mod plant;

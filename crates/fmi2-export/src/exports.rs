@@ -361,9 +361,7 @@ pub fn unsupported<M: Model>(c: Fmi2Component, function: &str) -> Fmi2Status {
 }
 
 pub fn do_step<M: Model>(c: Fmi2Component, t: f64, h: f64, _no_prior: Fmi2Boolean) -> Fmi2Status {
-    let mut warned = false;
-    let s = with::<M>(c, "fmi2DoStep", |i| i.do_step(t, h).map(|w| warned = w));
-    if s == Fmi2Status::Ok && warned { Fmi2Status::Warning } else { s }
+    with::<M>(c, "fmi2DoStep", |i| i.do_step(t, h))
 }
 
 /// The fmi2Get*Status pattern: `answer` gives the value for the one kind this FMU

@@ -1,7 +1,6 @@
 //! One FMU instance: the FMI 2.0 Co-Simulation state machine around a [`Model`].
 
-use super::logger::{Category, Logger};
-use super::types::Fmi2Status;
+use super::logger::Logger;
 use super::{Io, Model};
 use fmi2::{Causality, VarType, Variability, Variable};
 use serde::{Deserialize, Serialize};
@@ -206,23 +205,23 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    /// Ok(true) when the step was taken with a warning.
-    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult<bool> {
+    /// A step from another time than the FMU's own is refused and changes nothing, as
+    /// the Reference FMUs do: the model cannot jump in time.
+    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult {
         self.check("fmi2DoStep", State::StepComplete as u32)?;
         if !(h > 0.0 && h.is_finite() && t.is_finite()) {
             self.logger.error(&format!("fmi2DoStep: communication step {h} from {t} is not a positive finite step"));
             return Err(Logged);
         }
-        let warned = (t - self.time).abs() > 1e-9 * (1.0 + self.time.abs());
-        if warned {
-            self.logger.log(Fmi2Status::Warning, Category::Warning,
-                &format!("fmi2DoStep: communication point {t} differs from the FMU time {}; continuing from {t}", self.time));
+        if (t - self.time).abs() > 1e-9 * (1.0 + self.time.abs()) {
+            self.logger.error(&format!("fmi2DoStep: communication point {t} differs from the FMU time {}; the step was refused", self.time));
+            return Err(Logged);
         }
         if let Err(e) = self.model.do_step(&mut self.io, t, h) {
             return Err(self.fail(&format!("fmi2DoStep at t = {t}: {e}")));
         }
         self.time = t + h;
-        Ok(warned)
+        Ok(())
     }
 
     pub fn snapshot(&mut self) -> FmiResult<Snapshot<M>> {
@@ -240,7 +239,11 @@ impl<M: Model> Instance<M> {
     }
 
     pub fn serialize(&self, s: &Snapshot<M>) -> FmiResult<Vec<u8>> {
-        let wire = Wire { version: STATE_VERSION, guid: M::variables().guid.clone(), state: s.state, time: s.time, io: s.io.clone(), model: s.model.save() };
+        let model = s.model.save().map_err(|e| {
+            self.logger.error(&format!("fmi2SerializeFMUstate: {e}"));
+            Logged
+        })?;
+        let wire = Wire { version: STATE_VERSION, guid: M::variables().guid.clone(), state: s.state, time: s.time, io: s.io.clone(), model };
         postcard::to_allocvec(&wire).map_err(|e| {
             self.logger.error(&format!("fmi2SerializeFMUstate: {e}"));
             Logged

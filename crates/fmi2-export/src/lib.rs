@@ -69,8 +69,9 @@ pub trait Model: Clone + Send + Sized + 'static {
     /// Advance from `t` by `h` seconds: read inputs from `io`, write outputs to it.
     /// Must not allocate.
     fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<(), String>;
-    /// The model's own dynamic state, for fmi2SerializeFMUstate.
-    fn save(&self) -> Vec<u8>;
+    /// The model's own dynamic state, for fmi2SerializeFMUstate (an error if this
+    /// state cannot be serialized).
+    fn save(&self) -> Result<Vec<u8>, String>;
     /// A copy of this model with the dynamic state from [`Model::save`].
     fn restore(&self, bytes: &[u8]) -> Result<Self, String>;
 }

@@ -62,8 +62,8 @@ impl Model for Doubler {
         Ok(())
     }
 
-    fn save(&self) -> Vec<u8> {
-        self.steps.to_le_bytes().to_vec()
+    fn save(&self) -> Result<Vec<u8>, String> {
+        Ok(self.steps.to_le_bytes().to_vec())
     }
 
     fn restore(&self, bytes: &[u8]) -> Result<Self, String> {

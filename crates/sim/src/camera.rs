@@ -148,6 +148,7 @@ pub enum Return {
 }
 
 /// The camera and its last frame (fixed buffers, reused every frame).
+#[derive(Clone)]
 pub struct DepthCamera {
     params: CameraParams,
     noise: DepthNoise,

@@ -90,7 +90,8 @@ impl Io {
     }
 }
 
-fn state_vector(s: &PlantState) -> [f64; 13 + 2 * N_JOINTS] {
+/// The controller's plant-state inputs in their order: pose, twist, joint positions, velocities.
+pub fn state_vector(s: &PlantState) -> [f64; 13 + 2 * N_JOINTS] {
     let mut v = [0.0; 13 + 2 * N_JOINTS];
     v[0..3].copy_from_slice(&s.position);
     v[3..7].copy_from_slice(&s.orientation);
@@ -115,6 +116,29 @@ pub struct Sample {
     /// Foot centres, world frame.
     pub feet: [[f64; 3]; 4],
 }
+
+impl Sample {
+    /// The sample of the plant in state `s` (its current state).
+    pub fn of(plant: &Plant, s: &PlantState) -> Sample {
+        let (roll, pitch) = roll_pitch(&s.orientation);
+        let ground = plant.terrain_height_below(s.position).unwrap_or(0.0);
+        let yaw = heading(&s.orientation);
+        let (c, sn) = (yaw.cos(), yaw.sin());
+        let velocity_h = [c * s.velocity[0] + sn * s.velocity[1], -sn * s.velocity[0] + c * s.velocity[1]];
+        Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() }
+    }
+
+    /// A fall, the one definition every front end uses: the trunk below 0.3 m over the
+    /// terrain or tilted past 45 degrees.
+    pub fn fallen(&self) -> bool {
+        self.trunk_height < FALL_HEIGHT || self.roll.abs() > FALL_TILT || self.pitch.abs() > FALL_TILT
+    }
+}
+
+/// Trunk height over the terrain below which HyQ has fallen, m (standing: 0.59 m).
+pub const FALL_HEIGHT: f64 = 0.3;
+/// Roll or pitch past which HyQ has fallen, rad.
+pub const FALL_TILT: f64 = std::f64::consts::FRAC_PI_4;
 
 pub struct Trace {
     pub samples: Vec<Sample>,
@@ -337,12 +361,7 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
             break;
         }
         s = plant.state();
-        let (roll, pitch) = roll_pitch(&s.orientation);
-        let ground = plant.terrain_height_below(s.position).unwrap_or(0.0);
-        let yaw = heading(&s.orientation);
-        let (c, sn) = (yaw.cos(), yaw.sin());
-        let velocity_h = [c * s.velocity[0] + sn * s.velocity[1], -sn * s.velocity[0] + c * s.velocity[1]];
-        trace.samples.push(Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() });
+        trace.samples.push(Sample::of(plant, &s));
     }
     trace.wall_seconds = wall.elapsed().as_secs_f64();
     trace.map_audit = audit.map(|a| a.records);

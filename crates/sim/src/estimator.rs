@@ -83,6 +83,7 @@ fn draw(rng: &mut ChaCha8Rng, s: [f64; 4]) -> [f64; 4] {
 
 /// Integrates the drift along the true motion; holds M, the map from world to the
 /// odometry frame (a yaw, a horizontal shift, a height offset).
+#[derive(Clone)]
 pub struct PoseEstimator {
     params: DriftParams,
     rng: ChaCha8Rng,

@@ -76,6 +76,7 @@ impl Default for MappingParams {
 }
 
 /// The grid. Cell (r, c) has its centre at ((corner + (r, c)) resolution), odometry frame.
+#[derive(Clone)]
 pub struct ElevationGrid {
     params: MappingParams,
     rows: usize,

@@ -9,6 +9,8 @@ use std::sync::OnceLock;
 
 /// The packaged controller FMU, relative to the root.
 pub const CONTROLLER_FMU: &str = "target/fmu/hyq_vfa.fmu";
+/// The packaged plant FMU, relative to the root.
+pub const PLANT_FMU: &str = "target/fmu/hyq_plant.fmu";
 /// The folder that marks a repository root.
 const MARKER: &str = "models/hyq/hyq.urdf";
 
@@ -49,6 +51,11 @@ fn find_root() -> PathBuf {
 /// The packaged controller FMU: `HYQ_FMU` if set, else [`CONTROLLER_FMU`] under the root.
 pub fn controller_fmu() -> PathBuf {
     std::env::var_os("HYQ_FMU").map(PathBuf::from).unwrap_or_else(|| root().join(CONTROLLER_FMU))
+}
+
+/// The packaged plant FMU: `HYQ_PLANT_FMU` if set, else [`PLANT_FMU`] under the root.
+pub fn plant_fmu() -> PathBuf {
+    std::env::var_os("HYQ_PLANT_FMU").map(PathBuf::from).unwrap_or_else(|| root().join(PLANT_FMU))
 }
 
 #[cfg(test)]

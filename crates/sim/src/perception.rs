@@ -22,6 +22,7 @@ use hyq_foothold::map::ElevationMap;
 use model_description::controller::{MAP_COLS, MAP_RESOLUTION, MAP_ROWS};
 use nalgebra::{Rotation2, Vector2};
 use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
 
 /// The map is refreshed every 20 physics steps (50 Hz, an elevation-mapping rate). It
 /// is in world coordinates (its origin and yaw are inputs), so between refreshes it stays
@@ -93,6 +94,7 @@ impl CameraSetup {
 
 /// The robot's own view of the terrain: the camera, the pose estimate that places its
 /// returns, and the grid they are fused into.
+#[derive(Clone)]
 pub struct CameraMapping {
     camera: DepthCamera,
     estimator: PoseEstimator,
@@ -184,9 +186,11 @@ pub fn fill_window(heights: &mut [f64], origin: Vector2<f64>, yaw: f64, height: 
 }
 
 /// The FMU's map inputs, refreshed around the robot.
+#[derive(Clone)]
 pub struct Perception {
-    /// The exact terrain: the map in exact mode, the truth the camera's map is judged by.
-    scan: TerrainScan,
+    /// The exact terrain: the map in exact mode, the truth the camera's map is judged by
+    /// (shared: it is costly to scan and never changes).
+    scan: Arc<TerrainScan>,
     camera: Option<Box<CameraMapping>>,
     vrs: Vec<u32>,
     values: Vec<f64>,
@@ -199,19 +203,23 @@ impl Perception {
     }
 
     pub fn with_mode(fmu: &Fmu, plant: &Plant, mode: &PerceptionMode) -> Result<Self> {
-        let d = &fmu.description;
-        let mut names = vec!["map.origin.x".to_string(), "map.origin.y".to_string(), "map.yaw".to_string()];
-        for r in 1..=MAP_ROWS {
-            for c in 1..=MAP_COLS {
-                names.push(format!("map.height[{r},{c}]"));
-            }
-        }
-        let vrs = d.vrs(&names, ScalarType::Real)?;
+        let mut p = Self::standalone(Arc::new(exact_scan(plant)), mode)?;
+        p.vrs = fmu.description.vrs(&map_names(), ScalarType::Real)?;
+        Ok(p)
+    }
+
+    /// The map without an FMU to send it to (the plant FMU outputs [`Perception::values`]).
+    pub fn standalone(scan: Arc<TerrainScan>, mode: &PerceptionMode) -> Result<Self> {
         let camera = match mode {
             PerceptionMode::Exact => None,
             PerceptionMode::Camera(setup) => Some(Box::new(CameraMapping::new(setup)?)),
         };
-        Ok(Self { scan: exact_scan(plant), camera, values: vec![0.0; vrs.len()], vrs })
+        Ok(Self { scan, camera, values: vec![0.0; 3 + MAP_ROWS * MAP_COLS], vrs: Vec::new() })
+    }
+
+    /// The map's values in the order of [`map_names`]: origin x, y, yaw, the heights.
+    pub fn values(&self) -> &[f64] {
+        &self.values
     }
 
     /// The map the FMU was sent last (the same values), for templates cut outside it.
@@ -240,6 +248,13 @@ impl Perception {
 
     /// Centre the map on the trunk, aligned with its heading, and send it.
     pub fn update(&mut self, inst: &mut Instance, s: &PlantState) -> Result<()> {
+        self.refresh(s);
+        inst.set_real(&self.vrs, &self.values)?;
+        Ok(())
+    }
+
+    /// Centre the map on the trunk, aligned with its heading (into [`Perception::values`]).
+    pub fn refresh(&mut self, s: &PlantState) {
         let (origin, yaw) = window_pose(s);
         self.values[0] = origin.x;
         self.values[1] = origin.y;
@@ -251,9 +266,18 @@ impl Perception {
                 fill_window(&mut self.values[3..], origin, yaw, |x, y| terrain.height_at(x, y).unwrap_or(f64::NAN));
             }
         }
-        inst.set_real(&self.vrs, &self.values)?;
-        Ok(())
     }
+}
+
+/// The controller's map inputs by name, in the order of [`Perception::values`].
+pub fn map_names() -> Vec<String> {
+    let mut names = vec!["map.origin.x".to_string(), "map.origin.y".to_string(), "map.yaw".to_string()];
+    for r in 1..=MAP_ROWS {
+        for c in 1..=MAP_COLS {
+            names.push(format!("map.height[{r},{c}]"));
+        }
+    }
+    names
 }
 
 /// The exact terrain of a scene. The courses run along +x from the origin: the scan goes

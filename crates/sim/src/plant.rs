@@ -15,6 +15,9 @@ pub const TERRAIN_GROUPS: [u8; 6] = [1, 0, 0, 0, 0, 0];
 /// so that the legs and the trunk occlude the view as they would a real sensor's.
 pub const CAMERA_GROUPS: [u8; 6] = [1, 0, 1, 0, 0, 0];
 
+/// What [`Plant::physics_state`] holds.
+const PHYSICS_STATE: u32 = mujoco_rs::mujoco_c::mjtState::mjSTATE_INTEGRATION as u32;
+
 /// The state an FMU input set is made of.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PlantState {
@@ -31,6 +34,8 @@ pub struct PlantState {
     pub contact: [bool; N_LEGS],
 }
 
+/// Clone copies the whole MuJoCo data (mj_copyData): the copy steps on bit for bit.
+#[derive(Clone)]
 pub struct Plant {
     model: Arc<MjModel>,
     data: MjData<Arc<MjModel>>,
@@ -246,6 +251,26 @@ impl Plant {
     pub fn feet(&self) -> [[f64; 3]; N_LEGS] {
         let xpos = self.data.site_xpos();
         std::array::from_fn(|l| xpos[self.foot_sites[l]])
+    }
+
+    /// MuJoCo's whole integration state (mj_getState, mjSTATE_INTEGRATION: time, qpos,
+    /// qvel, act, warm start, controls, applied forces, ...): set back with
+    /// [`Plant::set_physics_state`], the simulation continues bit for bit.
+    pub fn physics_state(&self, out: &mut Vec<f64>) {
+        out.resize(self.model.state_size(PHYSICS_STATE), 0.0);
+        self.data.read_state_into(PHYSICS_STATE, out);
+    }
+
+    /// Restore a [`Plant::physics_state`] and recompute the derived quantities (contacts,
+    /// frames) from it.
+    pub fn set_physics_state(&mut self, state: &[f64]) -> Result<()> {
+        let n = self.model.state_size(PHYSICS_STATE);
+        if state.len() != n {
+            bail!("a physics state of this scene has {n} numbers, not {}", state.len());
+        }
+        self.data.set_state(state, PHYSICS_STATE).map_err(|e| anyhow!("mj_setState: {e}"))?;
+        self.data.forward();
+        Ok(())
     }
 
     /// Far end (largest x) of the scene's obstacles: static boxes of the world body; None on flat ground.

@@ -37,27 +37,52 @@ fn release_dir() -> PathBuf {
 
 const REBUILD: &str = "run `cargo build --release --workspace` (or scripts/test.sh)";
 
+/// The plant FMU under test (as [`fmu_path`] for the controller).
+pub fn plant_fmu_path() -> PathBuf {
+    static PATH: OnceLock<PathBuf> = OnceLock::new();
+    PATH.get_or_init(|| {
+        let root = hyq_sim::paths::root();
+        current("libhyq_plant.so", &root.join(hyq_sim::paths::PLANT_FMU), &|lib| hyq::package::plant_contents(lib, root))
+    })
+    .clone()
+}
+
+/// The plant FMU under test, loaded once per test binary.
+pub fn load_plant() -> &'static Fmu {
+    static FMU: OnceLock<Fmu> = OnceLock::new();
+    FMU.get_or_init(|| Fmu::load(&plant_fmu_path()).expect("the plant FMU under test loads"))
+}
+
 fn current_fmu() -> PathBuf {
     let root = hyq_sim::paths::root();
-    let lib = release_dir().join("libhyq_vfa.so");
+    current("libhyq_vfa.so", &root.join(hyq::package::DEFAULT_FMU), &|lib| hyq::package::controller_contents(lib, root, None))
+}
+
+type Contents<'a> = &'a dyn Fn(&Path) -> anyhow::Result<Vec<hyq::package::Entry>>;
+
+/// `packaged` if it holds exactly what `contents` makes of the library cargo just built,
+/// else a fresh package of it.
+fn current(lib_name: &str, packaged: &Path, contents: Contents) -> PathBuf {
+    let lib = release_dir().join(lib_name);
     assert!(lib.is_file(), "{} is missing: {REBUILD}", lib.display());
     if let Some(newer) = newer_source(&lib) {
         panic!("{} is older than its source {}: {REBUILD}", lib.display(), newer.display());
     }
-    let packaged = root.join(hyq::package::DEFAULT_FMU);
-    if let Err(why) = matches_sources(&packaged, &lib, root) {
+    let expected = contents(&lib).expect("the FMU's contents");
+    if let Err(why) = matches(packaged, &expected) {
         // The shared copy is renamed into place whole, so test binaries running at the same
         // time never read a half-written one.
-        let fresh = release_dir().join("test-fmu").join("hyq_vfa.fmu");
-        if matches_sources(&fresh, &lib, root).is_err() {
-            let partial = fresh.with_file_name(format!("hyq_vfa.{}.fmu", std::process::id()));
-            hyq::package::build(&lib, root, &partial).expect("packaging the current library");
+        let name = packaged.file_name().expect("an FMU file name").to_string_lossy().into_owned();
+        let fresh = release_dir().join("test-fmu").join(&name);
+        if matches(&fresh, &expected).is_err() {
+            let partial = fresh.with_file_name(format!("{name}.{}", std::process::id()));
+            hyq::package::write_zip(&expected, &partial).expect("packaging the current library");
             std::fs::rename(&partial, &fresh).expect("moving the fresh FMU into place");
         }
         eprintln!("{} is out of date ({why}); testing {} instead (`hyq package` updates it)", packaged.display(), fresh.display());
         return fresh;
     }
-    packaged
+    packaged.to_path_buf()
 }
 
 /// The first file cargo compiled `lib` from (its dep-info, `libhyq_vfa.d`) that changed
@@ -78,27 +103,18 @@ fn modified(p: &Path) -> std::time::SystemTime {
     std::fs::metadata(p).and_then(|m| m.modified()).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// Ok if the .fmu at `fmu` holds exactly what `hyq package` would put in it now.
-fn matches_sources(fmu: &Path, lib: &Path, root: &Path) -> Result<(), String> {
+/// Ok if the .fmu at `fmu` holds exactly `expected`.
+fn matches(fmu: &Path, expected: &[hyq::package::Entry]) -> Result<(), String> {
     let file = std::fs::File::open(fmu).map_err(|e| format!("{}: {e}", fmu.display()))?;
     let mut zip = zip::ZipArchive::new(file).map_err(|e| format!("{}: {e}", fmu.display()))?;
-    let description = model_description::controller::description();
-    let mut expected: Vec<(String, Vec<u8>)> = vec![
-        ("modelDescription.xml".into(), fmi2::xml(&description).into_bytes()),
-        (format!("binaries/linux64/{}.so", description.model_identifier), std::fs::read(lib).map_err(|e| e.to_string())?),
-        ("documentation/index.html".into(), fmi2::documentation_html(&description).into_bytes()),
-    ];
-    for (src, name) in hyq::package::RESOURCES {
-        expected.push((format!("resources/{name}"), std::fs::read(root.join(src)).map_err(|e| format!("{src}: {e}"))?));
-    }
     if zip.len() != expected.len() {
         return Err(format!("it has {} files, a package has {}", zip.len(), expected.len()));
     }
     for (name, want) in expected {
-        let mut entry = zip.by_name(&name).map_err(|_| format!("it has no {name}"))?;
+        let mut entry = zip.by_name(name).map_err(|_| format!("it has no {name}"))?;
         let mut got = Vec::new();
         entry.read_to_end(&mut got).map_err(|e| format!("{name}: {e}"))?;
-        if got != want {
+        if got != *want {
             return Err(format!("its {name} differs from the current one"));
         }
     }

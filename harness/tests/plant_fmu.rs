@@ -1,0 +1,213 @@
+//! The plant FMU (`hyq_plant.fmu`) through a real importer: its outputs against the
+//! built-in plant, the FMI checks the controller passes (GUID, NaN inputs, step sizes and
+//! communication points, state machine), FMU states replaying bit for bit (copied and
+//! serialized), several instances at once, bad scenes and a diverging trial.
+
+mod common;
+
+use fmi2::types::Fmi2Status;
+use fmi2_import::{FmiError, Instance};
+use hyq_sim::plant::{scene_path, Plant};
+use model_description::plant::{boolean, integer, real, MAP_VALUES, STATE_VALUES};
+
+const DT: f64 = 0.001;
+
+fn ready(scene: i32) -> Instance<'static> {
+    let mut i = common::load_plant().instantiate("plant", false).unwrap();
+    i.setup_experiment(0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.set_integer(&[integer::SCENE], &[scene]).unwrap();
+    i.exit_initialization_mode().unwrap();
+    i
+}
+
+fn reals(i: &Instance) -> Vec<f64> {
+    let vrs: Vec<u32> = (0..real::COUNT).collect();
+    let mut v = vec![0.0; vrs.len()];
+    i.get_real(&vrs, &mut v).unwrap();
+    v
+}
+
+fn booleans(i: &Instance) -> Vec<bool> {
+    let vrs: Vec<u32> = (0..boolean::COUNT).collect();
+    let mut v = vec![false; vrs.len()];
+    i.get_boolean(&vrs, &mut v).unwrap();
+    v
+}
+
+/// Bitwise equality, NaN included (the map's unknown cells, the fall time).
+fn same(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+#[track_caller]
+fn refused<T>(r: Result<T, FmiError>, i: &Instance, needle: &str) {
+    let Err(e) = r else { panic!("accepted; expected a refusal saying '{needle}'") };
+    assert_eq!(e.status, Fmi2Status::Error, "{e}");
+    let m = i.messages();
+    let last = m.iter().rev().find(|m| m.status >= Fmi2Status::Error as i32).expect("an error was logged");
+    assert_eq!(last.category, "logStatusError");
+    assert!(last.message.contains(needle), "logged '{}', expected '{needle}'", last.message);
+}
+
+/// A PD on the joints towards the pose they have: HyQ sags but keeps its feet down, so
+/// contacts come and go and the map, the state and the diagnostics all move.
+fn hold(i: &mut Instance, t: f64) {
+    let v = reals(i);
+    let tau: Vec<f64> = (0..12).map(|j| -200.0 * (v[13 + j] - hyq_robot::legs::stand_angle(j)) - 8.0 * v[25 + j]).collect();
+    let push = if (0.2..0.3).contains(&t) { [0.0, 150.0, 0.0] } else { [0.0; 3] };
+    i.set_real(&(real::TORQUE..real::TORQUE + 12).collect::<Vec<_>>(), &tau).unwrap();
+    i.set_real(&[real::PUSH, real::PUSH + 1, real::PUSH + 2], &push).unwrap();
+}
+
+/// `n` steps from step `k0`, the outputs after each.
+fn run(i: &mut Instance, k0: usize, n: usize) -> Vec<(Vec<f64>, Vec<bool>)> {
+    (k0..k0 + n)
+        .map(|k| {
+            let t = k as f64 * DT;
+            hold(i, t);
+            i.do_step(t, DT).unwrap();
+            (reals(i), booleans(i))
+        })
+        .collect()
+}
+
+#[test]
+fn the_outputs_are_the_built_in_plant_stepped_with_the_same_torques() {
+    let mut i = ready(2);
+    let mut plant = Plant::load(&scene_path("gap")).unwrap();
+    for k in 0..300 {
+        hold(&mut i, k as f64 * DT);
+        let v = reals(&i);
+        let s = plant.state();
+        assert!(same(&v[..STATE_VALUES], &hyq_sim::closed_loop::state_vector(&s)), "state at step {k}");
+        assert_eq!(&booleans(&i)[..4], &s.contact, "contacts at step {k}");
+        let tau: [f64; 12] = std::array::from_fn(|j| v[real::TORQUE as usize + j]);
+        plant.set_torques(&tau);
+        plant.set_push(std::array::from_fn(|a| v[real::PUSH as usize + a]));
+        plant.step().unwrap();
+        i.do_step(k as f64 * DT, DT).unwrap();
+    }
+    // The map is the exact terrain's window ahead of the trunk: the pallet (15 cm) is in it.
+    let v = reals(&i);
+    let map = &v[real::MAP as usize + 3..real::MAP as usize + MAP_VALUES];
+    assert!(map.iter().all(|h| h.is_finite()), "the exact terrain is known everywhere near the start");
+    assert!(map.iter().any(|&h| (h - 0.15).abs() < 1e-9) && map.iter().any(|&h| h.abs() < 1e-9));
+    assert!(v[real::TRUNK_HEIGHT as usize] > 0.3 && v[real::FALL_TIME as usize].is_nan());
+}
+
+#[test]
+fn a_copied_or_serialized_state_replays_bit_for_bit() {
+    let mut i = ready(2);
+    run(&mut i, 0, 150);
+    let state = i.get_state().unwrap();
+    let bytes = i.serialize_state(&state).unwrap();
+    let reference = run(&mut i, 150, 200);
+    i.set_state(&state).unwrap();
+    let again = run(&mut i, 150, 200);
+    // Into another instance that never stepped.
+    let mut other = ready(2);
+    let restored = other.deserialize_state(&bytes).unwrap();
+    other.set_state(&restored).unwrap();
+    let moved = run(&mut other, 150, 200);
+    for k in 0..reference.len() {
+        assert!(same(&reference[k].0, &again[k].0) && reference[k].1 == again[k].1, "copied state, step {k}");
+        assert!(same(&reference[k].0, &moved[k].0) && reference[k].1 == moved[k].1, "serialized state, step {k}");
+    }
+}
+
+#[test]
+fn instances_are_independent_and_run_in_threads() {
+    let lone = run(&mut ready(2), 0, 200);
+    let runs: Vec<_> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..3).map(|_| s.spawn(|| run(&mut ready(2), 0, 200))).collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for r in runs {
+        assert!(r.iter().zip(&lone).all(|(a, b)| same(&a.0, &b.0) && a.1 == b.1));
+    }
+}
+
+#[test]
+fn nan_torques_are_refused_with_the_variables_name() {
+    let mut i = ready(0);
+    refused(i.set_real(&[real::TORQUE + 4], &[f64::NAN]), &i, "joint.RF_HFE.torque must be finite");
+}
+
+#[test]
+fn a_step_off_the_fmu_time_or_off_the_physics_step_is_refused() {
+    let mut i = ready(0);
+    i.do_step(0.0, DT).unwrap();
+    let before = reals(&i);
+    refused(i.do_step(0.5, DT), &i, "communication point 0.5 differs from the FMU time 0.001");
+    assert!(same(&reals(&i), &before), "a refused step changed the outputs");
+    i.do_step(DT, 4.0 * DT).unwrap();
+    refused(i.do_step(5.0 * DT, 1.5 * DT), &i, "not a whole number of 0.001 s physics steps");
+}
+
+#[test]
+fn an_unknown_scene_or_perception_is_refused_with_the_reason() {
+    for (vr, value, needle) in [(integer::SCENE, 7, "scene 7 is not one of 0 flat, 1 step, 2 gap"), (integer::PERCEPTION_MODE, 3, "perception.mode 3")] {
+        let mut i = common::load_plant().instantiate("plant", false).unwrap();
+        i.setup_experiment(0.0, None).unwrap();
+        i.enter_initialization_mode().unwrap();
+        i.set_integer(&[vr], &[value]).unwrap();
+        refused(i.exit_initialization_mode(), &i, needle);
+    }
+}
+
+#[test]
+fn missing_or_broken_scene_files_give_null_and_say_why() {
+    let fmu = common::load_plant();
+    let dir = tempfile::tempdir().unwrap();
+    let copy = |from: &std::path::Path, to: &std::path::Path| {
+        std::fs::create_dir_all(to.join("scenes")).unwrap();
+        for e in std::fs::read_dir(from.join("scenes")).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), to.join("scenes").join(e.file_name())).unwrap();
+        }
+        std::fs::copy(from.join("hyq.xml"), to.join("hyq.xml")).unwrap();
+    };
+    let resources = fmu.dir.join("resources");
+    let missing = dir.path().join("missing");
+    copy(&resources, &missing);
+    std::fs::remove_file(missing.join("scenes/step.xml")).unwrap();
+    let broken = dir.path().join("broken");
+    copy(&resources, &broken);
+    std::fs::write(broken.join("scenes/gap.xml"), "<mujoco><worldbody><geom type=").unwrap();
+    for (folder, needle) in [(&missing, "scene"), (&broken, "MuJoCo cannot load")] {
+        let uri = format!("file://{}", folder.display());
+        let e = fmu.instantiate_with("plant", &fmu.description.guid, &uri, false).err().expect("NULL").to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+}
+
+#[test]
+fn a_diverging_trial_ends_in_fmi2_error_with_a_message() {
+    let mut i = ready(0);
+    i.set_real(&[real::PUSH + 2], &[1e300]).unwrap();
+    let mut t = 0.0;
+    let result = loop {
+        match i.do_step(t, DT) {
+            Ok(()) if t < 1.0 => t += DT,
+            other => break other,
+        }
+    };
+    refused(result, &i, "diverged");
+    // The instance is in the Error state, and says so rather than crashing.
+    refused(i.do_step(t + DT, DT), &i, "must not be called in state Error");
+}
+
+#[test]
+fn the_diagnostics_report_a_fall() {
+    // No torques: HyQ collapses.
+    let mut i = ready(0);
+    for k in 0..1000 {
+        i.do_step(k as f64 * DT, DT).unwrap();
+    }
+    let (v, b) = (reals(&i), booleans(&i));
+    assert!(b[boolean::FELL as usize] && !b[boolean::CROSSED as usize]);
+    let fall = v[real::FALL_TIME as usize];
+    assert!(fall > 0.05 && fall < 1.0, "fell at {fall}");
+    assert!(v[real::TRUNK_HEIGHT as usize] < 0.3);
+}
