@@ -68,6 +68,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
             settle: None,
             parameters: vec![("correction.mode".into(), *mode)],
             perception: a.perception.clone(),
+            plant: Default::default(),
+            plant_fmu: None,
         })
         .collect();
     let bar = ProgressBar::new(jobs.len() as u64);

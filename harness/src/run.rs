@@ -2,6 +2,7 @@
 //! (CSV log, plots, summary) or a batch over seeds in parallel (table, --json).
 
 use hyq_sim::closed_loop::{self, LoopConfig, Push, Sample, Trace};
+use hyq_sim::fmu_plant;
 use fmi2_import::Fmu;
 use hyq_sim::perception::{CameraSetup, PerceptionMode};
 use hyq_sim::plant::{scene_path, Plant};
@@ -65,6 +66,23 @@ pub struct RunArgs {
     pub parameters: Vec<(String, f64)>,
     #[command(flatten)]
     pub perception: PerceptionArgs,
+    /// The plant: the built-in MuJoCo plant, or the plant FMU (hyq_plant.fmu, a shipped
+    /// scene only) driven through the FMI importer like the controller.
+    #[arg(long, value_enum, default_value_t = PlantKind::Builtin)]
+    pub plant: PlantKind,
+    /// The plant FMU [default: $HYQ_PLANT_FMU, else target/fmu/hyq_plant.fmu under the root].
+    #[arg(long)]
+    pub plant_fmu: Option<PathBuf>,
+}
+
+/// Which plant a run drives.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PlantKind {
+    /// MuJoCo HyQ inside the harness.
+    #[default]
+    Builtin,
+    /// The plant FMU.
+    Fmu,
 }
 
 /// Where the FMU's elevation map comes from.
@@ -233,9 +251,11 @@ pub fn fmu_path(arg: &Option<PathBuf>) -> PathBuf {
 pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Result<RunSummary> {
     let mut plant = Plant::load(&scene_path(&args.scene))?;
     let mut push = args.push;
+    let mut offset = [0.0; 3];
     if args.seed.is_some() || args.seeds > 1 {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        plant.perturb_start(rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), rng.gen_range(-3f64..3.0).to_radians());
+        offset = [rng.gen_range(-0.02..0.02), rng.gen_range(-0.02..0.02), rng.gen_range(-3f64..3.0).to_radians()];
+        plant.perturb_start(offset[0], offset[1], offset[2]);
         if let Some(p) = push.as_mut() {
             p.start += rng.gen_range(0.0..0.6);
         }
@@ -252,7 +272,16 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         csv: csv.as_deref(),
         observer: None,
     };
-    let trace = closed_loop::run_with(fmu, &mut inst, &mut plant, &mut cfg, &args.perception.mode(seed))?;
+    let trace = match args.plant {
+        PlantKind::Builtin => closed_loop::run_with(fmu, &mut inst, &mut plant, &mut cfg, &args.perception.mode(seed))?,
+        PlantKind::Fmu => {
+            // The built-in plant above only names the scene's obstacles and draws its profile.
+            let plant_fmu = Fmu::load(&args.plant_fmu.clone().unwrap_or_else(hyq_sim::paths::plant_fmu))?;
+            let mut plant_inst = plant_fmu.instantiate(&format!("plant-{seed}"), false)?;
+            let parameters = plant_parameters(args, seed, offset)?;
+            fmu_plant::run(fmu, &mut inst, &plant_fmu, &mut plant_inst, &parameters, &mut cfg)?
+        }
+    };
     let summary = summarize(args, seed, &trace, plant.obstacle_end_x());
     if let Some(o) = out {
         // The terrain under the path, for the side view of the feet.
@@ -268,6 +297,26 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
         }
     }
     Ok(summary)
+}
+
+/// The plant FMU's parameters for this run: the scene, the start offset, the perception.
+pub fn plant_parameters(args: &RunArgs, seed: u64, offset: [f64; 3]) -> Result<Vec<(String, f64)>> {
+    let scenes = model_description::plant::SCENES;
+    let Some(scene) = scenes.iter().position(|s| *s == args.scene) else {
+        anyhow::bail!("--plant fmu runs a shipped scene ({}), not {}", scenes.join(", "), args.scene);
+    };
+    let camera = args.perception.perception == PerceptionKind::Camera;
+    Ok(vec![
+        ("scene".into(), scene as f64),
+        ("start.offset.x".into(), offset[0]),
+        ("start.offset.y".into(), offset[1]),
+        ("start.offset.yaw".into(), offset[2]),
+        ("perception.mode".into(), camera as u8 as f64),
+        ("perception.noise".into(), args.perception.perception_noise),
+        ("perception.drift".into(), args.perception.drift),
+        // The FMU's Integer seed holds the run seed's low 32 bits, as it reads them back.
+        ("perception.seed".into(), (seed as u32 as i32) as f64),
+    ])
 }
 
 /// One trial of a batch: whatever goes wrong (an error, even a panic) is that trial's

@@ -36,40 +36,21 @@ impl std::str::FromStr for Push {
 
 /// Value references of everything the loop exchanges, found by name.
 pub struct Io {
-    state: Vec<u32>,
-    contact: Vec<u32>,
-    torque: Vec<u32>,
-    command: Vec<u32>,
-    trot: u32,
+    pub(crate) state: Vec<u32>,
+    pub(crate) contact: Vec<u32>,
+    pub(crate) torque: Vec<u32>,
+    pub(crate) command: Vec<u32>,
+    pub(crate) trot: u32,
     pub trunk_height: u32,
-    diagnostics: Vec<u32>,
+    pub(crate) diagnostics: Vec<u32>,
     pub diagnostic_names: Vec<String>,
 }
 
 impl Io {
     pub fn find(fmu: &Fmu) -> Result<Self> {
         let d = &fmu.description;
-        let mut state: Vec<String> = Vec::new();
-        for a in ["x", "y", "z"] {
-            state.push(format!("base.position.{a}"));
-        }
-        for a in ["w", "x", "y", "z"] {
-            state.push(format!("base.orientation.{a}"));
-        }
-        for a in ["x", "y", "z"] {
-            state.push(format!("base.velocity.{a}"));
-        }
-        for a in ["x", "y", "z"] {
-            state.push(format!("base.angular_velocity.{a}"));
-        }
-        for j in 0..N_JOINTS {
-            state.push(format!("joint.{}.position", joint_name(j)));
-        }
-        for j in 0..N_JOINTS {
-            state.push(format!("joint.{}.velocity", joint_name(j)));
-        }
-        let contact: Vec<String> = LEGS.iter().map(|l| format!("contact.{l}")).collect();
-        let torque: Vec<String> = (0..N_JOINTS).map(|j| format!("joint.{}.torque", joint_name(j))).collect();
+        let (state, contact) = state_names();
+        let torque = torque_names();
         let command = ["command.velocity.x", "command.velocity.y", "command.yaw_rate"];
         let diagnostic_names: Vec<String> = d
             .variables
@@ -88,6 +69,36 @@ impl Io {
             diagnostic_names,
         })
     }
+}
+
+/// The controller's plant-state inputs by name, in [`state_vector`]'s order, and its
+/// contact inputs (the plant FMU's outputs of the same names).
+pub fn state_names() -> (Vec<String>, Vec<String>) {
+    let mut state: Vec<String> = Vec::new();
+    for a in ["x", "y", "z"] {
+        state.push(format!("base.position.{a}"));
+    }
+    for a in ["w", "x", "y", "z"] {
+        state.push(format!("base.orientation.{a}"));
+    }
+    for a in ["x", "y", "z"] {
+        state.push(format!("base.velocity.{a}"));
+    }
+    for a in ["x", "y", "z"] {
+        state.push(format!("base.angular_velocity.{a}"));
+    }
+    for j in 0..N_JOINTS {
+        state.push(format!("joint.{}.position", joint_name(j)));
+    }
+    for j in 0..N_JOINTS {
+        state.push(format!("joint.{}.velocity", joint_name(j)));
+    }
+    (state, LEGS.iter().map(|l| format!("contact.{l}")).collect())
+}
+
+/// The controller's torque outputs (the plant FMU's inputs) by name, in joint order.
+pub fn torque_names() -> Vec<String> {
+    (0..N_JOINTS).map(|j| format!("joint.{}.torque", joint_name(j))).collect()
 }
 
 /// The controller's plant-state inputs in their order: pose, twist, joint positions, velocities.
@@ -120,12 +131,18 @@ pub struct Sample {
 impl Sample {
     /// The sample of the plant in state `s` (its current state).
     pub fn of(plant: &Plant, s: &PlantState) -> Sample {
-        let (roll, pitch) = roll_pitch(&s.orientation);
         let ground = plant.terrain_height_below(s.position).unwrap_or(0.0);
+        Sample::new(s, s.position[2] - ground, plant.feet())
+    }
+
+    /// The sample of state `s` with the trunk `trunk_height` above the terrain and the
+    /// feet at `feet` (world).
+    pub fn new(s: &PlantState, trunk_height: f64, feet: [[f64; 3]; 4]) -> Sample {
+        let (roll, pitch) = roll_pitch(&s.orientation);
         let yaw = heading(&s.orientation);
         let (c, sn) = (yaw.cos(), yaw.sin());
         let velocity_h = [c * s.velocity[0] + sn * s.velocity[1], -sn * s.velocity[0] + c * s.velocity[1]];
-        Sample { time: s.time, position: s.position, trunk_height: s.position[2] - ground, roll, pitch, velocity_h, feet: plant.feet() }
+        Sample { time: s.time, position: s.position, trunk_height, roll, pitch, velocity_h, feet }
     }
 
     /// A fall, the one definition every front end uses: the trunk below 0.3 m over the
@@ -274,6 +291,13 @@ pub struct LoopConfig<'a> {
     pub observer: Option<Observer<'a>>,
 }
 
+impl LoopConfig<'_> {
+    /// The run's steps of `dt` seconds.
+    pub fn steps(&self, dt: f64) -> usize {
+        (self.duration / dt).round() as usize
+    }
+}
+
 /// Set up `inst`, run the loop with the exact terrain's map, and return the trace. An FMU
 /// error or a diverging plant ends the run with `failure` set; it is not an Err.
 pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig) -> Result<Trace> {
@@ -284,37 +308,18 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
 pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig, perception: &PerceptionMode) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let dt = plant.timestep();
-    inst.setup_experiment(0.0, Some(cfg.duration))?;
-    inst.enter_initialization_mode()?;
-    for (name, value) in cfg.parameters {
-        inst.set_parameter(name, *value)?;
-    }
-    let mut csv = match cfg.csv {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot write {}", p.display()))?)),
-        None => None,
-    };
-    if let Some(w) = csv.as_mut() {
-        write_header(w, &io)?;
-    }
+    let mut csv = begin(inst, &io, cfg)?;
     let mut perception = Perception::with_mode(fmu, plant, perception)?;
     let mut audit = match perception.camera() {
         Some(_) => Some(TemplateAudit::new(fmu, &io.diagnostic_names)?),
         None => None,
     };
     let mut s = plant.state();
-    inst.set_real(&io.state, &state_vector(&s))?;
-    inst.set_boolean(&io.contact, &s.contact)?;
-    inst.set_real(&io.command, &cfg.command)?;
-    inst.set_boolean(&[io.trot], &[cfg.trot])?;
-    inst.exit_initialization_mode()?;
-    let mut target = [0.0];
-    inst.get_real(&[io.trunk_height], &mut target)?;
-    let steps = (cfg.duration / dt).round() as usize;
-    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None };
+    let mut trace = initialized(inst, &io, cfg, &state_vector(&s), &s.contact, dt)?;
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
     let wall = std::time::Instant::now();
-    for k in 0..steps {
+    for k in 0..cfg.steps(dt) {
         let t = k as f64 * dt;
         if let Some(p) = cfg.push {
             let on = t >= p.start && t < p.start + p.duration;
@@ -371,7 +376,38 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     Ok(trace)
 }
 
-fn write_header(w: &mut impl Write, io: &Io) -> Result<()> {
+/// Set up the controller and enter its initialisation with `cfg`'s parameters; the CSV
+/// log, its header written, when `cfg` asks for one.
+pub(crate) fn begin(inst: &mut Instance, io: &Io, cfg: &LoopConfig) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
+    inst.setup_experiment(0.0, Some(cfg.duration))?;
+    inst.enter_initialization_mode()?;
+    for (name, value) in cfg.parameters {
+        inst.set_parameter(name, *value)?;
+    }
+    let mut csv = match cfg.csv {
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot write {}", p.display()))?)),
+        None => None,
+    };
+    if let Some(w) = csv.as_mut() {
+        write_header(w, io)?;
+    }
+    Ok(csv)
+}
+
+/// End the controller's initialisation at the plant's first state and command; the
+/// empty trace of a run of `cfg.duration` in steps of `dt`.
+pub(crate) fn initialized(inst: &mut Instance, io: &Io, cfg: &LoopConfig, state: &[f64], contact: &[bool], dt: f64) -> Result<Trace> {
+    inst.set_real(&io.state, state)?;
+    inst.set_boolean(&io.contact, contact)?;
+    inst.set_real(&io.command, &cfg.command)?;
+    inst.set_boolean(&[io.trot], &[cfg.trot])?;
+    inst.exit_initialization_mode()?;
+    let mut target = [0.0];
+    inst.get_real(&[io.trunk_height], &mut target)?;
+    Ok(Trace { samples: Vec::with_capacity(cfg.steps(dt)), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None })
+}
+
+pub(crate) fn write_header(w: &mut impl Write, io: &Io) -> Result<()> {
     let mut cols: Vec<String> = vec!["time".into()];
     for n in ["x", "y", "z"] {
         cols.push(format!("base_{n}"));
@@ -392,7 +428,7 @@ fn write_header(w: &mut impl Write, io: &Io) -> Result<()> {
     Ok(())
 }
 
-fn write_row(w: &mut impl Write, s: &PlantState, tau: &[f64; N_JOINTS], diag: &[f64]) -> Result<()> {
+pub(crate) fn write_row(w: &mut impl Write, s: &PlantState, tau: &[f64; N_JOINTS], diag: &[f64]) -> Result<()> {
     write!(w, "{:.4}", s.time)?;
     for x in state_vector(s).iter().chain(tau) {
         write!(w, ",{x:.6}")?;

@@ -2,12 +2,14 @@
 //! courses ([`course`]), what the robot perceives of the terrain ([`perception`]: the
 //! exact terrain, or a depth [`camera`] whose returns, placed with a drifting pose
 //! [`estimator`], build an elevation map by [`mapping`]), and the closed loop that runs
-//! an FMU against them ([`closed_loop`]), through the generic importer of `fmi2_import`.
+//! an FMU against them ([`closed_loop`]), through the generic importer of `fmi2_import`;
+//! or the same loop against the plant FMU ([`fmu_plant`]).
 
 pub mod camera;
 pub mod closed_loop;
 pub mod course;
 pub mod estimator;
+pub mod fmu_plant;
 pub mod mapping;
 pub mod paths;
 pub mod perception;
