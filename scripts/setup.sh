@@ -40,7 +40,9 @@ ln -sf "$lib" ".mujoco/$(basename "$lib")"
 if [ "${SETUP_SKIP_BUILD:-0}" != 1 ]; then
   log "building (release)"
   cargo build --release --workspace --quiet
-  log "packaging the FMU"
+  log "packaging the FMUs and the trial SSP"
   ./target/release/hyq package --quiet
+  log "packaging the trial as one container FMU"
+  .venv/bin/python -m hyq_vfa.trial_fmu >/dev/null
   log "ready"
 fi

@@ -55,8 +55,13 @@ pub fn run(args: PackageArgs) -> Result<()> {
     build_with(&root.join(&args.lib), &root, weights.as_deref(), &out)?;
     let plant = root.join(&args.plant_out);
     build_plant(&root.join(&args.plant_lib), &root, &plant)?;
+    // The trial of the default FMUs (an FMU with other weights is not the trial's).
+    let ssp = root.join(crate::trial::TRIAL_SSP);
+    if out == root.join(DEFAULT_FMU) {
+        crate::trial::write_ssp(&out, &plant, &ssp)?;
+    }
     if !args.quiet {
-        println!("{}\n{}", out.display(), plant.display());
+        println!("{}\n{}\n{}", out.display(), plant.display(), ssp.display());
     }
     Ok(())
 }
