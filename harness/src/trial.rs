@@ -5,7 +5,7 @@
 //! 0.5 m/s with the CNN, for 15 s in 1 ms steps.
 
 use anyhow::Result;
-use fmi2::{Causality, VarType, Variable};
+use fmi2::{escape, Causality, VarType, Variable};
 use std::fmt::Write;
 use std::path::Path;
 
@@ -65,10 +65,6 @@ pub fn connections() -> Vec<Connection> {
         }
     }
     all
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
 fn type_element(t: VarType) -> &'static str {

@@ -10,4 +10,4 @@ pub mod types;
 mod writer;
 
 pub use description::{guid_of, Causality, ModelDescription, Unit, VarType, Variability, Variable};
-pub use writer::{documentation_html, xml, LOG_CATEGORIES};
+pub use writer::{documentation_html, escape, xml, LOG_CATEGORIES};

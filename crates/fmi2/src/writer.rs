@@ -13,7 +13,8 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logAll", "Every message"),
 ];
 
-fn escape(s: &str) -> String {
+/// `s` as XML attribute or text content.
+pub fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
