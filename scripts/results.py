@@ -243,6 +243,34 @@ def swing(out: pathlib.Path) -> str:
     return text
 
 
+def masters(out: pathlib.Path) -> str:
+    d = out / "masters"
+    rows = []
+    for label, name, command in [
+        ("built-in plant (reference)", "builtin", "hyq run --scene gap --vx 0.5 --duration 15 --json"),
+        ("`hyq run --plant fmu`", "plant_fmu", "hyq run --scene gap --vx 0.5 --duration 15 --plant fmu --json"),
+        ("OSP libcosim (libcosimpy), 2 local slaves", "libcosim", "python -m hyq_vfa.cosim --stop-time 15 --json"),
+        ("`fmpy simulate` of the container FMU", "container", "python -m hyq_vfa.trial_fmu --simulate 15"),
+    ]:
+        r = load(d / f"{name}.json")
+        if r is None:
+            continue
+        # hyq run's summary and the Python masters' share these keys.
+        crossed, fell, rtf = r["crossed"], r["fell"], r["realtime_factor"]
+        rows.append([label, "yes" if crossed else "no", "yes" if fell else "no", f(rtf, 2), f"`{command}`"])
+    if not rows:
+        return missing("masters")
+    return ("The whole trial, HyQ's plant as `hyq_plant.fmu` and the controller `hyq_vfa.fmu`, in FMI masters: the gap "
+            "course at 0.5 m/s with the CNN, 15 s from the keyframe. Real-time factors are simulated over wall-clock time, "
+            "taken on the shared 2-core machine with other jobs running (so they are low bounds); libcosim's includes "
+            "neither its set-up of the 5,176 connections nor the FMUs' loading.\n\n"
+            + table(["master", "crossed", "fell", "real-time factor", "command"], rows)
+            + "\nNot in the table: `fmpy.ssp.simulate_ssp` of `hyq_trial.ssp` stops at its first step, because fmpy's SSP "
+              "master gives every connected input 0.0 before any output was read (the controller refuses a zero "
+              "quaternion); `CosimExecution.from_ssp_file` of the same SSP grew past 9 GB of memory in its set-up and "
+              "was stopped.\n")
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo),
     ("The trot, blind", trot),
@@ -253,6 +281,7 @@ SECTIONS = [
     ("fmi2DoStep cost", dostep),
     ("Monte-Carlo batch on Dask", batch),
     ("Which swing the heuristics judge", swing),
+    ("The trial in FMI masters", masters),
 ]
 
 

@@ -6,7 +6,7 @@
 #   bash scripts/results.sh              # everything (about 15 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Sections: machine demo trot stand templates evaluate bench dostep batch, and swing
+# Sections: machine demo trot stand templates evaluate bench dostep batch masters, and swing
 # (about 30 min, trains a network; not in the default list). Timing sections (bench,
 # dostep) want an otherwise idle machine.
 set -euo pipefail
@@ -118,11 +118,20 @@ swing() {
   done
 }
 
+masters() {
+  say "masters: the gap course at 0.5 m/s with the CNN, the plant FMU and the controller FMU in FMI masters"
+  local d="$out/masters"; mkdir -p "$d"
+  "$hyq" run --scene gap --vx 0.5 --duration 15 --json --out "$d/builtin" > "$d/builtin.json"
+  "$hyq" run --scene gap --vx 0.5 --duration 15 --plant fmu --json --out "$d/plant_fmu" > "$d/plant_fmu.json"
+  .venv/bin/python -m hyq_vfa.cosim --stop-time 15 --json > "$d/libcosim.json"
+  .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 > "$d/container.json"
+}
+
 sections=("$@")
-[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
+[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing|masters) "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done

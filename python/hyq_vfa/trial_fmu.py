@@ -8,7 +8,8 @@ parameters, so that
 
     fmpy simulate target/fmu/hyq_trial.fmu --stop-time 15 --output-interval 0.01
 
-trots the gap course. Usage: python -m hyq_vfa.trial_fmu [--out target/fmu/hyq_trial.fmu]
+trots the gap course. Usage: python -m hyq_vfa.trial_fmu [--out target/fmu/hyq_trial.fmu]   (build it)
+       python -m hyq_vfa.trial_fmu --simulate 15                  (run it, one JSON line)
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import hashlib
 import json
 import re
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 
@@ -135,12 +137,29 @@ def _fix_container(fmu: Path):
             z.writestr(info, data)
 
 
+def simulate(fmu: Path, stop_time: float) -> dict:
+    """Run the container FMU as `fmpy simulate` does (output interval 10 ms); the trial's end."""
+    from fmpy import simulate_fmu
+
+    wall = time.perf_counter()
+    r = simulate_fmu(str(fmu), stop_time=stop_time, output_interval=0.01)
+    wall = time.perf_counter() - wall
+    return {"master": "fmpy simulate (container FMU)", "stop_time": stop_time, "x": float(r["base.position.x"][-1]),
+            "y": float(r["base.position.y"][-1]), "z": float(r["base.position.z"][-1]), "distance": float(r["trial.distance"][-1]),
+            "fell": bool(r["trial.fell"].any()), "crossed": bool(r["trial.crossed"][-1]), "wall_seconds": wall,
+            "realtime_factor": stop_time / wall}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--controller", type=Path, default=ROOT / "target/fmu/hyq_vfa.fmu")
     p.add_argument("--plant", type=Path, default=ROOT / "target/fmu/hyq_plant.fmu")
     p.add_argument("--out", type=Path, default=ROOT / "target/fmu/hyq_trial.fmu")
+    p.add_argument("--simulate", type=float, metavar="STOP_TIME", help="run the container FMU (--out) instead of building it")
     a = p.parse_args(argv)
+    if a.simulate is not None:
+        print(json.dumps(simulate(a.out, a.simulate)))
+        return
     for f in (a.controller, a.plant):
         if not f.is_file():
             p.error(f"{f} is missing: run `hyq package` first")

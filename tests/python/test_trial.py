@@ -87,3 +87,13 @@ def test_an_ssp_whose_fmu_is_missing_fails_in_the_master_with_that_reason(tmp_pa
     with pytest.raises(Exception) as e:
         simulate_ssp(str(broken), stop_time=0.01, step_size=0.001)
     assert "hyq_plant.fmu" in str(e.value)
+
+
+def test_libcosim_steps_the_two_fmus_connected_by_name():
+    """OSP libcosim: the two FMUs as local slaves, every connection of the trial, the default
+    experiment's start values; HyQ trots off."""
+    from hyq_vfa import cosim
+
+    r = cosim.run(CONTROLLER, PLANT, stop_time=1.5)
+    assert r["connections"] == len(get_connections(read_ssd(str(SSP)).system))
+    assert not r["fell"] and r["x"] > 0.3 and r["z"] > 0.45, r
