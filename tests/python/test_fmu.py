@@ -76,41 +76,21 @@ def test_python_closed_loop_stands():
     assert r["roll_max_deg"] < 1 and r["pitch_max_deg"] < 1
 
 
-def rust_map_windows(tmp_path) -> dict:
-    """The maps the Rust harness sends the FMU at a few poses on the gap course, written by
-    the Rust test harness/tests/map_windows.rs (built by `cargo test --release --workspace`)."""
-    cargo = shutil.which("cargo")
-    assert cargo, "comparing with the Rust harness's map needs cargo on PATH"
-    out = tmp_path / "windows.json"
-    r = subprocess.run([cargo, "test", "--release", "--workspace", "--test", "map_windows", "-q"], cwd=ROOT,
-                       env=dict(os.environ, HYQ_MAP_WINDOWS=str(out)), capture_output=True, text=True)
-    assert r.returncode == 0 and out.is_file(), r.stdout + r.stderr
-    return json.loads(out.read_text())
-
-
-def test_python_map_equals_the_rust_harness_map(tmp_path):
-    rust = rust_map_windows(tmp_path)
-    plant = closed_loop.Plant(rust["scene"])
-    terrain = closed_loop.Terrain(plant.model)
-    assert len(rust["windows"]) >= 4
-    for w in rust["windows"]:
-        theirs = np.array(w["inputs"], dtype=float)
-        ours = np.array(closed_loop.robot_map(terrain, w["position"], w["orientation"]))
-        # Origin and yaw, then every height, box edges included: grid points on an edge
-        # are settled by the same MuJoCo ray on both sides; the rest is rounding.
-        assert np.abs(ours[:3] - theirs[:3]).max() < 1e-12, w["position"]
-        assert np.isfinite(ours).all() and np.isfinite(theirs).all()
-        assert np.abs(ours[3:] - theirs[3:]).max() < 1e-9, w["position"]
-        # The windows hold the obstacles' tops and the ground.
-        assert (np.abs(ours[3:] - 0.15) < 1e-9).sum() > 64 and (np.abs(ours[3:]) < 1e-9).sum() > 64
-
-
-def test_python_terrain_has_the_gap_courses_heights():
-    plant = closed_loop.Plant("gap")
-    t = closed_loop.Terrain(plant.model)
-    # Pallet top 0.15 m, gap to the ground, beam top 0.15 m (scenes/gap.xml); NaN off the grid.
-    h = t.sample(np.array([1.5, 1.95, 2.15, 3.0, 20.0]), np.array([0.0, 0.0, 0.0, 0.0, 0.0]))
-    assert np.allclose(h[:4], [0.15, 0.0, 0.15, 0.0], atol=1e-9) and np.isnan(h[4])
+def test_rust_and_python_trot_the_gap_course_alike(tmp_path):
+    """One plant: `hyq run` (the built-in plant) and the Python loop (the two FMUs through
+    fmpy) cross or fall alike, and their trunk paths agree to 1 mm."""
+    out = tmp_path / "rust"
+    r = subprocess.run([str(ROOT / "target/release/hyq"), "run", "--scene", "gap", "--vx", "0.5", "--duration", "15",
+                        "--json", "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    rust = json.loads(r.stdout)
+    log = np.genfromtxt(out / "log.csv", delimiter=",", names=True)
+    py = closed_loop.run(scene="gap", duration=15.0, vx=0.5, record=True)
+    assert py["failure"] is None, py["failure"]
+    assert (py["crossed"], py["fell"]) == (rust["crossed"], rust["fell"]) == (True, False)
+    rust_path = np.stack([log["base_x"], log["base_y"], log["base_z"]], axis=1)
+    assert rust_path.shape == py["path"].shape
+    assert np.abs(rust_path - py["path"]).max() < 1e-3
 
 
 def test_python_closed_loop_trots_onto_the_pallet_with_corrections():
