@@ -251,6 +251,7 @@ def masters(out: pathlib.Path) -> str:
         ("`hyq run --plant fmu`", "plant_fmu", "hyq run --scene gap --vx 0.5 --duration 15 --plant fmu --json"),
         ("OSP libcosim (libcosimpy), 2 local slaves", "libcosim", "python -m hyq_vfa.cosim --stop-time 15 --json"),
         ("`fmpy simulate` of the container FMU", "container", "python -m hyq_vfa.trial_fmu --simulate 15"),
+        ("the Python loop (both FMUs through fmpy)", "python", "python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --json"),
     ]:
         r = load(d / f"{name}.json")
         if r is None:
@@ -260,10 +261,13 @@ def masters(out: pathlib.Path) -> str:
         rows.append([label, "yes" if crossed else "no", "yes" if fell else "no", f(rtf, 2), f"`{command}`"])
     if not rows:
         return missing("masters")
+    load_path = d / "loadavg.txt"
+    loadavg = " / ".join(l.split()[0] for l in load_path.read_text().splitlines()) if load_path.exists() else "?"
     return ("The whole trial, HyQ's plant as `hyq_plant.fmu` and the controller `hyq_vfa.fmu`, in FMI masters: the gap "
             "course at 0.5 m/s with the CNN, 15 s from the keyframe. Real-time factors are simulated over wall-clock time, "
-            "taken on the shared 2-core machine with other jobs running (so they are low bounds); libcosim's includes "
-            "neither its set-up of the 5,176 connections nor the FMUs' loading.\n\n"
+            "taken on the shared 2-core machine with other jobs running (1-minute load average " + loadavg + " at the "
+            "section's start / end; so they are low bounds, not the machine's speed); libcosim's includes neither its "
+            "set-up of the 5,176 connections nor the FMUs' loading.\n\n"
             + table(["master", "crossed", "fell", "real-time factor", "command"], rows)
             + "\nNot in the table: `fmpy.ssp.simulate_ssp` of `hyq_trial.ssp` stops at its first step, because fmpy's SSP "
               "master gives every connected input 0.0 before any output was read (the controller refuses a zero "

@@ -121,10 +121,13 @@ swing() {
 masters() {
   say "masters: the gap course at 0.5 m/s with the CNN, the plant FMU and the controller FMU in FMI masters"
   local d="$out/masters"; mkdir -p "$d"
+  cut -d' ' -f1-3 /proc/loadavg > "$d/loadavg.txt"
   "$hyq" run --scene gap --vx 0.5 --duration 15 --json --out "$d/builtin" > "$d/builtin.json"
   "$hyq" run --scene gap --vx 0.5 --duration 15 --plant fmu --json --out "$d/plant_fmu" > "$d/plant_fmu.json"
   .venv/bin/python -m hyq_vfa.cosim --stop-time 15 --json > "$d/libcosim.json"
   .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 > "$d/container.json"
+  .venv/bin/python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --json > "$d/python.json"
+  cut -d' ' -f1-3 /proc/loadavg >> "$d/loadavg.txt"
 }
 
 sections=("$@")

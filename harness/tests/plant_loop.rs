@@ -53,3 +53,12 @@ fn the_plant_fmu_trots_the_gap_course_as_the_built_in_plant_does() {
         assert!(builtin.1.last().unwrap()[0] > 2.0, "seed {seed} did not get past the gap");
     }
 }
+
+#[test]
+fn the_plant_fmu_refuses_a_scene_it_does_not_ship_with_the_reason() {
+    let plant = common::plant_fmu_path().to_string_lossy().into_owned();
+    let file = hyq_sim::paths::root().join("models/hyq/scenes/gap.xml").to_string_lossy().into_owned();
+    let args = Cli::parse_from(["hyq", "--scene", file.as_str(), "--plant", "fmu", "--plant-fmu", plant.as_str()]).run;
+    let e = run_one(&args, common::load(), 0, None).unwrap_err().to_string();
+    assert!(e.contains("--plant fmu runs a shipped scene (flat, step, gap)"), "{e}");
+}
