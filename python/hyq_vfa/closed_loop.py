@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Real, fmi2ValueReference
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DEFAULT_FMU = ROOT / "target" / "fmu" / "hyq_vfa.fmu"
@@ -60,6 +60,31 @@ class Slave:
         shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
+class Link:
+    """Variables of one FMU fed to the variables of the same names of another, through one
+    fixed ctypes buffer: no Python list of the 5,123 map values on every transfer."""
+
+    def __init__(self, src: Slave, dst: Slave, names, boolean=False):
+        n = len(names)
+        self.src, self.dst, self.n = src.fmu, dst.fmu, n
+        self.src_vr = (fmi2ValueReference * n)(*src.vrs(names))
+        self.dst_vr = (fmi2ValueReference * n)(*dst.vrs(names))
+        self.values = ((fmi2Boolean if boolean else fmi2Real) * n)()
+        self.get, self.set = ("fmi2GetBoolean", "fmi2SetBoolean") if boolean else ("fmi2GetReal", "fmi2SetReal")
+
+    def read(self):
+        """The source's values into the buffer (fmpy raises on an error status)."""
+        getattr(self.src, self.get)(self.src.component, self.src_vr, self.n, self.values)
+        return self.values
+
+    def write(self):
+        getattr(self.dst, self.set)(self.dst.component, self.dst_vr, self.n, self.values)
+
+    def transfer(self):
+        self.read()
+        self.write()
+
+
 def scene_index(plant: Slave, scene: str) -> int:
     """The plant's `scene` parameter for a shipped scene's name (its description lists them)."""
     description = next(v.description for v in plant.md.modelVariables if v.name == "scene")
@@ -85,10 +110,10 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
     settle = (2.0 if trot else 1.0) if settle is None else settle
     controller, plant = Slave(fmu_path, "hyq"), Slave(plant_path, "plant")
     dt = float(plant.md.defaultExperiment.stepSize)
-    state_in, state_out = controller.vrs(STATE_NAMES), plant.vrs(STATE_NAMES)
-    contact_in, contact_out = controller.vrs([f"contact.{l}" for l in LEGS]), plant.vrs([f"contact.{l}" for l in LEGS])
-    map_in, map_out = controller.vrs(MAP_NAMES), plant.vrs(MAP_NAMES)
-    torque_out, torque_in = controller.vrs([f"joint.{j}.torque" for j in JOINTS]), plant.vrs([f"joint.{j}.torque" for j in JOINTS])
+    state = Link(plant, controller, STATE_NAMES)
+    contacts = Link(plant, controller, [f"contact.{l}" for l in LEGS], boolean=True)
+    world = Link(plant, controller, MAP_NAMES)
+    torques = Link(controller, plant, [f"joint.{j}.torque" for j in JOINTS])
     push_in = plant.vrs([f"push.force.{a}" for a in "xyz"])
     correction_vr = controller.vrs([f"leg.{leg}.correction.{a}" for leg in LEGS for a in "xy"])
     verdict_vr = plant.vrs(["trial.fell", "trial.crossed"])
@@ -112,9 +137,9 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         c.setupExperiment(startTime=0.0, stopTime=duration)
         c.enterInitializationMode()
         c.setInteger(controller.vrs(["correction.mode"]), [correction])
-        state = p.getReal(state_out)
-        c.setReal(state_in, state)
-        c.setBoolean(contact_in, p.getBoolean(contact_out))
+        s = state.read()
+        state.write()
+        contacts.transfer()
         c.setReal(controller.vrs(["command.velocity.x", "command.velocity.y", "command.yaw_rate"]), [vx, 0.0, 0.0])
         c.setBoolean(controller.vrs(["command.trot"]), [trot])
         c.exitInitializationMode()
@@ -124,27 +149,27 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
             on = push is not None and push[0] <= t < push[0] + push[4]
             p.setReal(push_in, list(push[1:4]) if on else [0.0, 0.0, 0.0])
             if k % MAP_PERIOD_STEPS == 0:
-                c.setReal(map_in, p.getReal(map_out))
+                world.transfer()
             if record:
-                path[k] = state[0:3]
-            c.setReal(state_in, state)
-            c.setBoolean(contact_in, p.getBoolean(contact_out))
+                path[k] = s[0:3]
+            state.write()
+            contacts.transfer()
             c.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
             if correction and k % MAP_PERIOD_STEPS == 0:
                 max_correction = max(max_correction, max(abs(v) for v in c.getReal(correction_vr)))
-            p.setReal(torque_in, c.getReal(torque_out))
+            torques.transfer()
             p.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
             time_s += dt  # summed as MuJoCo sums its clock
-            state = p.getReal(state_out)
+            s = state.read()
             if time_s >= settle:
                 heights.append(p.getReal(height_vr)[0])
-                r, pi = roll_pitch(state[3:7])
+                r, pi = roll_pitch(s[3:7])
                 rolls.append(abs(r))
                 pitches.append(abs(pi))
-                yaw = math.atan2(2 * (state[3] * state[6] + state[4] * state[5]), 1 - 2 * (state[5] ** 2 + state[6] ** 2))
-                speeds.append(math.cos(yaw) * state[7] + math.sin(yaw) * state[8])
+                yaw = math.atan2(2 * (s[3] * s[6] + s[4] * s[5]), 1 - 2 * (s[5] ** 2 + s[6] ** 2))
+                speeds.append(math.cos(yaw) * s[7] + math.sin(yaw) * s[8])
         fell, crossed = (bool(b) for b in p.getBoolean(verdict_vr))
-        x = state[0]
+        x = s[0]
         c.terminate()
         p.terminate()
     except Exception as e:  # a failed trial is a result, not a crash
