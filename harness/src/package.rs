@@ -58,7 +58,7 @@ pub fn run(args: PackageArgs) -> Result<()> {
     // The trial of the default FMUs (an FMU with other weights is not the trial's).
     let ssp = root.join(crate::trial::TRIAL_SSP);
     if out == root.join(DEFAULT_FMU) {
-        crate::trial::write_ssp(&out, &plant, &ssp)?;
+        write_zip(&crate::trial::ssp_contents(&out, &plant)?, &ssp)?;
     }
     if !args.quiet {
         println!("{}\n{}\n{}", out.display(), plant.display(), ssp.display());

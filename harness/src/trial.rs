@@ -139,16 +139,15 @@ pub fn ssd(controller_fmu: &str, plant_fmu: &str) -> String {
     x
 }
 
-/// Write the .ssp: SystemStructure.ssd and both FMUs under resources/.
-pub fn write_ssp(controller_fmu: &Path, plant_fmu: &Path, out: &Path) -> Result<()> {
+/// The .ssp's files (name inside, bytes): SystemStructure.ssd and both FMUs under resources/.
+pub fn ssp_contents(controller_fmu: &Path, plant_fmu: &Path) -> Result<Vec<(String, Vec<u8>)>> {
     let name = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let (c, p) = (format!("resources/{}", name(controller_fmu)), format!("resources/{}", name(plant_fmu)));
-    let files = vec![
+    Ok(vec![
         ("SystemStructure.ssd".to_string(), ssd(&c, &p).into_bytes()),
         (c, std::fs::read(controller_fmu)?),
         (p, std::fs::read(plant_fmu)?),
-    ];
-    crate::package::write_zip(&files, out)
+    ])
 }
 
 #[cfg(test)]
