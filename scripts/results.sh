@@ -6,7 +6,7 @@
 #   bash scripts/results.sh              # the default sections (about 20 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Default sections: machine demo trot stand templates evaluate bench dostep batch
+# Default sections: machine demo trot stand templates evaluate bench dostep batch masters
 # camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), swing (about 30 min,
 # trains a network) and flipflop (about 45 min per FMU). Timing sections (bench, dostep,
 # camera_speed, depth_source) want an otherwise idle machine.
@@ -212,11 +212,23 @@ flipflop() {
   [ -n "${FLIPFLOP_SKIP_AFTER:-}" ] || ff_all after "${FLIPFLOP_AFTER_FMU:-$root/target/fmu/hyq_vfa.fmu}"
 }
 
+masters() {
+  say "masters: the gap course at 0.5 m/s with the CNN, the plant FMU and the controller FMU in FMI masters"
+  local d="$out/masters"; mkdir -p "$d"
+  cut -d' ' -f1-3 /proc/loadavg > "$d/loadavg.txt"
+  "$hyq" run --scene gap --vx 0.5 --duration 15 --perception exact --json --out "$d/builtin" > "$d/builtin.json"
+  "$hyq" run --scene gap --vx 0.5 --duration 15 --plant fmu --perception exact --json --out "$d/plant_fmu" > "$d/plant_fmu.json"
+  .venv/bin/python -m hyq_vfa.cosim --stop-time 15 --json > "$d/libcosim.json"
+  .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 > "$d/container.json"
+  .venv/bin/python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --json > "$d/python.json"
+  cut -d' ' -f1-3 /proc/loadavg >> "$d/loadavg.txt"
+}
+
 sections=("$@")
-[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch camera_figures camera_speed depth_source)
+[ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|camera|camera_figures|camera_speed|depth_source|swing|flipflop)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;

@@ -84,6 +84,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
             parameters: vec![("correction.mode".into(), *mode)],
             perception: a.perception.clone(),
             video: !a.no_video,
+            plant: Default::default(),
+            plant_fmu: None,
         })
         .collect();
     let bar = ProgressBar::new(jobs.len() as u64);

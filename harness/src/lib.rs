@@ -7,3 +7,4 @@ pub mod demo;
 pub mod map_figure;
 pub mod package;
 pub mod run;
+pub mod trial;
