@@ -102,9 +102,11 @@ def roll_pitch(q) -> tuple[float, float]:
 
 
 def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=None,
-        vx=0.0, trot=False, correction=1, plant_path=DEFAULT_PLANT, record=False) -> dict:
+        vx=0.0, trot=False, correction=1, plant_path=DEFAULT_PLANT, record=False,
+        perception="camera", perception_noise=1.0, drift=1.0, seed=0) -> dict:
     """One trial. `settle` defaults as `hyq run`'s (1 s standing, 2 s trotting); `correction`
-    defaults as the FMU's (1, the CNN). With `record`, the result's "path" holds the trunk's
+    defaults as the FMU's (1, the CNN); `perception` as `hyq run`'s (the camera, noise and
+    drift at their nominal scale, seeded by `seed`; "exact" for the exact map). With `record`, the result's "path" holds the trunk's
     position fed to the controller at every step (an N x 3 array)."""
     trot = trot or vx != 0.0
     settle = (2.0 if trot else 1.0) if settle is None else settle
@@ -131,6 +133,10 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         p.setupExperiment(startTime=0.0, stopTime=duration)
         p.enterInitializationMode()
         p.setInteger(plant.vrs(["scene"]), [scene_index(plant, scene)])
+        if perception not in ("exact", "camera"):
+            raise ValueError(f"perception must be exact or camera, not {perception!r}")
+        p.setInteger(plant.vrs(["perception.mode", "perception.seed"]), [int(perception == "camera"), seed])
+        p.setReal(plant.vrs(["perception.noise", "perception.drift"]), [perception_noise, drift])
         p.exitInitializationMode()
         c.instantiate()
         instantiated.append(controller)
@@ -207,6 +213,11 @@ def main(argv=None) -> int:
     ap.add_argument("--vx", type=float, default=0.0, help="forward velocity command, m/s (trots)")
     ap.add_argument("--trot", action="store_true", help="trot even at zero command")
     ap.add_argument("--correction", type=int, default=1, help="0 off, 1 CNN (the FMU's default), 2 heuristics")
+    ap.add_argument("--perception", choices=["camera", "exact"], default="camera",
+                    help="the map's source: the robot's depth camera and its own map, or the exact terrain")
+    ap.add_argument("--perception-noise", type=float, default=1.0, help="camera noise, x nominal")
+    ap.add_argument("--drift", type=float, default=1.0, help="pose-estimate drift, x nominal")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the camera's noise and the drift")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     push = None
@@ -214,7 +225,8 @@ def main(argv=None) -> int:
         push = [float(x) for x in a.push.split(",")]
         if len(push) != 5:
             ap.error("--push needs T,FX,FY,FZ,DURATION")
-    r = run(a.fmu, a.scene, a.duration, push, vx=a.vx, trot=a.trot, correction=a.correction, plant_path=pathlib.Path(a.plant))
+    r = run(a.fmu, a.scene, a.duration, push, vx=a.vx, trot=a.trot, correction=a.correction, plant_path=pathlib.Path(a.plant),
+            perception=a.perception, perception_noise=a.perception_noise, drift=a.drift, seed=a.seed)
     if a.json:
         print(json.dumps(r))
     else:

@@ -76,16 +76,18 @@ def test_python_closed_loop_stands():
     assert r["roll_max_deg"] < 1 and r["pitch_max_deg"] < 1
 
 
-def test_rust_and_python_trot_the_gap_course_alike(tmp_path):
+@pytest.mark.parametrize("perception", ["exact", "camera"])
+def test_rust_and_python_trot_the_gap_course_alike(tmp_path, perception):
     """One plant: `hyq run` (the built-in plant) and the Python loop (the two FMUs through
-    fmpy) cross or fall alike, and their trunk paths agree to 1 mm."""
+    fmpy) cross or fall alike, and their trunk paths agree to 1 mm, with the exact map and
+    with the camera's (the same seeded noise and drift)."""
     out = tmp_path / "rust"
     r = subprocess.run([str(ROOT / "target/release/hyq"), "run", "--scene", "gap", "--vx", "0.5", "--duration", "15",
-                        "--json", "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+                        "--perception", perception, "--json", "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     rust = json.loads(r.stdout)
     log = np.genfromtxt(out / "log.csv", delimiter=",", names=True)
-    py = closed_loop.run(scene="gap", duration=15.0, vx=0.5, record=True)
+    py = closed_loop.run(scene="gap", duration=15.0, vx=0.5, record=True, perception=perception)
     assert py["failure"] is None, py["failure"]
     assert (py["crossed"], py["fell"]) == (rust["crossed"], rust["fell"]) == (True, False)
     rust_path = np.stack([log["base_x"], log["base_y"], log["base_z"]], axis=1)
