@@ -10,6 +10,7 @@ use hyq_locomotion::swing::SwingParams;
 use hyq_foothold::clearance::ClearanceTable;
 use hyq_foothold::cnn::{Cnn, CnnScratch};
 use hyq_foothold::corrector::{CnnChooser, Correcting, CorrectorParams, CorrectorState, Mode};
+use hyq_foothold::fast::FastHeuristic;
 use hyq_foothold::heuristics::{Heuristic, HeuristicParams, JudgedSwing};
 use hyq_foothold::map::ElevationMap;
 use hyq_robot::legs::{N_JOINTS, N_LEGS};
@@ -25,8 +26,11 @@ use crate::config;
 pub struct HyqModel {
     kinematics: Arc<Kinematics>,
     locomotion: Arc<Locomotion>,
-    /// Built at the end of initialisation, from the parameters then set.
-    heuristic: Option<Arc<Heuristic>>,
+    /// Built at the end of initialisation, from the parameters then set: the reference's
+    /// verdicts from tables (`hyq_foothold::fast`).
+    heuristic: Option<Arc<FastHeuristic>>,
+    /// The URDF's text: with the parameters, what the shared tables are built from.
+    urdf: Arc<[u8]>,
     cnn: Option<Arc<Cnn>>,
     /// The swing the network's labels judged (its weights say; arc without weights): the
     /// heuristics of mode 2 judge it too, so both modes answer the same question.
@@ -169,21 +173,31 @@ impl HyqModel {
     }
 }
 
-/// The clearance stencils for a URDF and a judged swing, built once per process (about
-/// 0.3 s and 7 MB, kept until the process ends) and shared by every
-/// instance with the same robot and weights. The network learned the labels of the default
-/// heuristics judging that swing, so its stencils use them.
-fn shared_clearance(urdf: &Path, kinematics: &Kinematics, swing: JudgedSwing) -> Result<Arc<ClearanceTable>, String> {
-    static TABLES: Mutex<Vec<((Vec<u8>, JudgedSwing), Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
-    let key = (std::fs::read(urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?, swing);
+/// Tables built once per process and kept until it ends, shared by every instance whose
+/// key (the URDF's text and what else the table depends on) is the same.
+fn shared<K: PartialEq, V>(tables: &Mutex<Vec<(K, Arc<V>)>>, key: K, build: impl FnOnce() -> Result<V, String>) -> Result<Arc<V>, String> {
     // A poisoned lock only means another instance failed while building: the list is still sound.
-    let mut tables = TABLES.lock().unwrap_or_else(|p| p.into_inner());
+    let mut tables = tables.lock().unwrap_or_else(|p| p.into_inner());
     if let Some((_, t)) = tables.iter().find(|(k, _)| *k == key) {
         return Ok(t.clone());
     }
-    let table = Arc::new(ClearanceTable::new(&Heuristic::new(kinematics, HeuristicParams { swing, ..HeuristicParams::default() })?));
+    let table = Arc::new(build()?);
     tables.push((key, table.clone()));
     Ok(table)
+}
+
+/// The clearance stencils for a URDF and a judged swing (about 0.3 s and 7 MB). The network
+/// learned the labels of the default heuristics judging that swing, so its stencils use them.
+fn shared_clearance(urdf: &[u8], kinematics: &Kinematics, swing: JudgedSwing) -> Result<Arc<ClearanceTable>, String> {
+    static TABLES: Mutex<Vec<((Vec<u8>, JudgedSwing), Arc<ClearanceTable>)>> = Mutex::new(Vec::new());
+    shared(&TABLES, (urdf.to_vec(), swing), || Ok(ClearanceTable::new(&Heuristic::new(kinematics, HeuristicParams { swing, ..HeuristicParams::default() })?)))
+}
+
+/// The heuristics of mode 2 for a URDF and parameters (about 1 s and 6 MB of tables).
+fn shared_heuristic(urdf: &[u8], kinematics: &Kinematics, params: HeuristicParams) -> Result<Arc<FastHeuristic>, String> {
+    static TABLES: Mutex<Vec<((Vec<u8>, String), Arc<FastHeuristic>)>> = Mutex::new(Vec::new());
+    // Parameters by their exact text (f64 fields have no Eq).
+    shared(&TABLES, (urdf.to_vec(), format!("{params:?}")), || Ok(FastHeuristic::new(Heuristic::new(kinematics, params)?)))
 }
 
 impl Model for HyqModel {
@@ -198,6 +212,7 @@ impl Model for HyqModel {
             return Err(format!("missing resource file {}", urdf.display()));
         }
         let kinematics = Kinematics::from_urdf_file(&urdf)?;
+        let urdf: Arc<[u8]> = std::fs::read(&urdf).map_err(|e| format!("cannot read {}: {e}", urdf.display()))?.into();
         let locomotion = Locomotion::new(&kinematics, config::TRUNK_GAINS);
         let weights = resources.join(CNN_RESOURCE);
         // Shipped but unreadable weights are an error; absent weights only disable mode 1.
@@ -215,6 +230,7 @@ impl Model for HyqModel {
             kinematics: Arc::new(kinematics),
             locomotion: Arc::new(locomotion),
             heuristic: None,
+            urdf,
             cnn,
             judged_swing,
             cnn_scratch: CnnScratch::new(),
@@ -230,7 +246,7 @@ impl Model for HyqModel {
             swing: self.judged_swing,
             ..HeuristicParams::default()
         };
-        self.heuristic = Some(Arc::new(Heuristic::new(&self.kinematics, params)?));
+        self.heuristic = Some(shared_heuristic(&self.urdf, &self.kinematics, params)?);
         self.state.heuristic = Some(params);
         // Outputs at t0 without advancing the gait.
         self.compute(io, 0.0)
@@ -256,7 +272,7 @@ impl Model for HyqModel {
         let state: ControllerState = postcard::from_bytes(bytes).map_err(|e| format!("controller state does not decode: {e}"))?;
         let heuristic = match state.heuristic {
             Some(p) if Some(p) == self.state.heuristic => self.heuristic.clone(),
-            Some(p) => Some(Arc::new(Heuristic::new(&self.kinematics, p)?)),
+            Some(p) => Some(shared_heuristic(&self.urdf, &self.kinematics, p)?),
             None => None,
         };
         Ok(Self { state, heuristic, ..self.clone() })

@@ -64,8 +64,8 @@ pub use full::{margin_disk, CnnScratch, MAX_MARGIN, SCORE_LIMIT};
 pub use weights::{arch_string, macs, parse_arch, Arch, NamedTensor, CRITERIA, FORMAT, MAX_CHANNELS, MAX_LAYERS};
 
 use crate::clearance::ClearanceTable;
-use crate::heuristics::{preference, JudgedSwing};
-use crate::template::{Cell, Leg, Template, TEMPLATE_CELLS, TEMPLATE_SIZE};
+use crate::heuristics::{preference_order, JudgedSwing};
+use crate::template::{Cell, Leg, Template, TEMPLATE_CELLS};
 use full::FullPass;
 use pointwise::Pointwise;
 use std::path::Path;
@@ -113,12 +113,7 @@ impl Cnn {
         if !threshold.is_finite() {
             return Err(format!("threshold {threshold} is not finite"));
         }
-        let ordered = |leg: Leg| {
-            let mut cells: [Cell; TEMPLATE_CELLS] = std::array::from_fn(|i| Cell { row: i / TEMPLATE_SIZE, col: i % TEMPLATE_SIZE });
-            cells.sort_by_key(|&c| preference(leg, c));
-            cells
-        };
-        let order = [ordered(Leg::LF), ordered(Leg::RF)];
+        let order = [preference_order(Leg::LF), preference_order(Leg::RF)];
         Ok(Cnn {
             arch: arch.clone(),
             full: FullPass::new(&w, arch.clearance, arch.criteria),
@@ -248,6 +243,7 @@ mod tests {
     use crate::clearance::CLEARANCE_PLANES;
     use crate::features::{canonical_cell, input_features, LegKind, INPUT_CHANNELS};
     use crate::heuristics::tests::heuristic;
+    use crate::template::TEMPLATE_SIZE;
 
     const N: usize = TEMPLATE_SIZE;
 

@@ -56,7 +56,7 @@ impl Criterion {
 }
 
 /// The criteria a cell must pass itself; the safety margin asks them of its surroundings.
-const CELL_CRITERIA: u8 = !(1 << Criterion::SafetyMargin as u8);
+pub(crate) const CELL_CRITERIA: u8 = !(1 << Criterion::SafetyMargin as u8);
 
 /// The verdict on one template.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -104,13 +104,16 @@ pub fn preference(leg: Leg, cell: Cell) -> (i32, i32, i32) {
 pub struct Heuristic {
     params: HeuristicParams,
     motion: NominalMotion,
+    /// The safety margin's offsets.
+    disk: Vec<(i32, i32)>,
 }
 
 impl Heuristic {
     pub fn new(kin: &Kinematics, params: HeuristicParams) -> Result<Self, String> {
         params.validate()?;
         let motion = NominalMotion::new(kin, &params)?;
-        Ok(Self { params, motion })
+        let disk = margin_disk(params.safety_margin / CELL_SIZE);
+        Ok(Self { params, motion, disk })
     }
 
     pub fn params(&self) -> &HeuristicParams {
@@ -129,9 +132,19 @@ impl Heuristic {
         for cell in Cell::all() {
             rejected[cell.index()] = self.cell_criteria(template, top, cell);
         }
-        let safe = self.apply_margin(&mut rejected);
-        let optimal = Cell::all().filter(|c| safe[c.index()]).min_by_key(|&c| preference(template.leg, c));
+        self.conclude(template.leg, rejected)
+    }
+
+    /// From every cell's criteria 1 to 4 (and unknown) to the verdict: the margin, then the optimum.
+    pub(crate) fn conclude(&self, leg: Leg, mut rejected: [u8; TEMPLATE_CELLS]) -> Evaluation {
+        let safe = apply_margin(&self.disk, &mut rejected);
+        let optimal = Cell::all().filter(|c| safe[c.index()]).min_by_key(|&c| preference(leg, c));
         Evaluation { rejected, safe, optimal }
+    }
+
+    /// The offsets within the safety margin of a cell (see [`margin_disk`]).
+    pub fn margin_offsets(&self) -> &[(i32, i32)] {
+        &self.disk
     }
 
     /// The leg at touchdown on `cell` (None when the cell is unknown), as criteria 3 and 4 see it.
@@ -145,18 +158,29 @@ impl Heuristic {
         let Some(h) = t.height(cell) else {
             return Criterion::Unknown.bit();
         };
-        let p = &self.params;
         let mut bits = 0;
         if self.is_rough(t, cell, h) {
             bits |= Criterion::Roughness.bit();
         }
         let foot = self.motion.foot_on(cell, h);
-        let r_foot = self.motion.foot_radius();
-        if self.motion.swing(&foot).any(|q| q.z - r_foot < top && t.sphere_hits(&q, r_foot, p.collision_tolerance)) {
+        if self.frontal_hits(t, top, &foot) {
             bits |= Criterion::FrontalCollision.bit();
         }
-        let td = self.motion.touchdown(t.leg, &foot);
+        bits | self.touchdown_criteria(t, top, &foot)
+    }
+
+    /// Criterion 2: the nominal swing onto `foot` (its centre at touchdown) against the terrain.
+    pub(crate) fn frontal_hits(&self, t: &Template, top: f64, foot: &Vector3<f64>) -> bool {
+        let (r_foot, tolerance) = (self.motion.foot_radius(), self.params.collision_tolerance);
+        self.motion.swing(foot).any(|q| q.z - r_foot < top && t.sphere_hits(&q, r_foot, tolerance))
+    }
+
+    /// Criteria 3 and 4 from the leg's pose with its foot centre on `foot`.
+    pub(crate) fn touchdown_criteria(&self, t: &Template, top: f64, foot: &Vector3<f64>) -> u8 {
+        let p = &self.params;
+        let td = self.motion.touchdown(t.leg, foot);
         let reached = td.error <= p.ik_tolerance;
+        let mut bits = 0;
         if !(reached && td.within_limits) {
             bits |= Criterion::Reachability.bit();
         }
@@ -168,7 +192,7 @@ impl Heuristic {
     }
 
     /// Criterion 1 over the eight neighbours (unknown neighbours do not count).
-    fn is_rough(&self, t: &Template, cell: Cell, h: f64) -> bool {
+    pub(crate) fn is_rough(&self, t: &Template, cell: Cell, h: f64) -> bool {
         let (mut n, mut sum, mut sum2) = (0usize, 0.0, 0.0);
         for dr in -1i32..=1 {
             for dc in -1i32..=1 {
@@ -200,45 +224,48 @@ impl Heuristic {
             .segment_samples(knee, end)
             .any(|q: Vector3<f64>| q.z - p.shin_radius < top && t.sphere_hits(&q, p.shin_radius, p.collision_tolerance))
     }
+}
 
-    /// Criterion 5: mark cells whose surroundings fail, and return the safe cells.
-    fn apply_margin(&self, rejected: &mut [u8; TEMPLATE_CELLS]) -> [bool; TEMPLATE_CELLS] {
-        // Cells whose centres lie within the margin radius (a hair more, for exact multiples).
-        let radius = self.params.safety_margin / CELL_SIZE + 1e-9;
-        let reach = (radius.floor() as i32).min(TEMPLATE_SIZE as i32 - 1);
-        let failing = *rejected;
-        let mut safe = [false; TEMPLATE_CELLS];
-        for cell in Cell::all() {
-            if failing[cell.index()] & CELL_CRITERIA != 0 {
-                continue;
-            }
-            let mut surroundings_pass = true;
-            'scan: for dr in -reach..=reach {
-                for dc in -reach..=reach {
-                    if ((dr * dr + dc * dc) as f64) > radius * radius {
-                        continue;
-                    }
-                    let (r, c) = (cell.row as i32 + dr, cell.col as i32 + dc);
-                    if r < 0 || c < 0 {
-                        continue;
-                    }
-                    // The margin looks only at the template: beyond it nothing is known either way.
-                    if let Some(nb) = Cell::new(r as usize, c as usize) {
-                        if failing[nb.index()] & CELL_CRITERIA != 0 {
-                            surroundings_pass = false;
-                            break 'scan;
-                        }
-                    }
-                }
-            }
-            if surroundings_pass {
-                safe[cell.index()] = true;
-            } else {
-                rejected[cell.index()] |= Criterion::SafetyMargin.bit();
+/// The offsets (rows, columns) whose centres lie within `cells` of a cell's: the safety
+/// margin's disk (a hair more, for exact multiples).
+pub fn margin_disk(cells: f64) -> Vec<(i32, i32)> {
+    let radius = cells + 1e-9;
+    let reach = (radius.floor() as i32).min(TEMPLATE_SIZE as i32 - 1);
+    let mut out = Vec::new();
+    for dr in -reach..=reach {
+        for dc in -reach..=reach {
+            if ((dr * dr + dc * dc) as f64) <= radius * radius {
+                out.push((dr, dc));
             }
         }
-        safe
     }
+    out
+}
+
+/// Every cell in the leg's order of preference ([`preference`]).
+pub fn preference_order(leg: Leg) -> [Cell; TEMPLATE_CELLS] {
+    let mut cells: [Cell; TEMPLATE_CELLS] = std::array::from_fn(|i| Cell { row: i / TEMPLATE_SIZE, col: i % TEMPLATE_SIZE });
+    cells.sort_by_key(|&c| preference(leg, c));
+    cells
+}
+
+/// Criterion 5: mark cells whose surroundings within `disk` fail, and return the safe cells.
+fn apply_margin(disk: &[(i32, i32)], rejected: &mut [u8; TEMPLATE_CELLS]) -> [bool; TEMPLATE_CELLS] {
+    let failing = *rejected;
+    let mut safe = [false; TEMPLATE_CELLS];
+    for cell in Cell::all() {
+        if failing[cell.index()] & CELL_CRITERIA != 0 {
+            continue;
+        }
+        // The margin looks only at the template: beyond it nothing is known either way.
+        let surroundings_pass = disk.iter().all(|&(dr, dc)| cell.offset_by(dr, dc).is_none_or(|nb| failing[nb.index()] & CELL_CRITERIA == 0));
+        if surroundings_pass {
+            safe[cell.index()] = true;
+        } else {
+            rejected[cell.index()] |= Criterion::SafetyMargin.bit();
+        }
+    }
+    safe
 }
 
 /// Evaluate one template (builds the [`Heuristic`]; to evaluate many, build it once).

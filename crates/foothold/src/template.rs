@@ -110,6 +110,15 @@ impl Cell {
         Vector2::new(dr as f64 * CELL_SIZE, dc as f64 * CELL_SIZE)
     }
 
+    /// The cell `dr` rows and `dc` columns away, if it is in the template.
+    pub fn offset_by(self, dr: i32, dc: i32) -> Option<Cell> {
+        let (r, c) = (self.row as i32 + dr, self.col as i32 + dc);
+        if r < 0 || c < 0 {
+            return None;
+        }
+        Cell::new(r as usize, c as usize)
+    }
+
     /// The cell at the same place with left and right swapped.
     pub fn mirrored(self) -> Cell {
         Cell { row: self.row, col: TEMPLATE_SIZE - 1 - self.col }

@@ -22,19 +22,9 @@ pub const SCORE_LIMIT: f32 = 16.0;
 /// Largest safety margin, cells.
 pub const MAX_MARGIN: usize = 5;
 
-/// The offsets within `cells` of a cell, as the heuristics count them (a hair more, for exact multiples).
+/// The offsets within `cells` of a cell, as the heuristics count them.
 pub fn margin_disk(cells: f32) -> Vec<(i32, i32)> {
-    let r = cells as f64 + 1e-9;
-    let reach = r.floor() as i32;
-    let mut out = Vec::new();
-    for dr in -reach..=reach {
-        for dc in -reach..=reach {
-            if ((dr * dr + dc * dc) as f64) <= r * r {
-                out.push((dr, dc));
-            }
-        }
-    }
-    out
+    crate::heuristics::margin_disk(cells as f64)
 }
 
 /// Per-instance buffers of the full pass (fixed size, any network fits).

@@ -1,0 +1,467 @@
+//! The heuristics at their best: the reference's verdicts (`heuristics`), every cell and
+//! every criterion the same, at a small fraction of its cost.
+//!
+//! What makes the reference slow is per cell an inverse kinematics (for reachability and
+//! the shin) and some forty swing samples each testing a few columns with a square root.
+//! Here:
+//! - **Unknown, roughness**: the reference's own code (cheap).
+//! - **Frontal collision** (the paper's arc): exact by construction, with no approximation.
+//!   The arc's samples lie above fixed points of the plane whatever the cell's height (only
+//!   their heights depend on it), so every sample's columns and their square-root terms
+//!   are tabulated per cell; at run time a threshold is the same floating-point subtraction
+//!   the reference makes. While the swing ends at the reference height (the cell is not
+//!   above it) no sample depends on the cell's height at all, and each column's lowest
+//!   threshold is tabulated; the descent onto a lower cell is tested at its lowest point.
+//!   The flown swing (not the default) is judged by the reference's code.
+//! - **Reachability and the shin**: the leg is solved by inverse kinematics at heights
+//!   1 cm apart for every cell; between two such heights the verdict is certain where
+//!   the ends agree. The shin then passes for certain when every column lies below the
+//!   lowest point the shin's spheres, grown by how far any sample moved between the ends
+//!   (plus [`DRIFT_SLACK`]), could reach. Elsewhere (a reach boundary within the cell's
+//!   centimetre, a column near the shin, a height off the grid) the reference's own code
+//!   decides.
+//! - **Margin and optimum**: the reference's own code for the full verdict; for the choice
+//!   alone ([`FastHeuristic::best`]), the cells in order of preference, each with its
+//!   margin disk, computing each cell's criteria once, cheapest first, and stopping at the
+//!   first cell whose disk passes: the cell the full verdict would make optimal.
+//!
+//! Built once from a [`Heuristic`] (allocates; about 100,000 leg poses). The evaluation
+//! allocates nothing. `tests/fast_heuristic.rs` and `hyq heuristics check` compare every
+//! cell's verdict, criterion by criterion, with the reference's.
+
+use super::corrector::CellChooser;
+use super::heuristics::{preference_order, Criterion, Evaluation, Heuristic, HeuristicParams, JudgedSwing, CELL_CRITERIA};
+use super::template::{contact_heights, Cell, Leg, Template, TEMPLATE_CELLS};
+use nalgebra::Vector3;
+
+/// Heights of the touchdown table, m: from `GRID_MIN` in steps of `GRID_STEP`, covering
+/// what the generator and the maps give (beyond it the reference decides).
+const GRID_MIN: f64 = -0.5;
+const GRID_STEP: f64 = 0.01;
+const GRID_LEVELS: usize = 111;
+const INTERVALS: usize = GRID_LEVELS - 1;
+/// How much farther than between the ends a shin sample may stray inside a centimetre of
+/// height, m: its path there is not straight (the knee turns).
+pub const DRIFT_SLACK: f64 = 2e-4;
+/// Unit of the tabulated shin bounds, m (16 bits: +- 3.2 m around the cell's height).
+const BOUND_UNIT: f64 = 1e-4;
+/// A column without a bound in an interval (nothing of the shin comes near it).
+const NO_BOUND: i16 = i16::MAX;
+
+/// Flags of one cell and height interval in [`TouchdownTable::flags`].
+const CERTAIN: u8 = 1;
+const REACHED: u8 = 2;
+const UNREACHABLE: u8 = 4;
+const SHIN_BOUNDED: u8 = 8;
+
+/// The arc onto one cell, tabulated.
+#[derive(Clone, Debug, Default)]
+struct ArcCell {
+    /// Per column, the lowest contact height over every sample when the arc ends at the
+    /// reference height (the cell is not above it): then no sample depends on the cell.
+    level: Vec<(u8, f64)>,
+    /// The same over the first half of the arc (progress up to 1/2), which never depends on it.
+    rising: Vec<(u8, f64)>,
+    /// The second half's samples: their bump (the sine of the arc).
+    bumps: Vec<f64>,
+    /// The second half's entries: column, sample (into `bumps`), and the depth of the
+    /// foot sphere's bottom at that column below its centre (the reference's square root).
+    falling: Vec<(u8, u16, f64)>,
+    /// The last sample's columns and depths: the descent onto a lower cell passes above them.
+    last: Vec<(u8, f64)>,
+}
+
+/// The paper's arc onto every cell.
+#[derive(Clone, Debug)]
+struct ArcTable {
+    cells: Vec<ArcCell>,
+    foot_radius: f64,
+    step_height: f64,
+    path_step: f64,
+    /// Height of the arc's end when it ends at the reference height (where a descent starts).
+    top: f64,
+}
+
+impl ArcTable {
+    fn new(h: &Heuristic) -> ArcTable {
+        let (m, p) = (h.motion(), h.params());
+        let r = m.foot_radius();
+        // The depth of each column's contact below a sample's centre (the reference's `cz - depth`).
+        let depths = |q: &Vector3<f64>| contact_heights(&Vector3::new(q.x, q.y, 0.0), r, p.collision_tolerance).map(|(b, t)| (b.index() as u8, -t));
+        let lowest = |list: &mut Vec<(u8, f64)>, b: u8, t: f64| match list.iter_mut().find(|e| e.0 == b) {
+            Some(e) => e.1 = e.1.min(t),
+            None => list.push((b, t)),
+        };
+        let cells = Cell::all()
+            .map(|cell| {
+                // On a cell at the reference height the arc ends there and has no descent:
+                // its samples are those of every cell not above the reference.
+                let path = m.swing(&m.foot_on(cell, 0.0));
+                let n = path.path_samples();
+                let mut a = ArcCell::default();
+                let mut last = Vector3::zeros();
+                for (k, q) in path.take(n).enumerate() {
+                    let s = (k + 1) as f64 / n as f64;
+                    let second = s > 0.5;
+                    if second {
+                        a.bumps.push((std::f64::consts::PI * s).sin());
+                    }
+                    for (b, d) in depths(&q) {
+                        lowest(&mut a.level, b, q.z - d);
+                        if second {
+                            a.falling.push((b, (a.bumps.len() - 1) as u16, d));
+                        } else {
+                            lowest(&mut a.rising, b, q.z - d);
+                        }
+                    }
+                    last = q;
+                }
+                a.last = depths(&last).collect();
+                a
+            })
+            .collect();
+        let top = m.swing(&m.foot_on(Cell::CENTRE, -1.0)).arc(1.0).z;
+        ArcTable { cells, foot_radius: r, step_height: p.step_height, path_step: p.path_step, top }
+    }
+
+    /// Criterion 2 on cell `c` at height `h`, over the heights `hs` (NaN: unknown), with
+    /// the reference's arithmetic (`nominal::SwingPath`).
+    #[inline]
+    fn hits(&self, c: usize, h: f64, hs: &[f64; TEMPLATE_CELLS]) -> bool {
+        let Some(a) = self.cells.get(c) else { return false };
+        let above = |b: u8, t: f64| hs.get(b as usize).is_some_and(|&x| x > t);
+        let r = self.foot_radius;
+        let target = h + r;
+        let end = (target - r).max(0.0);
+        if end == 0.0 {
+            if a.level.iter().any(|&(b, t)| above(b, t)) {
+                return true;
+            }
+        } else {
+            if a.rising.iter().any(|&(b, t)| above(b, t)) {
+                return true;
+            }
+            let (mut at, mut z) = (usize::MAX, 0.0);
+            for &(b, k, d) in &a.falling {
+                if k as usize != at {
+                    at = k as usize;
+                    z = r + (end + (self.step_height - end) * a.bumps.get(at).copied().unwrap_or(0.0));
+                }
+                if above(b, z - d) {
+                    return true;
+                }
+            }
+        }
+        // The descent onto a lower cell, straight down from the arc's end: its lowest sample
+        // has the lowest thresholds.
+        let samples = ((r - target).max(0.0) / self.path_step).ceil() as usize;
+        if samples > 0 {
+            let depth = self.top - target;
+            let z = self.top - depth * samples as f64 / samples as f64;
+            return a.last.iter().any(|&(b, d)| above(b, z - d));
+        }
+        false
+    }
+}
+
+/// One leg's poses on every cell at the grid's heights, as certificates.
+#[derive(Clone, Debug)]
+struct TouchdownTable {
+    /// `[cell * INTERVALS + interval]`: [`CERTAIN`], [`REACHED`], [`UNREACHABLE`], [`SHIN_BOUNDED`].
+    flags: Vec<u8>,
+    /// Per cell the columns the shin comes near at some height.
+    columns: Vec<Vec<u8>>,
+    /// Per cell `[interval * columns + k]`: the lowest the shin can reach into column k,
+    /// relative to the cell's height, in [`BOUND_UNIT`] rounded down ([`NO_BOUND`]: nowhere near).
+    bounds: Vec<Vec<i16>>,
+}
+
+/// A leg's pose at one grid height: reached, within the limits, the shin's samples relative to the height.
+struct Pose {
+    reached: bool,
+    within: bool,
+    shin: Vec<Vector3<f64>>,
+}
+
+impl TouchdownTable {
+    fn new(h: &Heuristic, leg: Leg) -> TouchdownTable {
+        let (m, p) = (h.motion(), h.params());
+        let mut table = TouchdownTable { flags: vec![0; TEMPLATE_CELLS * INTERVALS], columns: Vec::new(), bounds: Vec::new() };
+        for cell in Cell::all() {
+            let poses: Vec<Pose> = (0..GRID_LEVELS)
+                .map(|j| {
+                    let g = grid(j);
+                    let td = m.touchdown(leg, &m.foot_on(cell, g));
+                    let reached = td.error <= p.ik_tolerance;
+                    let shin = if reached {
+                        let (knee, end) = td.shin(m.foot_radius());
+                        m.segment_samples(knee, end).map(|q| q - Vector3::new(0.0, 0.0, g)).collect()
+                    } else {
+                        Vec::new()
+                    };
+                    Pose { reached, within: td.within_limits, shin }
+                })
+                .collect();
+            let mut per_interval = vec![[f64::INFINITY; TEMPLATE_CELLS]; INTERVALS];
+            for (i, pair) in poses.windows(2).enumerate() {
+                let (a, b) = (&pair[0], &pair[1]);
+                let fails = |x: &Pose| !(x.reached && x.within);
+                if a.reached != b.reached || fails(a) != fails(b) {
+                    continue;
+                }
+                let mut flags = CERTAIN | if a.reached { REACHED } else { 0 } | if fails(a) { UNREACHABLE } else { 0 };
+                // Outside the joint limits the solution may jump between branches from one
+                // height to the next: there the reference's pose decides.
+                if a.reached && a.within && b.within && a.shin.len() == b.shin.len() {
+                    // Every sample between the ends stays within `grown` of one of them, so
+                    // its sphere lies inside theirs grown as much.
+                    let moved = a.shin.iter().zip(&b.shin).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
+                    let grown = p.shin_radius + moved + DRIFT_SLACK;
+                    let lowest = &mut per_interval[i];
+                    for q in a.shin.iter().chain(&b.shin) {
+                        for (col, t) in contact_heights(q, grown, p.collision_tolerance) {
+                            lowest[col.index()] = lowest[col.index()].min(t);
+                        }
+                    }
+                    flags |= SHIN_BOUNDED;
+                }
+                table.flags[cell.index() * INTERVALS + i] = flags;
+            }
+            let columns: Vec<u8> = (0..TEMPLATE_CELLS).filter(|&b| per_interval.iter().any(|l| l[b].is_finite())).map(|b| b as u8).collect();
+            let mut bounds = vec![NO_BOUND; INTERVALS * columns.len()];
+            for (i, lowest) in per_interval.iter().enumerate() {
+                for (k, &col) in columns.iter().enumerate() {
+                    let t = lowest[col as usize];
+                    if t.is_finite() {
+                        // Rounded down and one unit lower: never above the true bound.
+                        bounds[i * columns.len() + k] = ((t / BOUND_UNIT).floor() - 1.0).clamp(i16::MIN as f64, (NO_BOUND - 1) as f64) as i16;
+                    }
+                }
+            }
+            table.columns.push(columns);
+            table.bounds.push(bounds);
+        }
+        table
+    }
+
+    /// The flags and the interval of cell `c` at height `h`; None off the grid.
+    #[inline]
+    fn at(&self, c: usize, h: f64) -> Option<(u8, usize)> {
+        let x = ((h - GRID_MIN) / GRID_STEP).floor();
+        if !(x >= 0.0 && x < INTERVALS as f64) {
+            return None;
+        }
+        let mut i = x as usize;
+        // The division rounds: put h between the interval's ends as the table computed them.
+        if h < grid(i) {
+            i = i.checked_sub(1)?;
+        } else if h > grid(i + 1) {
+            i += 1;
+        }
+        if i >= INTERVALS || h < grid(i) || h > grid(i + 1) {
+            return None;
+        }
+        self.flags.get(c * INTERVALS + i).map(|&f| (f, i))
+    }
+
+    /// Whether the shin, for certain, touches no column of `hs` on cell `c` at height `h` in interval `i`.
+    #[inline]
+    fn shin_clear(&self, c: usize, i: usize, h: f64, hs: &[f64; TEMPLATE_CELLS]) -> bool {
+        let (Some(columns), Some(bounds)) = (self.columns.get(c), self.bounds.get(c)) else { return false };
+        let Some(bounds) = bounds.get(i * columns.len()..(i + 1) * columns.len()) else { return false };
+        // NaN (unknown) compares false: no obstacle, as in the reference.
+        columns.iter().zip(bounds).all(|(&b, &bound)| !(hs.get(b as usize).is_some_and(|&x| x - h > bound as f64 * BOUND_UNIT)))
+    }
+}
+
+/// Height `j` of the grid, m.
+#[inline]
+fn grid(j: usize) -> f64 {
+    GRID_MIN + GRID_STEP * j as f64
+}
+
+/// A template's heights as the criteria read them: f64, NaN where unknown, and the highest.
+struct Heights {
+    hs: [f64; TEMPLATE_CELLS],
+    top: f64,
+}
+
+impl Heights {
+    fn of(t: &Template) -> Heights {
+        let mut hs = [f64::NAN; TEMPLATE_CELLS];
+        for c in Cell::all() {
+            if let Some(h) = t.height(c) {
+                hs[c.index()] = h;
+            }
+        }
+        Heights { hs, top: t.max_height().unwrap_or(f64::NEG_INFINITY) }
+    }
+}
+
+/// The heuristics with their verdicts tabulated where that is exact (see the module documentation).
+#[derive(Clone, Debug)]
+pub struct FastHeuristic {
+    reference: Heuristic,
+    /// The arc's tables; None when the frontal criterion judges the flown swing.
+    arc: Option<ArcTable>,
+    /// Per leg (`Leg::index`).
+    touchdowns: Vec<TouchdownTable>,
+    /// Per side (left, right), every cell in order of preference.
+    order: [[Cell; TEMPLATE_CELLS]; 2],
+    /// The margin's offsets, the cell itself first, then nearest first (a failure ends the scan).
+    disk: Vec<(i32, i32)>,
+}
+
+impl FastHeuristic {
+    pub fn new(reference: Heuristic) -> FastHeuristic {
+        let arc = (reference.params().swing == JudgedSwing::Arc).then(|| ArcTable::new(&reference));
+        let touchdowns = Leg::ALL.iter().map(|&leg| TouchdownTable::new(&reference, leg)).collect();
+        let mut disk = reference.margin_offsets().to_vec();
+        disk.sort_by_key(|&(dr, dc)| dr * dr + dc * dc);
+        FastHeuristic { reference, arc, touchdowns, order: [preference_order(Leg::LF), preference_order(Leg::RF)], disk }
+    }
+
+    /// The reference these verdicts equal.
+    pub fn reference(&self) -> &Heuristic {
+        &self.reference
+    }
+
+    pub fn params(&self) -> &HeuristicParams {
+        self.reference.params()
+    }
+
+    /// Every cell's criteria, the margin and the optimum: equal to [`Heuristic::evaluate`].
+    pub fn evaluate(&self, t: &Template) -> Evaluation {
+        let heights = Heights::of(t);
+        let mut rejected = [0u8; TEMPLATE_CELLS];
+        for cell in Cell::all() {
+            rejected[cell.index()] = self.criteria(t, &heights, cell, false);
+        }
+        self.reference.conclude(t.leg, rejected)
+    }
+
+    /// The optimal cell alone (None when no cell is safe): [`Heuristic::evaluate`]'s
+    /// `optimal`, computing only the cells the choice needs.
+    pub fn best(&self, t: &Template) -> Option<Cell> {
+        let heights = Heights::of(t);
+        // Per cell: 0 not computed yet, 1 passes its own criteria, 2 fails one.
+        let mut state = [0u8; TEMPLATE_CELLS];
+        let order = &self.order[!t.leg.is_left() as usize];
+        'candidates: for &c in order {
+            for &(dr, dc) in &self.disk {
+                let Some(nb) = c.offset_by(dr, dc) else { continue };
+                let s = &mut state[nb.index()];
+                if *s == 0 {
+                    *s = if self.criteria(t, &heights, nb, true) & CELL_CRITERIA != 0 { 2 } else { 1 };
+                }
+                if *s == 2 {
+                    continue 'candidates;
+                }
+            }
+            return Some(c);
+        }
+        None
+    }
+
+    /// Criteria 1 to 4 (and unknown) of one cell; with `any`, only whether one fails
+    /// (the first failing found, cheapest first).
+    #[inline]
+    fn criteria(&self, t: &Template, heights: &Heights, cell: Cell, any: bool) -> u8 {
+        let c = cell.index();
+        let h = heights.hs[c];
+        if h.is_nan() {
+            return Criterion::Unknown.bit();
+        }
+        let r = &self.reference;
+        let mut bits = 0;
+        if r.is_rough(t, cell, h) {
+            bits |= Criterion::Roughness.bit();
+            if any {
+                return bits;
+            }
+        }
+        let foot = || r.motion().foot_on(cell, h);
+        let frontal = match &self.arc {
+            Some(arc) => arc.hits(c, h, &heights.hs),
+            None => r.frontal_hits(t, heights.top, &foot()),
+        };
+        if frontal {
+            bits |= Criterion::FrontalCollision.bit();
+            if any {
+                return bits;
+            }
+        }
+        let certain = self.touchdowns.get(t.leg.index()).and_then(|table| Some((table, table.at(c, h)?))).filter(|(_, (f, _))| f & CERTAIN != 0);
+        let Some((table, (flags, i))) = certain else {
+            return bits | r.touchdown_criteria(t, heights.top, &foot());
+        };
+        if flags & UNREACHABLE != 0 {
+            bits |= Criterion::Reachability.bit();
+            if any {
+                return bits;
+            }
+        }
+        if flags & REACHED == 0 || (flags & SHIN_BOUNDED != 0 && table.shin_clear(c, i, h, &heights.hs)) {
+            return bits;
+        }
+        // Near the shin: the reference's pose decides (its reachability is the table's).
+        bits | r.touchdown_criteria(t, heights.top, &foot())
+    }
+}
+
+impl CellChooser for &FastHeuristic {
+    fn choose(&mut self, template: &Template) -> Option<Cell> {
+        self.best(template)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::heuristics::tests::heuristic_judging;
+
+    /// Bars, blocks, steps, trenches, spikes and unknown cells of many heights, every leg:
+    /// terrain on both sides of every criterion's threshold.
+    fn terrains() -> Vec<Template> {
+        let mut out = Vec::new();
+        let mut state = 12345u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..120 {
+            let leg = Leg::ALL[k % 4];
+            let mut t = Template::flat(leg);
+            let (height, at, width) = (next() * 0.7 - 0.3, (next() * 15.0) as i32 - 7, 1 + (next() * 6.0) as i32);
+            let (kind, angle, noise) = (k / 4 % 5, next() * std::f64::consts::TAU, next() * 0.01);
+            for c in Cell::all() {
+                let (f, l) = c.offset();
+                let along = f as f64 * angle.cos() + l as f64 * angle.sin();
+                let inside = along >= at as f64 && along < (at + width) as f64;
+                let v = match kind {
+                    0 => inside as i32 as f64 * height,
+                    1 => (along >= at as f64) as i32 as f64 * height,
+                    2 => 0.02 * (f as f64 * 0.7 + l as f64 * 1.3 + next()).sin() + noise * next(),
+                    3 => if next() < 0.05 { f64::NAN } else { inside as i32 as f64 * height + noise * next() },
+                    _ => (along.max(at as f64) - at as f64) * height * 0.1,
+                };
+                t.heights[c.row][c.col] = v as f32;
+            }
+            out.push(t);
+        }
+        out
+    }
+
+    #[test]
+    fn every_cell_and_criterion_is_the_references_for_both_swings() {
+        for swing in JudgedSwing::ALL {
+            let reference = heuristic_judging(swing);
+            let fast = FastHeuristic::new(reference.clone());
+            for (i, t) in terrains().iter().enumerate() {
+                let want = reference.evaluate(t);
+                assert_eq!(fast.evaluate(t), want, "{swing}: template {i}");
+                assert_eq!(fast.best(t), want.optimal, "{swing}: template {i}");
+            }
+        }
+    }
+}
