@@ -7,7 +7,7 @@
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
 # Sections: machine demo trot stand templates evaluate bench dostep batch, and swing
-# (about 30 min, trains a network; not in the default list). Timing sections (bench,
+# (about 30 min, trains a network) and heuristics (about 20 min), not in the default list. Timing sections (bench,
 # dostep) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -118,11 +118,42 @@ swing() {
   done
 }
 
+heuristics() {
+  say "heuristics: the fast exact heuristics against the reference, and what the CNN still buys (about 20 min)"
+  local d="$out/heuristics"; mkdir -p "$d"
+  local collected=target/cnn/collected.safetensors
+  [ -f "$collected" ] || "$hyq" templates collect --count 6000 --seed 2 --out "$collected"
+  # Every cell, criterion by criterion: 7 x 14,000 generated (the default mix and each kind alone) + 6,000 collected.
+  "$hyq" templates check --per-kind 14000 --seed 1 "$collected" --json > "$d/check.json"
+  rm -f "$d/bench.jsonl"
+  for _ in 1 2 3; do "$hyq" bench --json >> "$d/bench.jsonl"; done
+  # The 42,593-template dataset labelled by the fast heuristics (both halves).
+  [ -f target/cnn/dataset/train.safetensors ] || "$hyq" evaluate --json > /dev/null
+  for half in train test; do
+    "$hyq" templates label "target/cnn/dataset/$half.safetensors" --out "$d/label_$half.safetensors" --json > "$d/label_$half.json"
+  done
+  rm -f "$d/runs.txt"
+  # Both correction modes (and blind) on the gap course with the exact map and the camera's
+  # noisy maps, and on terrain the generator does not make; wall time per batch of 10.
+  local conditions=("gap_exact|--scene gap" "gap_camera1|--scene gap --perception camera --perception-noise 1"
+    "gap_camera2|--scene gap --perception camera --perception-noise 2" "tilted_exact|--scene models/hyq/scenes/tilted.xml"
+    "tilted_camera1|--scene models/hyq/scenes/tilted.xml --perception camera --perception-noise 1")
+  for c in "${conditions[@]}"; do
+    local name=${c%%|*} opts=${c#*|}
+    for m in 0 1 2; do
+      local t0; t0=$(date +%s.%N)
+      # shellcheck disable=SC2086
+      "$hyq" run $opts --vx 0.5 --duration 15 --seeds 10 --set correction.mode=$m --json --out "$d/${name}_m$m" > "$d/${name}_m$m.json"
+      echo "${name}_m$m|$(echo "$(date +%s.%N) - $t0" | bc)|$opts" >> "$d/runs.txt"
+    done
+  done
+}
+
 sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing|heuristics) "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done

@@ -4,9 +4,13 @@
 //! obstacles), or a template set given with --templates. Each template is evaluated once
 //! after a warm-up pass; min, median and max are over the templates.
 //!
-//! The CNN (the FMU's own forward pass and selection, `hyq_foothold::cnn`, with the shipped
-//! weights or --weights) is timed per template as median and p99 over `--repeat` passes
-//! over the same templates, next to the heuristic, with the ratio of the medians. The FMU
+//! Three evaluators: the reference heuristics (`hyq_foothold::heuristics`, the paper's
+//! comparison), the fast exact heuristics (`hyq_foothold::fast`, the same verdicts: what
+//! the FMU's mode 2 and the labels use; timed as the FMU calls it, the choice alone
+//! computed nearest first, and as the labels do, every cell), and the CNN (the FMU's own
+//! forward pass and selection, `hyq_foothold::cnn`, with the shipped weights or --weights).
+//! The fast heuristics and the CNN are timed per template as median and p99 over `--repeat`
+//! passes over the same templates, with the ratios of the medians. The FMU
 //! runs the corrector for each swing leg every command period (4 ms on HyQ): the table
 //! also gives four legs' worth of p99 against that period.
 
@@ -16,7 +20,7 @@ use hyq_training::heuristic::heuristic;
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use hyq_foothold::cnn::{arch_string, Cnn, CnnScratch};
-use hyq_foothold::Template;
+use hyq_foothold::{FastHeuristic, Template};
 use serde::Serialize;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -60,8 +64,12 @@ pub struct CnnTiming {
     /// above are `Cnn::best`, which a pointwise network answers cell by cell).
     pub cnn_all_cells_us_median: f64,
     pub cnn_all_cells_us_p99: f64,
-    /// Heuristic median / CNN median.
+    /// Reference heuristic median / CNN median (the paper's comparison).
     pub speedup_median: f64,
+    /// Fast heuristic median / CNN median, both the choice alone (ours).
+    pub speedup_over_fast_median: f64,
+    /// The same at p99.
+    pub speedup_over_fast_p99: f64,
     /// Four legs at the CNN's p99, against the 4 ms command period, %.
     pub four_legs_p99_pct_of_4ms: f64,
     /// The SIMD path the CPU runs ("avx2+fma" or "portable").
@@ -76,6 +84,18 @@ pub struct BenchSummary {
     pub heuristic_us_min: f64,
     pub heuristic_us_median: f64,
     pub heuristic_us_max: f64,
+    /// The fast exact heuristics' choice (`FastHeuristic::best`, mode 2 of the FMU), µs.
+    pub heuristic_fast_us_median: f64,
+    pub heuristic_fast_us_p99: f64,
+    pub heuristic_fast_us_max: f64,
+    /// Per template the fastest of the --repeat passes (as `cnn_us_best_*`).
+    pub heuristic_fast_us_best_median: f64,
+    pub heuristic_fast_us_best_p99: f64,
+    /// Their full verdict on every cell (`FastHeuristic::evaluate`, the labels), µs.
+    pub heuristic_fast_all_cells_us_median: f64,
+    pub heuristic_fast_all_cells_us_p99: f64,
+    /// Reference median / fast choice median.
+    pub fast_speedup_median: f64,
     #[serde(flatten)]
     pub cnn: Option<CnnTiming>,
 }
@@ -97,11 +117,8 @@ pub fn simd_path() -> &'static str {
     "portable"
 }
 
-/// Per-template CNN timings (forward pass and selection: `Cnn::best`, or with `all_cells`
-/// `Cnn::best_of_all`), µs, over `repeat` passes.
-pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize, all_cells: bool) -> Vec<f64> {
-    let mut scratch = CnnScratch::new();
-    let mut choose = |t: &Template| if all_cells { cnn.best_of_all(t, &mut scratch) } else { cnn.best(t, &mut scratch) };
+/// Per-template timings of `choose` over `repeat` passes (pass-major), µs, after a warm-up.
+fn time_passes<R>(templates: &[Template], repeat: usize, mut choose: impl FnMut(&Template) -> R) -> Vec<f64> {
     for t in templates.iter().take(200) {
         black_box(choose(black_box(t)));
     }
@@ -114,6 +131,13 @@ pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize, all_cells: boo
         }
     }
     us
+}
+
+/// Per-template CNN timings (forward pass and selection: `Cnn::best`, or with `all_cells`
+/// `Cnn::best_of_all`), µs, over `repeat` passes.
+pub fn time_cnn(cnn: &Cnn, templates: &[Template], repeat: usize, all_cells: bool) -> Vec<f64> {
+    let mut scratch = CnnScratch::new();
+    time_passes(templates, repeat, |t| if all_cells { cnn.best_of_all(t, &mut scratch) } else { cnn.best(t, &mut scratch) })
 }
 
 /// Per template its fastest time over the passes of [`time_cnn`] (pass-major: template
@@ -162,6 +186,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })
         .collect();
     let (min, median, max) = spread(us);
+    let fast = FastHeuristic::new(h);
+    let mut fast_us = time_passes(&templates, args.repeat, |t| fast.best(t));
+    let mut fast_best = fastest_pass(&fast_us, templates.len());
+    fast_best.sort_by(f64::total_cmp);
+    fast_us.sort_by(f64::total_cmp);
+    let mut fast_all = time_passes(&templates, args.repeat, |t| fast.evaluate(t));
+    fast_all.sort_by(f64::total_cmp);
+    let (_, fast_median, fast_max) = spread(fast_us.clone());
+    let fast_p99 = percentile(&fast_us, 99.0);
     let weights = args.weights.clone().unwrap_or_else(|| hyq_sim::paths::root().join(hyq_training::cnn::WEIGHTS));
     let cnn = if args.weights.is_some() || weights.exists() { Some(hyq_training::cnn::model::load_cnn(&weights)?) } else { None };
     let cnn_timing = cnn.as_ref().map(|cnn| {
@@ -184,6 +217,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
             cnn_all_cells_us_median: percentile(&all, 50.0),
             cnn_all_cells_us_p99: percentile(&all, 99.0),
             speedup_median: median / cnn_median,
+            speedup_over_fast_median: fast_median / cnn_median,
+            speedup_over_fast_p99: fast_p99 / p99,
             four_legs_p99_pct_of_4ms: 100.0 * 4.0 * p99 / 4000.0,
             simd: simd_path().to_string(),
         }
@@ -194,21 +229,32 @@ pub fn run(args: BenchArgs) -> Result<()> {
         heuristic_us_min: min,
         heuristic_us_median: median,
         heuristic_us_max: max,
+        heuristic_fast_us_median: fast_median,
+        heuristic_fast_us_p99: fast_p99,
+        heuristic_fast_us_max: fast_max,
+        heuristic_fast_us_best_median: percentile(&fast_best, 50.0),
+        heuristic_fast_us_best_p99: percentile(&fast_best, 99.0),
+        heuristic_fast_all_cells_us_median: percentile(&fast_all, 50.0),
+        heuristic_fast_all_cells_us_p99: percentile(&fast_all, 99.0),
+        fast_speedup_median: median / fast_median,
         cnn: cnn_timing.clone(),
     };
     if args.json {
         println!("{}", serde_json::to_string(&s)?);
     } else {
         println!("{:<12} {:>10} {:>10} {:>10} {:>10}   (us per template)", "evaluator", "min", "median", "p99", "max");
-        println!("{:<12} {:>10.1} {:>10.1} {:>10} {:>10.1}", "heuristic", min, median, "", max);
+        println!("{:<12} {:>10.1} {:>10.1} {:>10} {:>10.1}   (the reference, every cell)", "heuristic", min, median, "", max);
+        println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}   (fast exact, the choice: mode 2)", "fast", "", fast_median, fast_p99, fast_max);
+        println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "fast best", "", s.heuristic_fast_us_best_median, s.heuristic_fast_us_best_p99, args.repeat);
+        println!("{:<12} {:>10} {:>10.2} {:>10.2}   (fast exact, every cell: the labels)", "fast all", "", s.heuristic_fast_all_cells_us_median, s.heuristic_fast_all_cells_us_p99);
         match &cnn_timing {
             Some(c) => {
                 println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}", "cnn", "", c.cnn_us_median, c.cnn_us_p99, c.cnn_us_max);
                 println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "cnn best", "", c.cnn_us_best_median, c.cnn_us_best_p99, args.repeat);
                 println!("{:<12} {:>10} {:>10.2} {:>10.2}   (the same choice from all 225 cells' scores)", "cnn all", "", c.cnn_all_cells_us_median, c.cnn_all_cells_us_p99);
                 println!(
-                    "cnn {} ({} MACs, {}): {:.0}x faster at the median; four legs at p99 take {:.2} % of the 4 ms command period",
-                    c.cnn_arch, c.cnn_macs, c.simd, c.speedup_median, c.four_legs_p99_pct_of_4ms
+                    "cnn {} ({} MACs, {}): {:.0}x faster than the reference at the median, {:.1}x than the fast heuristics; four legs at p99 take {:.2} % of the 4 ms command period",
+                    c.cnn_arch, c.cnn_macs, c.simd, c.speedup_median, c.speedup_over_fast_median, c.four_legs_p99_pct_of_4ms
                 );
             }
             None => println!("cnn: no weights at {} (train them with hyq train)", weights.display()),

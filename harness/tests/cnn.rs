@@ -202,9 +202,9 @@ fn the_shipped_weights_are_accurate_and_match_candle() {
     let g = Generator::new(5, GeneratorConfig::default()).unwrap();
     let templates = (0..3000).map(|i| g.template(i).unwrap().template).collect();
     let mut set = TemplateSet::new(templates, None, Default::default());
-    let heuristic = hyq_training::heuristic::heuristic().unwrap();
+    let heuristic = hyq_training::heuristic::fast(hyq_foothold::JudgedSwing::Arc).unwrap();
     let evaluations = label::evaluate_all(&set, &heuristic);
-    label::attach(&mut set, &heuristic, &evaluations).unwrap();
+    label::attach(&mut set, heuristic.reference(), &evaluations).unwrap();
     let e = cnn::evaluate_set("fresh artificial, seed 5", &net, &fmu_cnn, &set).unwrap();
     assert!(e.report.optimal_pct >= 98.0, "optimal {:.2} %", e.report.optimal_pct);
     assert!(e.report.safe_pct >= 98.7, "safe {:.2} %", e.report.safe_pct);

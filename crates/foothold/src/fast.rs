@@ -14,12 +14,15 @@
 //!   threshold is tabulated; the descent onto a lower cell is tested at its lowest point.
 //!   The flown swing (not the default) is judged by the reference's code.
 //! - **Reachability and the shin**: the leg is solved by inverse kinematics at heights
-//!   1 cm apart for every cell; between two such heights the verdict is certain where
-//!   the ends agree. The shin then passes for certain when every column lies below the
-//!   lowest point the shin's spheres, grown by how far any sample moved between the ends
-//!   (plus [`DRIFT_SLACK`]), could reach. Elsewhere (a reach boundary within the cell's
-//!   centimetre, a column near the shin, a height off the grid) the reference's own code
-//!   decides.
+//!   1 cm apart for every cell; between two such heights the cell is reachable for certain
+//!   where it is at both and at the heights a step beyond them. The shin then passes for
+//!   certain when every column lies below the lowest point the shin's spheres, grown by how
+//!   far any sample moved between the ends (plus [`DRIFT_SLACK`]), could reach. Elsewhere
+//!   (a cell farther from the hip than the leg's links end to end, or that the stretched
+//!   leg misses by 1 cm at both ends, fails for certain;
+//!   otherwise within 2 cm of the reach's limits, where the pose found from the nominal one jumps
+//!   between branches from one height to the next; a column near the shin; a height off the
+//!   grid) the reference's own code decides.
 //! - **Margin and optimum**: the reference's own code for the full verdict; for the choice
 //!   alone ([`FastHeuristic::best`]), the cells in order of preference, each with its
 //!   margin disk, computing each cell's criteria once, cheapest first, and stopping at the
@@ -48,11 +51,17 @@ const BOUND_UNIT: f64 = 1e-4;
 /// A column without a bound in an interval (nothing of the shin comes near it).
 const NO_BOUND: i16 = i16::MAX;
 
-/// Flags of one cell and height interval in [`TouchdownTable::flags`].
-const CERTAIN: u8 = 1;
-const REACHED: u8 = 2;
-const UNREACHABLE: u8 = 4;
-const SHIN_BOUNDED: u8 = 8;
+/// Flags of one cell and height interval in [`TouchdownTable::flags`]: the cell is
+/// reachable for certain; the shin's bounds hold.
+const REACHABLE: u8 = 1;
+const SHIN_BOUNDED: u8 = 2;
+/// The foot falls short of the cell for certain (so there is no shin to check).
+const OUT_OF_REACH: u8 = 4;
+/// How far the foot must fall short of the cell at both ends of an interval for it to fall
+/// short inside too, m: inside, the target is at most half a step from an end, so the
+/// distance left (the leg stretched towards it) is at least half a step, well above the
+/// IK tolerance.
+const SHORT_BY: f64 = GRID_STEP;
 
 /// The arc onto one cell, tabulated.
 #[derive(Clone, Debug, Default)]
@@ -167,17 +176,22 @@ impl ArcTable {
 /// One leg's poses on every cell at the grid's heights, as certificates.
 #[derive(Clone, Debug)]
 struct TouchdownTable {
-    /// `[cell * INTERVALS + interval]`: [`CERTAIN`], [`REACHED`], [`UNREACHABLE`], [`SHIN_BOUNDED`].
+    /// `[cell * INTERVALS + interval]`: [`REACHABLE`], [`SHIN_BOUNDED`], [`OUT_OF_REACH`].
     flags: Vec<u8>,
     /// Per cell the columns the shin comes near at some height.
     columns: Vec<Vec<u8>>,
     /// Per cell `[interval * columns + k]`: the lowest the shin can reach into column k,
     /// relative to the cell's height, in [`BOUND_UNIT`] rounded down ([`NO_BOUND`]: nowhere near).
     bounds: Vec<Vec<i16>>,
+    /// The hip (HAA) joint's centre, template frame, and the longest the leg gets from it
+    /// (its links end to end): a target farther away is out of reach whatever the pose.
+    hip: Vector3<f64>,
+    longest: f64,
 }
 
 /// A leg's pose at one grid height: reached, within the limits, the shin's samples relative to the height.
 struct Pose {
+    error: f64,
     reached: bool,
     within: bool,
     shin: Vec<Vector3<f64>>,
@@ -186,7 +200,10 @@ struct Pose {
 impl TouchdownTable {
     fn new(h: &Heuristic, leg: Leg) -> TouchdownTable {
         let (m, p) = (h.motion(), h.params());
-        let mut table = TouchdownTable { flags: vec![0; TEMPLATE_CELLS * INTERVALS], columns: Vec::new(), bounds: Vec::new() };
+        let nominal = m.touchdown(leg, &m.foot_on(Cell::CENTRE, 0.0));
+        let [haa, hfe, kfe] = nominal.joints;
+        let longest = (hfe - haa).norm() + (kfe - hfe).norm() + (nominal.foot - kfe).norm();
+        let mut table = TouchdownTable { flags: vec![0; TEMPLATE_CELLS * INTERVALS], columns: Vec::new(), bounds: Vec::new(), hip: haa, longest };
         for cell in Cell::all() {
             let poses: Vec<Pose> = (0..GRID_LEVELS)
                 .map(|j| {
@@ -199,20 +216,27 @@ impl TouchdownTable {
                     } else {
                         Vec::new()
                     };
-                    Pose { reached, within: td.within_limits, shin }
+                    Pose { error: td.error, reached, within: td.within_limits, shin }
                 })
                 .collect();
             let mut per_interval = vec![[f64::INFINITY; TEMPLATE_CELLS]; INTERVALS];
+            let reachable = |x: &Pose| x.reached && x.within;
             for (i, pair) in poses.windows(2).enumerate() {
                 let (a, b) = (&pair[0], &pair[1]);
-                let fails = |x: &Pose| !(x.reached && x.within);
-                if a.reached != b.reached || fails(a) != fails(b) {
+                // Certain only where the leg reaches the cell within its limits at both ends
+                // and a grid step beyond them: near the limits and beyond, the solution from
+                // the nominal pose jumps between branches from one height to the next, so
+                // there (tall obstacles) the reference's pose decides.
+                let around = &poses[i.saturating_sub(1)..(i + 3).min(GRID_LEVELS)];
+                if a.error >= SHORT_BY && b.error >= SHORT_BY {
+                    table.flags[cell.index() * INTERVALS + i] = OUT_OF_REACH;
                     continue;
                 }
-                let mut flags = CERTAIN | if a.reached { REACHED } else { 0 } | if fails(a) { UNREACHABLE } else { 0 };
-                // Outside the joint limits the solution may jump between branches from one
-                // height to the next: there the reference's pose decides.
-                if a.reached && a.within && b.within && a.shin.len() == b.shin.len() {
+                if !around.iter().all(reachable) {
+                    continue;
+                }
+                let mut flags = REACHABLE;
+                if a.shin.len() == b.shin.len() {
                     // Every sample between the ends stays within `grown` of one of them, so
                     // its sphere lies inside theirs grown as much.
                     let moved = a.shin.iter().zip(&b.shin).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
@@ -391,21 +415,18 @@ impl FastHeuristic {
                 return bits;
             }
         }
-        let certain = self.touchdowns.get(t.leg.index()).and_then(|table| Some((table, table.at(c, h)?))).filter(|(_, (f, _))| f & CERTAIN != 0);
-        let Some((table, (flags, i))) = certain else {
-            return bits | r.touchdown_criteria(t, heights.top, &foot());
-        };
-        if flags & UNREACHABLE != 0 {
-            bits |= Criterion::Reachability.bit();
-            if any {
-                return bits;
-            }
+        let table = self.touchdowns.get(t.leg.index());
+        // Beyond the leg's length from the hip: the reference's foot falls short by more than its tolerance.
+        if table.is_some_and(|table| (foot() - table.hip).norm() > table.longest + 2.0 * r.params().ik_tolerance) {
+            return bits | Criterion::Reachability.bit();
         }
-        if flags & REACHED == 0 || (flags & SHIN_BOUNDED != 0 && table.shin_clear(c, i, h, &heights.hs)) {
-            return bits;
+        let at = table.and_then(|table| Some((table, table.at(c, h)?)));
+        match at {
+            Some((_, (flags, _))) if flags & OUT_OF_REACH != 0 => bits | Criterion::Reachability.bit(),
+            Some((table, (flags, i))) if flags & REACHABLE != 0 && flags & SHIN_BOUNDED != 0 && table.shin_clear(c, i, h, &heights.hs) => bits,
+            // Near the shin, or near the reach's limits: the reference's pose decides.
+            _ => bits | r.touchdown_criteria(t, heights.top, &foot()),
         }
-        // Near the shin: the reference's pose decides (its reachability is the table's).
-        bits | r.touchdown_criteria(t, heights.top, &foot())
     }
 }
 

@@ -15,7 +15,6 @@ use crate::templates::collect::{collect_cmd, CollectArgs, Collection};
 use crate::templates::dataset::TemplateSet;
 use crate::templates::generate::{Generator, GeneratorConfig, Terrain};
 use crate::heuristic;
-use crate::output::progress_bar;
 use crate::templates::label;
 use anyhow::{anyhow, bail, Context, Result};
 use hyq_foothold::{JudgedSwing, Leg, Template};
@@ -165,18 +164,9 @@ pub fn artificial(count: u64, seed: u64) -> Result<TemplateSet> {
 
 /// Label every template with the heuristics judging `swing` (in parallel) and store the labels.
 pub fn label_set(set: &mut TemplateSet, swing: JudgedSwing) -> Result<()> {
-    let h = heuristic::judging(swing)?;
-    let bar = progress_bar(set.len() as u64, "labelling");
-    let evaluations: Vec<_> = set
-        .templates
-        .par_iter()
-        .map(|t| {
-            bar.inc(1);
-            h.evaluate(t)
-        })
-        .collect();
-    bar.finish_and_clear();
-    label::attach(set, &h, &evaluations)
+    let h = heuristic::fast(swing)?;
+    let evaluations = label::evaluate_all(set, &h);
+    label::attach(set, h.reference(), &evaluations)
 }
 
 /// Read a template file for evaluation, labelled by the heuristics judging `swing`: its own

@@ -2,16 +2,17 @@
 
 use super::dataset::{Labels, TemplateSet};
 use crate::output::progress_bar;
-use hyq_foothold::{Cell, Criterion, Evaluation, Heuristic, JudgedSwing, TEMPLATE_CELLS};
+use hyq_foothold::{Cell, Criterion, Evaluation, FastHeuristic, Heuristic, JudgedSwing, TEMPLATE_CELLS};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// Evaluate every template of the set (progress on stderr).
-pub fn evaluate_all(set: &TemplateSet, heuristic: &Heuristic) -> Vec<Evaluation> {
+/// Evaluate every template of the set, in parallel (progress on stderr).
+pub fn evaluate_all(set: &TemplateSet, heuristic: &FastHeuristic) -> Vec<Evaluation> {
     let bar = progress_bar(set.len() as u64, "labelling");
     let evaluations = set
         .templates
-        .iter()
+        .par_iter()
         .map(|t| {
             bar.inc(1);
             heuristic.evaluate(t)
@@ -45,6 +46,8 @@ pub struct LabelSummary {
     pub mean_correction_m: f64,
     /// The same shares per terrain kind, when the set records it.
     pub per_terrain: BTreeMap<String, Shares>,
+    /// Wall-clock time of the labelling, s (0 where the summary is made of labels alone).
+    pub seconds: f64,
 }
 
 fn shares<'a>(evaluations: impl Iterator<Item = &'a Evaluation>) -> Shares {
@@ -85,11 +88,12 @@ impl LabelSummary {
             unsafe_cell_share: unsafe_cells as f64 / cells,
             mean_correction_m: if corrections.is_empty() { 0.0 } else { corrections.iter().sum::<f64>() / corrections.len() as f64 },
             per_terrain: per_terrain.into_iter().map(|(k, v)| (k, shares(v.into_iter()))).collect(),
+            seconds: 0.0,
         }
     }
 
     pub fn print_table(&self) {
-        println!("{:<28} {}", "templates", self.count);
+        println!("{:<28} {} (labelled in {:.2} s)", "templates", self.count, self.seconds);
         println!("{:<28} {:.3}", "with a safe cell", self.safe_share);
         println!("{:<28} {:.3}", "optimum at the centre", self.centre_share);
         println!("{:<28} {:.4} m", "mean correction", self.mean_correction_m);

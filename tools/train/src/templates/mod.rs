@@ -3,8 +3,10 @@
 //! - [`generate`]: the seeded artificial terrain generator;
 //! - [`dataset`]: template sets as safetensors files;
 //! - [`label`]: the heuristics over a set, and the summary of their verdicts;
-//! - [`show`]: one evaluated template as a PNG.
+//! - [`show`]: one evaluated template as a PNG;
+//! - [`check`]: the fast heuristics against the reference, cell by cell.
 
+pub mod check;
 pub mod collect;
 pub mod dataset;
 pub mod generate;
@@ -31,6 +33,8 @@ pub enum TemplatesCmd {
     Show(ShowArgs),
     /// Collect templates while HyQ trots over seeded random courses in MuJoCo.
     Collect(collect::CollectArgs),
+    /// Compare the fast heuristics with the reference on every cell and criterion of generated and given templates.
+    Check(check::CheckArgs),
 }
 
 #[derive(Args, Debug)]
@@ -91,6 +95,7 @@ pub fn run(cmd: TemplatesCmd) -> Result<()> {
         TemplatesCmd::Label(a) => label_cmd(&a),
         TemplatesCmd::Show(a) => show_cmd(&a),
         TemplatesCmd::Collect(a) => collect::collect_cmd(&a).map(|_| ()),
+        TemplatesCmd::Check(a) => check::check_cmd(&a).map(|_| ()),
     }
 }
 
@@ -130,13 +135,15 @@ pub fn generate_cmd(a: &GenerateArgs) -> Result<TemplateSet> {
 
 fn label_cmd(a: &LabelArgs) -> Result<()> {
     let mut set = TemplateSet::read(&a.file)?;
-    let heuristic = heuristic::judging(a.judged_swing)?;
+    let heuristic = heuristic::fast(a.judged_swing)?;
+    let started = std::time::Instant::now();
     let evaluations = label::evaluate_all(&set, &heuristic);
-    label::attach(&mut set, &heuristic, &evaluations)?;
+    let seconds = started.elapsed().as_secs_f64();
+    label::attach(&mut set, heuristic.reference(), &evaluations)?;
     let out = a.out.as_ref().unwrap_or(&a.file);
     create_parent(out)?;
     set.write(out)?;
-    let summary = label::LabelSummary::of(&set, &evaluations);
+    let summary = label::LabelSummary { seconds, ..label::LabelSummary::of(&set, &evaluations) };
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
