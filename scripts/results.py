@@ -243,6 +243,106 @@ def swing(out: pathlib.Path) -> str:
     return text
 
 
+def heuristics(out: pathlib.Path) -> str:
+    d = out / "heuristics"
+    check = load(d / "check.json")
+    runs = [json.loads(line) for line in (d / "bench.jsonl").read_text().splitlines() if line.strip()] \
+        if (d / "bench.jsonl").exists() else []
+    if check is None and not runs:
+        return missing("heuristics")
+    text = ("The reference heuristics (`hyq_foothold::heuristics`) solve the leg's inverse kinematics and sample "
+            "the swing and the shin anew for every cell. `hyq_foothold::fast` gives the same verdicts from tables "
+            "built once (about a second): the arc's samples and square roots per cell (exact: the same "
+            "floating-point operations), the leg's poses 1 cm apart in height as certificates for reachability "
+            "and the shin, the reference's own code where a certificate does not decide, and for the choice "
+            "alone the cells nearest first with an early exit. The FMU's mode 2 and the labels use it.\n\n")
+    if check is not None:
+        rows = []
+        for x in check["sources"]:
+            n = max(x["templates"], 1)
+            rows.append([x["source"], f'{x["templates"]:,}', f'{x["cells"]:,}', x["differing_cells"],
+                         x["differing_optimal"], x["differing_choice"], f(1e6 * x["reference_s"] / n, 0),
+                         f(1e6 * x["fast_s"] / n, 0), f(1e6 * x["fast_choice_s"] / n, 1)])
+        rows.append(["all", f'{check["templates"]:,}', f'{check["cells"]:,}', check["differing_cells"],
+                     check["differing_optimal"], check["differing_choice"], "", "", ""])
+        text += (f"**Equality.** `hyq templates check --per-kind 14000 --seed 1 target/cnn/collected.safetensors` "
+                 f"(judging the {check['judged_swing']}): every cell's verdict, criterion by criterion, the safe mask, "
+                 "the optimum of the full verdict and the nearest-first choice, fast against reference. Times: mean "
+                 "per template over both cores, the machine shared with other jobs (indicative only; the bench "
+                 "below times one core).\n\n"
+                 + table(["templates", "count", "cells", "cells differing", "optima differing", "choices differing",
+                          "reference (us)", "fast, every cell (us)", "fast, choice (us)"], rows))
+    if runs:
+        med = lambda k: statistics.median(r[k] for r in runs)
+        rng = lambda k, dg=1: f"{med(k):.{dg}f} ({min(r[k] for r in runs):.{dg}f}-{max(r[k] for r in runs):.{dg}f})"
+        r0 = runs[0]
+        rows = [["reference heuristics, every cell (the paper's comparison)", rng("heuristic_us_median"), "-", rng("heuristic_us_max"), "-"],
+                ["fast exact heuristics, the choice (FMU mode 2)", rng("heuristic_fast_us_median", 2), rng("heuristic_fast_us_p99"), rng("heuristic_fast_us_max"), rng("heuristic_fast_us_best_p99")],
+                ["fast exact heuristics, every cell (the labels)", rng("heuristic_fast_all_cells_us_median"), rng("heuristic_fast_all_cells_us_p99"), "-", "-"],
+                [f"CNN `{r0['cnn_arch']}`, the choice (FMU mode 1)", rng("cnn_us_median", 2), rng("cnn_us_p99", 2), rng("cnn_us_max"), rng("cnn_us_best_p99", 2)],
+                ["CNN, every cell", rng("cnn_all_cells_us_median", 2), rng("cnn_all_cells_us_p99", 2), "-", "-"]]
+        text += (f"\n**Speed.** `hyq bench --json`, {len(runs)} runs of {r0['count']} generated templates (seed "
+                 f"{r0['seed']}), one core, SIMD `{r0['simd']}`, the machine shared with other jobs: each cell the "
+                 "median over the runs (range). \"best p99\": per template the fastest of 5 passes, then the p99 "
+                 "(what the evaluator costs without the interruptions of a shared machine).\n\n"
+                 + table(["evaluator", "median (us)", "p99 (us)", "max (us)", "best p99 (us)"], rows))
+        fast_med, fast_max = med("heuristic_fast_us_median"), med("heuristic_fast_us_max")
+        text += ("\n| comparison | CNN speedup at the median | at p99 |\n|---|---|---|\n"
+                 f"| the paper's: CNN against the full reference heuristics | {med('speedup_median'):.0f}x | - |\n"
+                 f"| ours: CNN against the fast exact heuristics (both the choice) | {med('speedup_over_fast_median'):.1f}x | {med('speedup_over_fast_p99'):.1f}x |\n"
+                 f"\nTargets for the fast heuristics' choice: median at most 20 us ({fast_med:.1f}: "
+                 f"{'met' if fast_med <= 20 else 'not met'}), max at most 100 us ({fast_max:.0f}: "
+                 f"{'met' if fast_max <= 100 else 'not met'}; the tail is templates with tall obstacles or steps down "
+                 "near the leg's reach, where only the reference's inverse kinematics decides exactly).\n")
+    labels = [load(d / f"label_{h}.json") for h in ("train", "test")]
+    if all(labels):
+        n, sec = sum(x["count"] for x in labels), sum(x["seconds"] for x in labels)
+        text += (f"\n**Labelling.** `hyq templates label` on both halves of the CNN's dataset: {n:,} templates in "
+                 f"{sec:.1f} s (both cores, shared machine), every cell the reference's verdict.\n")
+    index = d / "runs.txt"
+    if index.exists():
+        entries = [line.split("|") for line in index.read_text().splitlines() if line.strip()]
+        names = {"gap_exact": "gap course, exact map", "gap_camera1": "gap course, camera map, noise x1",
+                 "gap_camera2": "gap course, camera map, noise x2", "tilted_exact": "tilted course (not generated), exact map",
+                 "tilted_camera1": "tilted course, camera map, noise x1"}
+        modes = {"0": "off", "1": "CNN", "2": "heuristics (fast exact)"}
+        rows, crossed = [], {}
+        for name, wall, opts in entries:
+            cond, m = name.rsplit("_m", 1)
+            s = load(d / f"{name}.json")
+            if s is None:
+                continue
+            crossed[(cond, m)] = s.get("crossed") or 0
+            rmse = s.get("map_rmse_m_mean")
+            rows.append([names.get(cond, cond), modes.get(m, m), f'{s["crossed"]}/{s["runs"]}', f'{s["falls"]}',
+                         f(s["speed_mean"]), f(s["realtime_factor_mean"], 1), f(float(wall), 0),
+                         "-" if rmse is None else f(1000 * rmse, 1)])
+        text += ("\n**What the CNN still buys.** `hyq run OPTS --vx 0.5 --duration 15 --seeds 10 --set "
+                 "correction.mode=M --json`, OPTS `--scene gap` or `--scene models/hyq/scenes/tilted.xml` (ramps of "
+                 "6 deg and slabs rolled 8 deg with 4 cm gaps between them: sloped and tilted surfaces, which the "
+                 "template generator never draws), with `--perception camera --perception-noise K` for the "
+                 "robot's own noisy map. Wall time: the batch of 10 on 2 shared cores (`scripts/results.sh`).\n\n"
+                 + table(["course and map", "correction", "crossed", "falls", "speed (m/s)", "realtime factor",
+                          "wall (s)", "map RMSE (mm)"], rows))
+        conds = sorted({c for c, _ in crossed})
+        better = [c for c in conds if crossed.get((c, "1"), 0) > crossed.get((c, "2"), 0)]
+        worse = [c for c in conds if crossed.get((c, "1"), 0) < crossed.get((c, "2"), 0)]
+        verdict = ("nothing but speed: on no course and map did the CNN cross more often than the exact heuristics"
+                   if not better else "more than speed on " + ", ".join(names.get(c, c) for c in better))
+        if worse:
+            verdict += "; the heuristics crossed more often on " + ", ".join(names.get(c, c) for c in worse)
+        text += f"\nBy these runs the CNN buys {verdict}."
+        rt = {(c, m): load(d / f"{c}_m{m}.json") for c in conds for m in ("1", "2")}
+        pairs = [(c, rt[(c, "1")]["realtime_factor_mean"], rt[(c, "2")]["realtime_factor_mean"]) for c in conds
+                 if rt[(c, "1")] and rt[(c, "2")]]
+        if pairs:
+            text += (" Simulated seconds per wall second (realtime factor), CNN against fast heuristics: "
+                     + ", ".join(f"{names.get(c, c)} {a:.1f} vs {b:.1f}" for c, a, b in pairs)
+                     + " (on a shared machine; the evaluators are a small part of a step either way).")
+        text += "\n"
+    return text
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo),
     ("The trot, blind", trot),
@@ -253,6 +353,7 @@ SECTIONS = [
     ("fmi2DoStep cost", dostep),
     ("Monte-Carlo batch on Dask", batch),
     ("Which swing the heuristics judge", swing),
+    ("The heuristics at their best, and what the CNN buys", heuristics),
 ]
 
 

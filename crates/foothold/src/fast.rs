@@ -13,24 +13,24 @@
 //!   above it) no sample depends on the cell's height at all, and each column's lowest
 //!   threshold is tabulated; the descent onto a lower cell is tested at its lowest point.
 //!   The flown swing (not the default) is judged by the reference's code.
-//! - **Reachability and the shin**: the leg is solved by inverse kinematics at heights
-//!   1 cm apart for every cell; between two such heights the cell is reachable for certain
-//!   where it is at both and at the heights a step beyond them. The shin then passes for
-//!   certain when every column lies below the lowest point the shin's spheres, grown by how
-//!   far any sample moved between the ends (plus [`DRIFT_SLACK`]), could reach. Elsewhere
-//!   (a cell farther from the hip than the leg's links end to end, or that the stretched
-//!   leg misses by 1 cm at both ends, fails for certain;
-//!   otherwise within 2 cm of the reach's limits, where the pose found from the nominal one jumps
-//!   between branches from one height to the next; a column near the shin; a height off the
-//!   grid) the reference's own code decides.
+//! - **Reachability and the shin**: a cell farther from the hip than the leg's links end
+//!   to end fails for certain, as does one that the stretched leg misses by 1 cm at both
+//!   ends of its centimetre of height (the leg is solved by inverse kinematics for every
+//!   cell at heights 1 cm apart). A cell is reachable for certain where it is at both ends
+//!   and a step beyond them; the shin then passes for certain when every column lies below
+//!   the lowest point the shin's spheres, grown by how far any sample moved between the
+//!   ends (plus [`DRIFT_SLACK`]), could reach. Elsewhere the reference's own code decides:
+//!   within 2 cm of the reach's limits (where the pose found from the nominal one jumps
+//!   between branches from one height to the next), a column near the shin, a height off
+//!   the grid.
 //! - **Margin and optimum**: the reference's own code for the full verdict; for the choice
 //!   alone ([`FastHeuristic::best`]), the cells in order of preference, each with its
 //!   margin disk, computing each cell's criteria once, cheapest first, and stopping at the
 //!   first cell whose disk passes: the cell the full verdict would make optimal.
 //!
 //! Built once from a [`Heuristic`] (allocates; about 100,000 leg poses). The evaluation
-//! allocates nothing. `tests/fast_heuristic.rs` and `hyq heuristics check` compare every
-//! cell's verdict, criterion by criterion, with the reference's.
+//! allocates nothing. `harness/tests/heuristics.rs` and `hyq templates check` compare
+//! every cell's verdict, criterion by criterion, with the reference's.
 
 use super::corrector::CellChooser;
 use super::heuristics::{preference_order, Criterion, Evaluation, Heuristic, HeuristicParams, JudgedSwing, CELL_CRITERIA};
