@@ -124,7 +124,8 @@ heuristics() {
   local collected=target/cnn/collected.safetensors
   [ -f "$collected" ] || "$hyq" templates collect --count 6000 --seed 2 --out "$collected"
   # Every cell, criterion by criterion: 7 x 14,000 generated (the default mix and each kind alone) + 6,000 collected.
-  "$hyq" templates check --per-kind 14000 --seed 1 "$collected" --json > "$d/check.json"
+  # A difference fails the command; the section goes on and the document shows it.
+  "$hyq" templates check --per-kind 14000 --seed 1 "$collected" --json > "$d/check.json" || say "the check found differences: $d/check.json"
   rm -f "$d/bench.jsonl"
   for _ in 1 2 3; do "$hyq" bench --json >> "$d/bench.jsonl"; done
   # The 42,593-template dataset labelled by the fast heuristics (both halves).
@@ -136,8 +137,7 @@ heuristics() {
   # Both correction modes (and blind) on the gap course with the exact map and the camera's
   # noisy maps, and on terrain the generator does not make; wall time per batch of 10.
   local conditions=("gap_exact|--scene gap" "gap_camera1|--scene gap --perception camera --perception-noise 1"
-    "gap_camera2|--scene gap --perception camera --perception-noise 2" "tilted_exact|--scene models/hyq/scenes/tilted.xml"
-    "tilted_camera1|--scene models/hyq/scenes/tilted.xml --perception camera --perception-noise 1")
+    "gap_camera2|--scene gap --perception camera --perception-noise 2" "tilted_exact|--scene models/hyq/scenes/tilted.xml")
   for c in "${conditions[@]}"; do
     local name=${c%%|*} opts=${c#*|}
     for m in 0 1 2; do

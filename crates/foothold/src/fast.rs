@@ -14,12 +14,12 @@
 //!   threshold is tabulated; the descent onto a lower cell is tested at its lowest point.
 //!   The flown swing (not the default) is judged by the reference's code.
 //! - **Reachability and the shin**: a cell farther from the hip than the leg's links end
-//!   to end fails for certain, as does one that the stretched leg misses by 1 cm at both
-//!   ends of its centimetre of height (the leg is solved by inverse kinematics for every
-//!   cell at heights 1 cm apart). A cell is reachable for certain where it is at both ends
-//!   and a step beyond them; the shin then passes for certain when every column lies below
+//!   to end fails for certain (the leg is solved by inverse kinematics for every cell at
+//!   heights 1 cm apart; that the solver misses a cell there says nothing of the heights
+//!   between, where it may converge). A cell is reachable for certain where it is at both
+//!   ends of its centimetre of height and a step beyond them; the shin then passes for certain when every column lies below
 //!   the lowest point the shin's spheres, grown by how far any sample moved between the
-//!   ends (plus [`DRIFT_SLACK`]), could reach. Elsewhere the reference's own code decides:
+//!   ends or twice as far as it strays half way (plus [`DRIFT_SLACK`]), could reach. Elsewhere the reference's own code decides:
 //!   within 2 cm of the reach's limits (where the pose found from the nominal one jumps
 //!   between branches from one height to the next), a column near the shin, a height off
 //!   the grid.
@@ -28,7 +28,7 @@
 //!   margin disk, computing each cell's criteria once, cheapest first, and stopping at the
 //!   first cell whose disk passes: the cell the full verdict would make optimal.
 //!
-//! Built once from a [`Heuristic`] (allocates; about 100,000 leg poses). The evaluation
+//! Built once from a [`Heuristic`] (allocates; about 200,000 leg poses). The evaluation
 //! allocates nothing. `harness/tests/heuristics.rs` and `hyq templates check` compare
 //! every cell's verdict, criterion by criterion, with the reference's.
 
@@ -45,7 +45,7 @@ const GRID_LEVELS: usize = 111;
 const INTERVALS: usize = GRID_LEVELS - 1;
 /// How much farther than between the ends a shin sample may stray inside a centimetre of
 /// height, m: its path there is not straight (the knee turns).
-pub const DRIFT_SLACK: f64 = 2e-4;
+pub const DRIFT_SLACK: f64 = 5e-4;
 /// Unit of the tabulated shin bounds, m (16 bits: +- 3.2 m around the cell's height).
 const BOUND_UNIT: f64 = 1e-4;
 /// A column without a bound in an interval (nothing of the shin comes near it).
@@ -55,13 +55,6 @@ const NO_BOUND: i16 = i16::MAX;
 /// reachable for certain; the shin's bounds hold.
 const REACHABLE: u8 = 1;
 const SHIN_BOUNDED: u8 = 2;
-/// The foot falls short of the cell for certain (so there is no shin to check).
-const OUT_OF_REACH: u8 = 4;
-/// How far the foot must fall short of the cell at both ends of an interval for it to fall
-/// short inside too, m: inside, the target is at most half a step from an end, so the
-/// distance left (the leg stretched towards it) is at least half a step, well above the
-/// IK tolerance.
-const SHORT_BY: f64 = GRID_STEP;
 
 /// The arc onto one cell, tabulated.
 #[derive(Clone, Debug, Default)]
@@ -176,7 +169,7 @@ impl ArcTable {
 /// One leg's poses on every cell at the grid's heights, as certificates.
 #[derive(Clone, Debug)]
 struct TouchdownTable {
-    /// `[cell * INTERVALS + interval]`: [`REACHABLE`], [`SHIN_BOUNDED`], [`OUT_OF_REACH`].
+    /// `[cell * INTERVALS + interval]`: [`REACHABLE`], [`SHIN_BOUNDED`].
     flags: Vec<u8>,
     /// Per cell the columns the shin comes near at some height.
     columns: Vec<Vec<u8>>,
@@ -191,7 +184,6 @@ struct TouchdownTable {
 
 /// A leg's pose at one grid height: reached, within the limits, the shin's samples relative to the height.
 struct Pose {
-    error: f64,
     reached: bool,
     within: bool,
     shin: Vec<Vector3<f64>>,
@@ -205,20 +197,18 @@ impl TouchdownTable {
         let longest = (hfe - haa).norm() + (kfe - hfe).norm() + (nominal.foot - kfe).norm();
         let mut table = TouchdownTable { flags: vec![0; TEMPLATE_CELLS * INTERVALS], columns: Vec::new(), bounds: Vec::new(), hip: haa, longest };
         for cell in Cell::all() {
-            let poses: Vec<Pose> = (0..GRID_LEVELS)
-                .map(|j| {
-                    let g = grid(j);
-                    let td = m.touchdown(leg, &m.foot_on(cell, g));
-                    let reached = td.error <= p.ik_tolerance;
-                    let shin = if reached {
-                        let (knee, end) = td.shin(m.foot_radius());
-                        m.segment_samples(knee, end).map(|q| q - Vector3::new(0.0, 0.0, g)).collect()
-                    } else {
-                        Vec::new()
-                    };
-                    Pose { error: td.error, reached, within: td.within_limits, shin }
-                })
-                .collect();
+            let pose = |g: f64| {
+                let td = m.touchdown(leg, &m.foot_on(cell, g));
+                let reached = td.error <= p.ik_tolerance;
+                let shin = if reached {
+                    let (knee, end) = td.shin(m.foot_radius());
+                    m.segment_samples(knee, end).map(|q| q - Vector3::new(0.0, 0.0, g)).collect()
+                } else {
+                    Vec::new()
+                };
+                Pose { reached, within: td.within_limits, shin }
+            };
+            let poses: Vec<Pose> = (0..GRID_LEVELS).map(|j| pose(grid(j))).collect();
             let mut per_interval = vec![[f64::INFINITY; TEMPLATE_CELLS]; INTERVALS];
             let reachable = |x: &Pose| x.reached && x.within;
             for (i, pair) in poses.windows(2).enumerate() {
@@ -228,18 +218,17 @@ impl TouchdownTable {
                 // the nominal pose jumps between branches from one height to the next, so
                 // there (tall obstacles) the reference's pose decides.
                 let around = &poses[i.saturating_sub(1)..(i + 3).min(GRID_LEVELS)];
-                if a.error >= SHORT_BY && b.error >= SHORT_BY {
-                    table.flags[cell.index() * INTERVALS + i] = OUT_OF_REACH;
-                    continue;
-                }
                 if !around.iter().all(reachable) {
                     continue;
                 }
                 let mut flags = REACHABLE;
-                if a.shin.len() == b.shin.len() {
+                // The pose half way, to see how far the samples stray from the ends inside.
+                let mid = pose(0.5 * (grid(i) + grid(i + 1)));
+                if a.shin.len() == b.shin.len() && mid.shin.len() == a.shin.len() {
                     // Every sample between the ends stays within `grown` of one of them, so
                     // its sphere lies inside theirs grown as much.
-                    let moved = a.shin.iter().zip(&b.shin).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
+                    let apart = |x: &[Vector3<f64>], y: &[Vector3<f64>]| x.iter().zip(y).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
+                    let moved = apart(&a.shin, &b.shin).max(2.0 * apart(&mid.shin, &a.shin).min(apart(&mid.shin, &b.shin)));
                     let grown = p.shin_radius + moved + DRIFT_SLACK;
                     let lowest = &mut per_interval[i];
                     for q in a.shin.iter().chain(&b.shin) {
@@ -422,7 +411,6 @@ impl FastHeuristic {
         }
         let at = table.and_then(|table| Some((table, table.at(c, h)?)));
         match at {
-            Some((_, (flags, _))) if flags & OUT_OF_REACH != 0 => bits | Criterion::Reachability.bit(),
             Some((table, (flags, i))) if flags & REACHABLE != 0 && flags & SHIN_BOUNDED != 0 && table.shin_clear(c, i, h, &heights.hs) => bits,
             // Near the shin, or near the reach's limits: the reference's pose decides.
             _ => bits | r.touchdown_criteria(t, heights.top, &foot()),
