@@ -8,8 +8,8 @@
 #
 # Default sections: machine demo trot stand templates evaluate bench dostep batch masters
 # camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), swing (about 30 min,
-# trains a network) and flipflop (about 45 min per FMU). Timing sections (bench, dostep,
-# camera_speed, depth_source) want an otherwise idle machine.
+# trains a network), heuristics (about 20 min) and flipflop (about 45 min per FMU). Timing
+# sections (bench, dostep, camera_speed, depth_source) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -220,15 +220,46 @@ masters() {
   "$hyq" run --scene gap --vx 0.5 --duration 15 --plant fmu --perception exact --json --out "$d/plant_fmu" > "$d/plant_fmu.json"
   .venv/bin/python -m hyq_vfa.cosim --stop-time 15 --json > "$d/libcosim.json"
   .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 > "$d/container.json"
-  .venv/bin/python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --json > "$d/python.json"
+  .venv/bin/python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --perception exact --json > "$d/python.json"
   cut -d' ' -f1-3 /proc/loadavg >> "$d/loadavg.txt"
+}
+
+heuristics() {
+  say "heuristics: the fast exact heuristics against the reference, and what the CNN still buys (about 20 min)"
+  local d="$out/heuristics"; mkdir -p "$d"
+  local collected=target/cnn/collected.safetensors
+  [ -f "$collected" ] || "$hyq" templates collect --count 6000 --seed 2 --out "$collected"
+  # Every cell, criterion by criterion: 7 x 14,000 generated (the default mix and each kind alone) + 6,000 collected.
+  # A difference fails the command; the section goes on and the document shows it.
+  "$hyq" templates check --per-kind 14000 --seed 1 "$collected" --json > "$d/check.json" || say "the check found differences: $d/check.json"
+  rm -f "$d/bench.jsonl"
+  for _ in 1 2 3; do "$hyq" bench --json >> "$d/bench.jsonl"; done
+  # The 42,593-template dataset labelled by the fast heuristics (both halves).
+  [ -f target/cnn/dataset/train.safetensors ] || "$hyq" evaluate --json > /dev/null
+  for half in train test; do
+    "$hyq" templates label "target/cnn/dataset/$half.safetensors" --out "$d/label_$half.safetensors" --json > "$d/label_$half.json"
+  done
+  rm -f "$d/runs.txt"
+  # Both correction modes (and blind) on the gap course with the exact map and the camera's
+  # noisy maps, and on terrain the generator does not make; wall time per batch of 10.
+  local conditions=("gap_exact|--scene gap --perception exact" "gap_camera1|--scene gap --perception camera --perception-noise 1"
+    "gap_camera2|--scene gap --perception camera --perception-noise 2" "tilted_exact|--scene models/hyq/scenes/tilted.xml --perception exact")
+  for c in "${conditions[@]}"; do
+    local name=${c%%|*} opts=${c#*|}
+    for m in 0 1 2; do
+      local t0; t0=$(date +%s.%N)
+      # shellcheck disable=SC2086
+      "$hyq" run $opts --vx 0.5 --duration 15 --seeds 10 --set correction.mode=$m --json --out "$d/${name}_m$m" > "$d/${name}_m$m.json"
+      echo "${name}_m$m|$(echo "$(date +%s.%N) - $t0" | bc)|$opts" >> "$d/runs.txt"
+    done
+  done
 }
 
 sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|heuristics)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;
