@@ -45,7 +45,7 @@ def machine(out: pathlib.Path) -> str:
 
 def batch_row(label: str, s: dict) -> list:
     crossed = "-" if s.get("crossed") is None else f'{s["crossed"]}/{s["runs"]}'
-    return [label, s["runs"], f'{s["runs"] - s["falls"]}/{s["runs"]}', crossed, s["failures"], f(s["speed_mean"]),
+    return [label, s["runs"], f'{s["runs"] - s["falls"] - s["failures"]}/{s["runs"]}', crossed, s["failures"], f(s["speed_mean"]),
             f(s["speed_error_max_pct"], 1), f(s["drift_max"]), f(s["trunk_height_dev_max"]),
             f(s["roll_max_deg"], 2), f(s["pitch_max_deg"], 2)]
 

@@ -101,7 +101,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             "| {name} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} |",
             b.runs,
             b.crossed.unwrap_or(0),
-            b.falls - b.failures,
+            b.falls,
             b.failures,
             b.speed_mean,
             b.roll_max_deg,

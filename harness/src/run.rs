@@ -190,7 +190,7 @@ pub struct BatchSummary {
 
 /// A fall: the trunk below 0.3 m over the terrain or tilted past 45 degrees.
 pub fn fallen(trace: &Trace) -> bool {
-    trace.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
+    trace.fell()
 }
 
 pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<f64>) -> RunSummary {
@@ -200,7 +200,9 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
     let max_of = |g: &dyn Fn(&Sample) -> f64| settled.iter().map(|s| g(s)).fold(f64::NEG_INFINITY, f64::max);
     let simulated = trace.samples.last().map(|s| s.time).unwrap_or(0.0);
     let target = trace.trunk_height_target;
-    let fell = fallen(trace) || trace.failure.is_some();
+    // A run that failed (FMU error, diverged plant) is a failure, not a fall.
+    let failed = trace.failure.is_some();
+    let fell = !failed && fallen(trace);
     RunSummary {
         scene: args.scene.clone(),
         seed,
@@ -208,7 +210,7 @@ pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<
         simulated,
         fell,
         failure: trace.failure.clone(),
-        crossed: obstacle_end.map(|end| !fell && trace.samples.iter().any(|s| s.position[0] > end)),
+        crossed: obstacle_end.map(|end| !fell && !failed && trace.samples.iter().any(|s| s.position[0] > end)),
         trunk_height_target: target,
         trunk_height_min: -max_of(&|s| -s.trunk_height),
         trunk_height_mean: settled.iter().map(|s| s.trunk_height).sum::<f64>() / n,
@@ -331,6 +333,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
         return Ok(());
     }
+    // Inputs that cannot run at all stop the batch before its first trial.
+    Plant::load(&scene_path(&args.scene))?;
     let first = args.seed.unwrap_or(0);
     let seeds: Vec<u64> = (first..first + args.seeds).collect();
     let bar = ProgressBar::new(seeds.len() as u64);
@@ -364,7 +368,7 @@ pub fn failed(args: &RunArgs, seed: u64, why: &str) -> RunSummary {
         seed,
         duration: args.duration,
         simulated: 0.0,
-        fell: true,
+        fell: false,
         failure: Some(why.to_string()),
         crossed: None,
         trunk_height_target: f64::NAN,

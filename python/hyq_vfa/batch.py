@@ -50,7 +50,8 @@ def summarize(rows: list[dict]) -> dict:
     return {
         "trials": len(rows),
         "failures": len(rows) - len(ok),
-        "falls": sum(1 for r in rows if r.get("fell", True)),
+        # A trial that failed to run is a failure, never a fall.
+        "falls": sum(1 for r in ok if r.get("fell") is True),
         "crossed": sum(1 for r in crossed if r["crossed"]) if crossed else None,
         "speed_mean": sum(r["speed_mean"] for r in ok) / len(ok) if ok else None,
         "seeds": sorted(r["seed"] for r in rows),

@@ -133,7 +133,8 @@ def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
     assert "-1" in rows[0]["failure"], rows[0]
     assert all(not r.get("failure") and not r["fell"] for r in rows[1:]), rows
     s = batch.summarize(rows)
-    assert (s["trials"], s["failures"], s["falls"]) == (3, 1, 1), s
+    # The trial that could not run is a failure, not a fall.
+    assert (s["trials"], s["failures"], s["falls"]) == (3, 1, 0), s
     # Reproducible: a trial is the same run as that seed's row of `hyq run --seeds`.
     out = tmp_path / "seeds"
     subprocess.run([str(batch.HYQ), "run", "--seeds", "2", "--vx", "0.5", "--duration", "2", "--out", str(out), "--json"],

@@ -128,6 +128,11 @@ pub struct Trace {
 }
 
 impl Trace {
+    /// A fall: the trunk below 0.3 m over the terrain or tilted past 45 degrees.
+    pub fn fell(&self) -> bool {
+        self.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
+    }
+
     /// The map's quality over the templates judged from time `from` on (None without
     /// the camera).
     pub fn map_quality(&self, from: f64) -> Option<MapQuality> {

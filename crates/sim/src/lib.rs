@@ -2,7 +2,8 @@
 //! courses ([`course`]), what the robot perceives of the terrain ([`perception`]: the
 //! exact terrain, or a depth [`camera`] whose returns, placed with a drifting pose
 //! [`estimator`], build an elevation map by [`mapping`]), and the closed loop that runs
-//! an FMU against them ([`closed_loop`]), through the generic importer of `fmi2_import`.
+//! an FMU against them ([`closed_loop`]), through the generic importer of `fmi2_import`;
+//! Monte-Carlo studies over generated courses, robots and sensors ([`study`]).
 
 pub mod camera;
 pub mod closed_loop;
@@ -13,3 +14,4 @@ pub mod paths;
 pub mod perception;
 pub mod plant;
 pub mod random;
+pub mod study;

@@ -57,7 +57,21 @@ impl Plant {
         if !scene.is_file() {
             bail!("no scene file {}", scene.display());
         }
-        let mut model = MjModel::from_xml(scene).map_err(|e| anyhow!("MuJoCo cannot load {}: {e}", scene.display()))?;
+        let model = MjModel::from_xml(scene).map_err(|e| anyhow!("MuJoCo cannot load {}: {e}", scene.display()))?;
+        Self::from_model(model)
+    }
+
+    /// A scene given as MJCF text (generated in memory; its includes are absolute paths),
+    /// with `edit` applied to the compiled model before the simulation starts (a study's
+    /// friction, payload, joint friction). An edit that changes masses must call
+    /// [`set_constants`] itself.
+    pub fn from_xml_string(xml: &str, edit: impl FnOnce(&mut MjModel) -> Result<()>) -> Result<Self> {
+        let mut model = MjModel::from_xml_string(xml).map_err(|e| anyhow!("MuJoCo cannot load the generated scene: {e}"))?;
+        edit(&mut model)?;
+        Self::from_model(model)
+    }
+
+    fn from_model(mut model: MjModel) -> Result<Self> {
         // MuJoCo resets a diverging simulation to its initial state by default, which would
         // make a blow-up look like a teleport; without the reset, the state turns
         // non-finite and `step` reports it.
@@ -287,6 +301,22 @@ impl Plant {
         }
         self.data.kinematics();
     }
+}
+
+/// Recompute the model's derived constants (subtree masses, inverse weights, the
+/// statistics) after its masses or inertias were edited (MuJoCo's mj_setConst).
+pub fn set_constants(model: &mut MjModel) -> Result<()> {
+    // SAFETY: mj_makeData allocates data for this model (checked non-null), mj_setConst
+    // reads and writes only model and that data, which is freed right after.
+    unsafe {
+        let data = mujoco_rs::mujoco_c::mj_makeData(model.ffi());
+        if data.is_null() {
+            bail!("MuJoCo cannot allocate data for the edited model");
+        }
+        mujoco_rs::mujoco_c::mj_setConst(model.ffi_mut(), data);
+        mujoco_rs::mujoco_c::mj_deleteData(data);
+    }
+    Ok(())
 }
 
 /// Roll and pitch of a w,x,y,z quaternion, rad.

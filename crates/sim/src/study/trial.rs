@@ -1,0 +1,265 @@
+//! One trial of a study in one correction mode: the sample's scene and robot built in
+//! memory, the closed loop run, and the row that records it. Whatever goes wrong (an
+//! error, a diverging plant, even a panic) is the row's failure with its reason.
+
+use super::{PerceptionKind, Sample, Study, SETTLE_S};
+use crate::closed_loop::{self, LoopConfig};
+use crate::perception::{CameraSetup, PerceptionMode};
+use crate::plant::{set_constants, Plant};
+use anyhow::{anyhow, Context, Result};
+use fmi2_import::Fmu;
+use hyq_robot::legs::{joint_name, LEGS, N_JOINTS};
+use mujoco_rs::prelude::*;
+use mujoco_rs::wrappers::mj_model::MjtObjBase as mjtObj;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// How a trial ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// The trunk passed the course's far end without falling: a success.
+    Crossed,
+    /// The trunk fell (below 0.3 m over the terrain, or tilted past 45 deg).
+    Fell,
+    /// Neither within the trial's time (stuck, or walked off the course's side).
+    Stalled,
+    /// The trial could not run to its end: error, divergence, crash or time-out (reason).
+    Failed,
+}
+
+/// One row per trial and mode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    pub trial: u64,
+    pub mode: String,
+    pub family: String,
+    pub outcome: Outcome,
+    #[serde(default)]
+    pub reason: Option<String>,
+    /// The sampled factors by name.
+    pub factors: BTreeMap<String, f64>,
+    pub duration: f64,
+    /// Simulated time reached, s.
+    pub simulated: f64,
+    /// Furthest trunk position along the course's axis, m (the end is `course_length`).
+    pub progress_m: f64,
+    pub course_length: f64,
+    /// Mean forward speed in the heading frame after settling, m/s.
+    pub speed_mean: f64,
+    pub roll_max_deg: f64,
+    pub pitch_max_deg: f64,
+    /// Wall time to build the scene and set up the loop (before the first step), s.
+    pub startup_s: f64,
+    /// Wall time of the whole trial, s.
+    pub wall_s: f64,
+    /// With the camera: RMS height error of the swing legs' template cells, m.
+    #[serde(default)]
+    pub map_rmse_m: Option<f64>,
+}
+
+impl Row {
+    pub fn success(&self) -> bool {
+        self.outcome == Outcome::Crossed
+    }
+
+    /// The row of a trial that produced none (crashed, killed, timed out).
+    pub fn failed(study: &Study, trial: u64, mode: &str, reason: &str) -> Self {
+        let s = study.sample(trial);
+        Row {
+            trial,
+            mode: mode.to_string(),
+            family: s.family.name().to_string(),
+            outcome: Outcome::Failed,
+            reason: Some(reason.to_string()),
+            factors: s.factors,
+            duration: s.duration,
+            simulated: 0.0,
+            progress_m: f64::NAN,
+            course_length: s.course.length(),
+            speed_mean: f64::NAN,
+            roll_max_deg: f64::NAN,
+            pitch_max_deg: f64::NAN,
+            startup_s: f64::NAN,
+            wall_s: f64::NAN,
+            map_rmse_m: None,
+        }
+    }
+}
+
+/// Run trial `k` of `study` in `mode` (a name of [`super::MODES`]).
+pub fn run(study: &Study, fmu: &Fmu, k: u64, mode: &str) -> Row {
+    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_sample(&study.sample(k), fmu, mode)));
+    match attempt {
+        Ok(Ok(row)) => row,
+        Ok(Err(e)) => Row::failed(study, k, mode, &format!("{e:#}")),
+        Err(_) => Row::failed(study, k, mode, "the trial panicked"),
+    }
+}
+
+/// The plant of a sample: its course, friction, payload and joint friction.
+pub fn plant(sample: &Sample) -> Result<Plant> {
+    let xml = sample.course.scene(&format!("hyq study trial {}", sample.trial), sample.yaw);
+    let mut plant = Plant::from_xml_string(&xml, |m| edit_robot(m, sample))?;
+    plant.perturb_start(sample.start[0], sample.start[1], sample.start[2].to_radians());
+    Ok(plant)
+}
+
+fn run_sample(sample: &Sample, fmu: &Fmu, mode: &str) -> Result<Row> {
+    let wall = Instant::now();
+    let value = super::mode_value(mode).ok_or_else(|| anyhow!("unknown mode '{mode}'"))?;
+    let mut plant = plant(sample)?;
+    let mut inst = fmu.instantiate(&format!("study-{}-{mode}", sample.trial), false)?;
+    let parameters = [("correction.mode".to_string(), value)];
+    let mut cfg = LoopConfig {
+        duration: sample.duration,
+        push: None,
+        command: sample.command,
+        trot: true,
+        stop_at: None,
+        parameters: &parameters,
+        csv: None,
+        observer: None,
+    };
+    let perception = match sample.perception {
+        PerceptionKind::Exact => PerceptionMode::Exact,
+        PerceptionKind::Camera => PerceptionMode::Camera(CameraSetup::nominal(sample.noise, sample.drift, sample.perception_seed)),
+    };
+    let trace = closed_loop::run_with(fmu, &mut inst, &mut plant, &mut cfg, &perception)?;
+    let wall_s = wall.elapsed().as_secs_f64();
+    let (c, s) = (sample.yaw.cos(), sample.yaw.sin());
+    let progress = trace.samples.iter().map(|x| c * x.position[0] + s * x.position[1]).fold(f64::NEG_INFINITY, f64::max);
+    let length = sample.course.length();
+    let outcome = if trace.failure.is_some() {
+        Outcome::Failed
+    } else if trace.fell() {
+        Outcome::Fell
+    } else if progress > length {
+        Outcome::Crossed
+    } else {
+        Outcome::Stalled
+    };
+    let settled: Vec<_> = trace.samples.iter().filter(|x| x.time >= SETTLE_S).collect();
+    let max_deg = |f: &dyn Fn(&closed_loop::Sample) -> f64| settled.iter().map(|x| f(x).abs()).fold(0.0, f64::max).to_degrees();
+    Ok(Row {
+        trial: sample.trial,
+        mode: mode.to_string(),
+        family: sample.family.name().to_string(),
+        outcome,
+        reason: trace.failure.clone(),
+        factors: sample.factors.clone(),
+        duration: sample.duration,
+        simulated: trace.samples.last().map_or(0.0, |x| x.time),
+        progress_m: progress,
+        course_length: length,
+        speed_mean: settled.iter().map(|x| x.velocity_h[0]).sum::<f64>() / settled.len().max(1) as f64,
+        roll_max_deg: max_deg(&|x| x.roll),
+        pitch_max_deg: max_deg(&|x| x.pitch),
+        startup_s: wall_s - trace.wall_seconds,
+        wall_s,
+        map_rmse_m: trace.map_quality(SETTLE_S).map(|q| q.rmse_m),
+    })
+}
+
+/// The payload's box, m (full sizes), and its height above the trunk's origin.
+const PAYLOAD_BOX: [f64; 3] = [0.3, 0.2, 0.1];
+const PAYLOAD_Z: f64 = 0.1;
+
+/// The sample's robot and contact: sliding friction of the feet and of the terrain (MuJoCo
+/// takes the larger of a contact's two geoms, so both are set), dry friction in the leg
+/// joints, and the payload added to the trunk's mass and inertia.
+fn edit_robot(m: &mut MjModel, sample: &Sample) -> Result<()> {
+    let id = |m: &MjModel, t: mjtObj, name: &str| m.name_to_id(t, name).with_context(|| format!("the scene has no {t:?} named {name}"));
+    let mut geoms: Vec<usize> = (0..m.ngeom() as usize).filter(|&g| m.geom_bodyid()[g] == 0).collect();
+    for leg in LEGS {
+        geoms.push(id(m, mjtObj::mjOBJ_GEOM, &format!("{leg}_foot"))?);
+    }
+    for g in geoms {
+        m.geom_friction_mut()[g][0] = sample.friction;
+    }
+    for j in 0..N_JOINTS {
+        let joint = id(m, mjtObj::mjOBJ_JOINT, &joint_name(j))?;
+        let dof = m.jnt_dofadr()[joint] as usize;
+        m.dof_frictionloss_mut()[dof] = sample.robot.joint_friction;
+    }
+    let mass = sample.robot.payload_kg;
+    if mass > 0.0 {
+        let trunk = id(m, mjtObj::mjOBJ_BODY, "trunk")?;
+        let at = Vector3::new(sample.robot.payload_x, sample.robot.payload_y, PAYLOAD_Z);
+        let [a, b, c] = PAYLOAD_BOX;
+        let own = Matrix3::from_diagonal(&Vector3::new(b * b + c * c, a * a + c * c, a * a + b * b)) * (mass / 12.0);
+        let q = m.body_iquat()[trunk];
+        let body = Inertia {
+            mass: m.body_mass()[trunk],
+            com: Vector3::from(m.body_ipos()[trunk]),
+            rotation: UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])),
+            principal: Vector3::from(m.body_inertia()[trunk]),
+        };
+        let sum = body.add(mass, at, own);
+        m.body_mass_mut()[trunk] = sum.mass;
+        m.body_ipos_mut()[trunk] = sum.com.into();
+        let q = sum.rotation.quaternion();
+        m.body_iquat_mut()[trunk] = [q.w, q.i, q.j, q.k];
+        m.body_inertia_mut()[trunk] = sum.principal.into();
+        set_constants(m)?;
+    }
+    Ok(())
+}
+
+/// A body's mass properties as MuJoCo keeps them: centre of mass, principal axes, moments.
+#[derive(Clone, Copy, Debug)]
+struct Inertia {
+    mass: f64,
+    com: Vector3<f64>,
+    rotation: UnitQuaternion<f64>,
+    principal: Vector3<f64>,
+}
+
+impl Inertia {
+    /// This body with a rigid payload of `mass` at `at` (its own inertia `own` about its
+    /// centre, body axes): the parallel-axis theorem about the joint centre of mass, then
+    /// the principal axes again.
+    fn add(&self, mass: f64, at: Vector3<f64>, own: Matrix3<f64>) -> Inertia {
+        let total = self.mass + mass;
+        let com = (self.com * self.mass + at * mass) / total;
+        let shift = |m: f64, d: Vector3<f64>| (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * m;
+        let r = self.rotation.to_rotation_matrix();
+        let tensor = r.matrix() * Matrix3::from_diagonal(&self.principal) * r.matrix().transpose()
+            + shift(self.mass, self.com - com)
+            + own
+            + shift(mass, at - com);
+        let eig = nalgebra::SymmetricEigen::new(tensor);
+        let mut axes = eig.eigenvectors;
+        if axes.determinant() < 0.0 {
+            axes.column_mut(2).neg_mut();
+        }
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes));
+        Inertia { mass: total, com, rotation, principal: eig.eigenvalues }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_payload_moves_the_centre_of_mass_and_keeps_the_tensor() {
+        let body = Inertia { mass: 60.0, com: Vector3::new(0.05, 0.02, 0.0), rotation: UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3), principal: Vector3::new(1.5, 8.5, 9.2) };
+        let own = Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.3));
+        let at = Vector3::new(-0.2, 0.1, 0.1);
+        let sum = body.add(10.0, at, own);
+        assert!((sum.mass - 70.0).abs() < 1e-12);
+        assert!((sum.com - (body.com * 60.0 + at * 10.0) / 70.0).norm() < 1e-12);
+        // The tensor about the world origin is additive; compare there.
+        let about_origin = |i: &Inertia| {
+            let r = i.rotation.to_rotation_matrix();
+            r.matrix() * Matrix3::from_diagonal(&i.principal) * r.matrix().transpose()
+                + (Matrix3::identity() * i.com.norm_squared() - i.com * i.com.transpose()) * i.mass
+        };
+        let payload = own + (Matrix3::identity() * at.norm_squared() - at * at.transpose()) * 10.0;
+        assert!((about_origin(&sum) - about_origin(&body) - payload).norm() < 1e-9);
+        assert!(sum.rotation.to_rotation_matrix().matrix().determinant() > 0.0);
+    }
+}
