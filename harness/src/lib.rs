@@ -5,3 +5,4 @@ pub mod bench;
 pub mod demo;
 pub mod package;
 pub mod run;
+pub mod study;

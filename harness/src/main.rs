@@ -1,7 +1,7 @@
 //! `hyq`: run the hyq_vfa FMU against MuJoCo HyQ, package it, and work with templates.
 
 use clap::{Parser, Subcommand};
-use hyq::{bench, demo, package, run};
+use hyq::{bench, demo, package, run, study};
 use hyq_training::{cnn, templates};
 
 #[derive(Parser, Debug)]
@@ -21,6 +21,9 @@ enum Command {
     Run(run::RunArgs),
     /// The gap-crossing demo: blind against corrected footholds, table and plots.
     Demo(demo::DemoArgs),
+    /// A Monte-Carlo study from a study file: randomised courses, robots and sensors;
+    /// success rates per correction mode with intervals, rows as JSON lines and Parquet.
+    Study(study::StudyArgs),
     /// Build the .fmu from the release library.
     Package(package::PackageArgs),
     /// Generate, label and show terrain templates.
@@ -47,6 +50,7 @@ fn main() {
     let result = match cli.command {
         Command::Run(a) => run::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Study(a) => study::run(a),
         Command::Package(a) => package::run(a),
         Command::Templates(c) => templates::run(c),
         Command::Bench(a) => bench::run(a),

@@ -104,3 +104,59 @@ pub fn bars(path: &Path, title: &str, y_label: &str, values: &[(String, f64)], c
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
 }
+
+/// One named series of rates with intervals: (x, rate, low, high).
+pub struct RateSeries<'a> {
+    pub name: &'a str,
+    pub points: Vec<(f64, f64, f64, f64)>,
+    pub color: RGBColor,
+}
+
+/// Rates (0..1, drawn in %) against x, each point with its interval as an error bar;
+/// the series are nudged apart along x so that their bars do not hide each other.
+pub fn rates(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[RateSeries]) -> Result<()> {
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let (mut x0, mut x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+    if x0 > x1 {
+        (x0, x1) = (0.0, 1.0);
+    }
+    let span = (x1 - x0).max(1e-6);
+    let (x0, x1) = (x0 - span * 0.08, x1 + span * 0.08);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, 0.0..105.0)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().map_err(|e| anyhow!("{e}"))?;
+    let n = series.len().max(1) as f64;
+    for (i, s) in series.iter().enumerate() {
+        let c = s.color;
+        let dx = span * 0.015 * (i as f64 - (n - 1.0) / 2.0);
+        let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0 + dx, p.1 * 100.0)).collect();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(|e| anyhow!("{e}"))?;
+        let cap = span * 0.01;
+        let bars = s.points.iter().flat_map(|p| {
+            let (x, lo, hi) = (p.0 + dx, p.2 * 100.0, p.3 * 100.0);
+            [vec![(x, lo), (x, hi)], vec![(x - cap, lo), (x + cap, lo)], vec![(x - cap, hi), (x + cap, hi)]]
+        });
+        chart.draw_series(bars.map(|line| PathElement::new(line, c.stroke_width(2)))).map_err(|e| anyhow!("{e}"))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
