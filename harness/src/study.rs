@@ -272,13 +272,14 @@ fn claim(out: &Path, record: &Record, resume: bool) -> Result<Vec<Row>> {
 /// The worker: trials by request, rows by reply, until stdin closes.
 fn serve(study: &Study, fmu_path: &Path) -> Result<()> {
     let fmu = Fmu::load(fmu_path)?;
+    let mut runner = trial::Runner::new(&fmu);
     let stdout = std::io::stdout();
     for line in std::io::stdin().lock().lines() {
         let line = line?;
         let mut it = line.split_whitespace();
         let (Some(k), Some(mode), None) = (it.next(), it.next(), it.next()) else { bail!("worker: expected 'TRIAL MODE', got '{line}'") };
         let k: u64 = k.parse().with_context(|| format!("worker: trial '{k}'"))?;
-        let row = trial::run(study, &fmu, k, mode);
+        let row = runner.run(study, k, mode);
         let mut out = stdout.lock();
         writeln!(out, "{}", serde_json::to_string(&row)?)?;
         out.flush()?;

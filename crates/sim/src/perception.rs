@@ -42,17 +42,11 @@ pub struct TerrainScan {
 }
 
 impl TerrainScan {
-    /// Scan x in [x0, x1], y in [y0, y1] at `resolution` with vertical rays.
+    /// Scan x in [x0, x1], y in [y0, y1] at `resolution` ([`Plant::terrain_grid`]).
     pub fn new(plant: &Plant, x: (f64, f64), y: (f64, f64), resolution: f64) -> Self {
         let rows = ((x.1 - x.0) / resolution).round() as usize + 1;
         let cols = ((y.1 - y.0) / resolution).round() as usize + 1;
-        let mut heights = Vec::with_capacity(rows * cols);
-        for i in 0..rows {
-            for j in 0..cols {
-                let p = [x.0 + i as f64 * resolution, y.0 + j as f64 * resolution, 5.0];
-                heights.push(plant.terrain_height_below(p).unwrap_or(f64::NAN));
-            }
-        }
+        let heights = plant.terrain_grid([x.0, y.0], resolution, rows, cols);
         Self { origin: [x.0, y.0], resolution, rows, cols, heights }
     }
 

@@ -186,6 +186,73 @@ impl Plant {
         (dist >= 0.0).then(|| point[2] - dist)
     }
 
+    /// The terrain's height on a world-aligned grid (`rows` along x from `origin`, `cols`
+    /// along y, `resolution` apart), as [`Plant::terrain_height_below`] a point 5 m up
+    /// would give it (NaN: nothing below). A scene whose terrain is boxes and horizontal
+    /// planes (every scene we ship or generate) is computed from the geoms, each box over
+    /// the cells under it only: a vertical ray's first hit is the highest top below the
+    /// ray's origin. Other geoms fall back to one MuJoCo ray per cell.
+    pub fn terrain_grid(&self, origin: [f64; 2], resolution: f64, rows: usize, cols: usize) -> Vec<f64> {
+        const TOP: f64 = 5.0;
+        let cell = |i: usize, j: usize| [origin[0] + i as f64 * resolution, origin[1] + j as f64 * resolution];
+        let Some(geoms) = self.terrain_geoms() else {
+            return (0..rows * cols)
+                .map(|n| {
+                    let [x, y] = cell(n / cols, n % cols);
+                    self.terrain_height_below([x, y, TOP]).unwrap_or(f64::NAN)
+                })
+                .collect();
+        };
+        let mut heights = vec![f64::NEG_INFINITY; rows * cols];
+        for g in geoms {
+            match g {
+                TerrainGeom::Plane { z } if z <= TOP => heights.iter_mut().for_each(|h| *h = h.max(z)),
+                TerrainGeom::Plane { .. } => {}
+                TerrainGeom::Box { centre, axes, half } => {
+                    // The cells under the box's footprint.
+                    let reach = |row: usize| (0..3).map(|k| axes[3 * row + k].abs() * half[k]).sum::<f64>();
+                    let (rx, ry) = (reach(0), reach(1));
+                    let index = |v: f64, o: f64, n: usize| ((v - o) / resolution).clamp(0.0, n as f64 - 1.0);
+                    let (i0, i1) = (index(centre[0] - rx, origin[0], rows).floor() as usize, index(centre[0] + rx, origin[0], rows).ceil() as usize);
+                    let (j0, j1) = (index(centre[1] - ry, origin[1], cols).floor() as usize, index(centre[1] + ry, origin[1], cols).ceil() as usize);
+                    for i in i0..=i1 {
+                        for j in j0..=j1 {
+                            let [x, y] = cell(i, j);
+                            if let Some(t) = vertical_ray_box([x, y, TOP], &centre, &axes, &half) {
+                                let h = &mut heights[i * cols + j];
+                                *h = h.max(TOP - t);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        heights.iter_mut().filter(|h| **h == f64::NEG_INFINITY).for_each(|h| *h = f64::NAN);
+        heights
+    }
+
+    /// The terrain's geoms (world body, group 0) when all are boxes and horizontal planes.
+    fn terrain_geoms(&self) -> Option<Vec<TerrainGeom>> {
+        use mujoco_rs::wrappers::mj_model::MjtGeomBase as mjtGeom;
+        let m = &self.model;
+        let mut out = Vec::new();
+        for g in 0..m.ngeom() as usize {
+            if m.geom_bodyid()[g] != 0 || TERRAIN_GROUPS.get(m.geom_group()[g] as usize) != Some(&1) {
+                continue;
+            }
+            let (centre, axes) = (self.data.geom_xpos()[g], self.data.geom_xmat()[g]);
+            let ty = m.geom_type()[g] as i32;
+            if ty == mjtGeom::mjGEOM_PLANE as i32 && axes[8] == 1.0 {
+                out.push(TerrainGeom::Plane { z: centre[2] });
+            } else if ty == mjtGeom::mjGEOM_BOX as i32 {
+                out.push(TerrainGeom::Box { centre, axes, half: m.geom_size()[g] });
+            } else {
+                return None;
+            }
+        }
+        Some(out)
+    }
+
     /// Cast rays from `origin` along `directions` (3 per ray, world frame) into the geoms of
     /// `groups`; per ray, `dist` gets the distance in units of the direction's length
     /// (negative: no hit), `geom` the geom hit (-1: none) and `normal` the surface normal
@@ -303,6 +370,35 @@ impl Plant {
     }
 }
 
+/// A static terrain geom the grid is computed from.
+enum TerrainGeom {
+    /// An infinite horizontal plane at height z.
+    Plane { z: f64 },
+    /// A box: centre, axes (row-major rotation world from box), half-sizes.
+    Box { centre: [f64; 3], axes: [f64; 9], half: [f64; 3] },
+}
+
+/// Where a ray straight down from `p` enters a box (slab method), as distance; None if it
+/// misses or starts inside.
+fn vertical_ray_box(p: [f64; 3], centre: &[f64; 3], axes: &[f64; 9], half: &[f64; 3]) -> Option<f64> {
+    let (mut near, mut far) = (f64::NEG_INFINITY, f64::INFINITY);
+    for k in 0..3 {
+        // Origin and direction (0, 0, -1) in the box frame: the transpose of the rotation.
+        let o = (0..3).map(|r| axes[3 * r + k] * (p[r] - centre[r])).sum::<f64>();
+        let d = -axes[6 + k];
+        if d.abs() < 1e-12 {
+            if o.abs() > half[k] {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((-half[k] - o) / d, (half[k] - o) / d);
+        near = near.max(a.min(b));
+        far = far.min(a.max(b));
+    }
+    (near <= far && near >= 0.0).then_some(near)
+}
+
 /// Recompute the model's derived constants (subtree masses, inverse weights, the
 /// statistics) after its masses or inertias were edited (MuJoCo's mj_setConst).
 pub fn set_constants(model: &mut MjModel) -> Result<()> {
@@ -330,4 +426,37 @@ pub fn roll_pitch(q: &[f64; 4]) -> (f64, f64) {
 pub fn heading(q: &[f64; 4]) -> f64 {
     let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
     uq.euler_angles().2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::course::{boxed, scene_xml};
+
+    /// The grid computed from the geoms equals MuJoCo's own rays, cell by cell, bit for bit
+    /// (so the exact map, and every run on it, is what it was with one ray per cell).
+    fn grid_equals_rays(plant: &Plant) {
+        let (origin, res, rows, cols) = ([-0.5, -1.2], 0.01, 450, 240);
+        let grid = plant.terrain_grid(origin, res, rows, cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                let p = [origin[0] + i as f64 * res, origin[1] + j as f64 * res, 5.0];
+                let ray = plant.terrain_height_below(p).unwrap_or(f64::NAN);
+                let g = grid[i * cols + j];
+                assert!(g.to_bits() == ray.to_bits() || (g.is_nan() && ray.is_nan()), "cell {i},{j} at {p:?}: grid {g}, ray {ray}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_terrain_grid_is_what_rays_see() {
+        grid_equals_rays(&Plant::load(&scene_path("gap")).unwrap());
+        // Boxes turned about every axis, overlapping, one above the rays' start.
+        let mut xml = String::new();
+        boxed(&mut xml, 1.0, 0.3, 0.1, 0.7, 0.2, 0.15, 0.1);
+        boxed(&mut xml, 1.2, 0.3, 0.15, -0.3, 0.3, 0.1, 0.05);
+        xml.push_str(r#"    <geom class="obstacle" pos="2.5 -0.4 0.2" euler="0.3 0.4 1.1" size="0.3 0.2 0.1"/>"#);
+        xml.push_str("\n    <geom class=\"obstacle\" pos=\"3.5 0.5 6\" size=\"0.2 0.2 0.2\"/>\n");
+        grid_equals_rays(&Plant::from_xml_string(&scene_xml("boxes", &xml), |_| Ok(())).unwrap());
+    }
 }

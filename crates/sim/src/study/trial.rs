@@ -7,7 +7,7 @@ use crate::closed_loop::{self, LoopConfig};
 use crate::perception::{CameraSetup, PerceptionMode};
 use crate::plant::{set_constants, Plant};
 use anyhow::{anyhow, Context, Result};
-use fmi2_import::Fmu;
+use fmi2_import::{Fmu, Instance};
 use hyq_robot::legs::{joint_name, LEGS, N_JOINTS};
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::MjtObjBase as mjtObj;
@@ -89,13 +89,36 @@ impl Row {
     }
 }
 
-/// Run trial `k` of `study` in `mode` (a name of [`super::MODES`]).
-pub fn run(study: &Study, fmu: &Fmu, k: u64, mode: &str) -> Row {
-    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_sample(&study.sample(k), fmu, mode)));
-    match attempt {
-        Ok(Ok(row)) => row,
-        Ok(Err(e)) => Row::failed(study, k, mode, &format!("{e:#}")),
-        Err(_) => Row::failed(study, k, mode, "the trial panicked"),
+/// Trials on one FMU instance, reset before each.
+pub struct Runner<'a> {
+    fmu: &'a Fmu,
+    inst: Option<Instance<'a>>,
+}
+
+impl<'a> Runner<'a> {
+    pub fn new(fmu: &'a Fmu) -> Self {
+        Self { fmu, inst: None }
+    }
+
+    /// Run trial `k` of `study` in `mode` (a name of [`super::MODES`]).
+    pub fn run(&mut self, study: &Study, k: u64, mode: &str) -> Row {
+        let fmu = self.fmu;
+        let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Row> {
+            if self.inst.is_none() {
+                self.inst = Some(fmu.instantiate("study", false)?);
+            }
+            let inst = self.inst.as_mut().ok_or_else(|| anyhow!("no instance"))?;
+            run_sample(&study.sample(k), fmu, inst, mode)
+        }));
+        match attempt {
+            Ok(Ok(row)) => row,
+            Ok(Err(e)) => Row::failed(study, k, mode, &format!("{e:#}")),
+            Err(_) => {
+                // The instance may be half-way through a call: the next trial gets a new one.
+                self.inst = None;
+                Row::failed(study, k, mode, "the trial panicked")
+            }
+        }
     }
 }
 
@@ -107,11 +130,13 @@ pub fn plant(sample: &Sample) -> Result<Plant> {
     Ok(plant)
 }
 
-fn run_sample(sample: &Sample, fmu: &Fmu, mode: &str) -> Result<Row> {
+fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Result<Row> {
     let wall = Instant::now();
     let value = super::mode_value(mode).ok_or_else(|| anyhow!("unknown mode '{mode}'"))?;
     let mut plant = plant(sample)?;
-    let mut inst = fmu.instantiate(&format!("study-{}-{mode}", sample.trial), false)?;
+    // Back to the state right after instantiation (fmi2Reset), which is what a fresh
+    // instance would be, without redoing the FMU's set-up (its clearance table).
+    inst.reset()?;
     let parameters = [("correction.mode".to_string(), value)];
     let mut cfg = LoopConfig {
         duration: sample.duration,
@@ -127,7 +152,7 @@ fn run_sample(sample: &Sample, fmu: &Fmu, mode: &str) -> Result<Row> {
         PerceptionKind::Exact => PerceptionMode::Exact,
         PerceptionKind::Camera => PerceptionMode::Camera(CameraSetup::nominal(sample.noise, sample.drift, sample.perception_seed)),
     };
-    let trace = closed_loop::run_with(fmu, &mut inst, &mut plant, &mut cfg, &perception)?;
+    let trace = closed_loop::run_with(fmu, inst, &mut plant, &mut cfg, &perception)?;
     let wall_s = wall.elapsed().as_secs_f64();
     let (c, s) = (sample.yaw.cos(), sample.yaw.sin());
     let progress = trace.samples.iter().map(|x| c * x.position[0] + s * x.position[1]).fold(f64::NEG_INFINITY, f64::max);
