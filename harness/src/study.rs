@@ -52,6 +52,11 @@ pub struct StudyArgs {
     /// The FMU to run [default: $HYQ_FMU, else target/fmu/hyq_vfa.fmu under the root].
     #[arg(long)]
     pub fmu: Option<PathBuf>,
+    /// Run no trial: take the output folder for the study (checked as always) and write
+    /// the Parquet rows, summary and plots from the rows it holds (what the Dask driver,
+    /// python -m hyq_vfa.study, calls before and after its trials).
+    #[arg(long)]
+    pub report: bool,
     /// Serve trials on stdin/stdout ("TRIAL MODE" in, a JSON row out); what the study
     /// starts its workers with.
     #[arg(long, hide = true)]
@@ -146,8 +151,10 @@ pub fn run(a: StudyArgs) -> Result<()> {
     let rows_path = out.join("rows.jsonl");
     let mut rows = claim(&out, &record, a.resume)?;
     let done: BTreeSet<(u64, String)> = rows.iter().map(|r| (r.trial, r.mode.clone())).collect();
-    let jobs: VecDeque<(u64, String)> =
-        (0..study.trials).flat_map(|k| study.modes.iter().map(move |m| (k, m.clone()))).filter(|j| !done.contains(j)).collect();
+    let jobs: VecDeque<(u64, String)> = (0..study.trials)
+        .flat_map(|k| study.modes.iter().map(move |m| (k, m.clone())))
+        .filter(|j| !done.contains(j) && !a.report)
+        .collect();
     let total = jobs.len();
     let workers = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).clamp(1, total.max(1));
     eprintln!(
@@ -276,10 +283,15 @@ fn serve(study: &Study, fmu_path: &Path) -> Result<()> {
     let stdout = std::io::stdout();
     for line in std::io::stdin().lock().lines() {
         let line = line?;
-        let mut it = line.split_whitespace();
-        let (Some(k), Some(mode), None) = (it.next(), it.next(), it.next()) else { bail!("worker: expected 'TRIAL MODE', got '{line}'") };
+        let mut it = line.splitn(4, ' ');
+        let (Some(k), Some(mode)) = (it.next(), it.next()) else { bail!("worker: expected 'TRIAL MODE', got '{line}'") };
         let k: u64 = k.parse().with_context(|| format!("worker: trial '{k}'"))?;
-        let row = runner.run(study, k, mode);
+        let row = match (it.next(), it.next()) {
+            (None, _) => runner.run(study, k, mode),
+            // The row of a run that produced none elsewhere (a lost Dask task).
+            (Some("failed"), Some(reason)) => Row::failed(study, k, mode, reason),
+            _ => bail!("worker: expected 'TRIAL MODE' or 'TRIAL MODE failed REASON', got '{line}'"),
+        };
         let mut out = stdout.lock();
         writeln!(out, "{}", serde_json::to_string(&row)?)?;
         out.flush()?;

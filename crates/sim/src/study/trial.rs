@@ -41,23 +41,38 @@ pub struct Row {
     pub reason: Option<String>,
     /// The sampled factors by name.
     pub factors: BTreeMap<String, f64>,
+    #[serde(deserialize_with = "nan_if_null")]
     pub duration: f64,
     /// Simulated time reached, s.
+    #[serde(deserialize_with = "nan_if_null")]
     pub simulated: f64,
     /// Furthest trunk position along the course's axis, m (the end is `course_length`).
+    #[serde(deserialize_with = "nan_if_null")]
     pub progress_m: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub course_length: f64,
     /// Mean forward speed in the heading frame after settling, m/s.
+    #[serde(deserialize_with = "nan_if_null")]
     pub speed_mean: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub roll_max_deg: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub pitch_max_deg: f64,
     /// Wall time to build the scene and set up the loop (before the first step), s.
+    #[serde(deserialize_with = "nan_if_null")]
     pub startup_s: f64,
     /// Wall time of the whole trial, s.
+    #[serde(deserialize_with = "nan_if_null")]
     pub wall_s: f64,
     /// With the camera: RMS height error of the swing legs' template cells, m.
     #[serde(default)]
     pub map_rmse_m: Option<f64>,
+}
+
+/// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN (a
+/// failed row's metrics).
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Row {
@@ -268,6 +283,15 @@ impl Inertia {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_failed_row_survives_json() {
+        let study = crate::study::Study::parse("name = \"t\"\nseed = 1\ntrials = 3\nmodes = [\"off\"]\n[course]\nfamily = \"stairs\"\n").unwrap();
+        let row = Row::failed(&study, 2, "off", "timed out");
+        let back: Row = serde_json::from_str(&serde_json::to_string(&row).unwrap()).unwrap();
+        assert!(back.progress_m.is_nan() && back.wall_s.is_nan());
+        assert_eq!((back.trial, back.outcome, back.reason.as_deref(), &back.factors), (2, Outcome::Failed, Some("timed out"), &row.factors));
+    }
 
     #[test]
     fn a_payload_moves_the_centre_of_mass_and_keeps_the_tensor() {
