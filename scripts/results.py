@@ -243,6 +243,52 @@ def swing(out: pathlib.Path) -> str:
     return text
 
 
+STUDIES = [("gap", "the paper's gap course, its dimensions varied: gap 5-20 cm, obstacles 10-20 cm, beam 20-40 cm, "
+            "speed 0.3-0.8 m/s"),
+           ("stones", "stepping stones: rows of five square stones 20-35 cm wide, 10-20 cm high, cracks of 5-15 cm "
+            "down to the ground, 4-6 rows, 0.3-0.7 m/s"),
+           ("stairs", "stairs up to a landing and down: 2-4 steps of 5-12 cm rise and 25-40 cm run, landing "
+            "0.6-1.0 m, 0.4-0.7 m/s"),
+           ("mixed", "every family, with the course yawed up to 15 deg to the start heading, friction 0.5-1.0, a "
+            "payload of 0-10 kg 20 cm fore or aft, joint friction up to 1 N m, 0.4-0.7 m/s")]
+
+
+def pct(r: dict) -> str:
+    return f'{100 * r["rate"]:.1f} [{100 * r["low"]:.1f}, {100 * r["high"]:.1f}]'
+
+
+def studies(out: pathlib.Path) -> str:
+    found = [(n, what, load(out / "studies" / n / "summary.json")) for n, what in STUDIES]
+    if not any(s for _, _, s in found):
+        return missing("studies")
+    text = ("`hyq study studies/NAME.toml` (`bash scripts/results.sh studies`): trial k's course, robot, command "
+            "and start are drawn from (seed, k) alone and run in each correction mode, so the modes meet the same "
+            "samples. Success is crossing the course (the trunk past its far end) without a fall, within 1.5 times "
+            "the time the course takes at the commanded speed; \"stalled\" is neither. Rates are over the trials "
+            "that ran, with Wilson 95 % intervals; a trial that failed to run is counted apart, never as a fall. "
+            "The paired test is the exact McNemar test on the trials both modes ran. The start pose varies as in "
+            "`hyq run --seeds` (x, y within 2 cm, yaw within 3 deg).\n\n")
+    for n, what, s in found:
+        text += f"### {n}: {what}\n\n"
+        if s is None:
+            text += missing("studies")
+            continue
+        text += f"`hyq study studies/{n}.toml --trials {s['trials']}`, seed {s['seed']}: {s['trials']} trials per mode.\n\n"
+        text += table(["mode", "trials", "crossed", "fell", "stalled", "failed to run", "success % [95 % CI]", "mean speed (m/s)"],
+                      [[m["mode"], m["rows"], m["crossed"], m["fell"], m["stalled"], m["failed"], pct(m["success"]),
+                        f(m["speed_mean"])] for m in s["modes"]])
+        if s["comparisons"]:
+            text += "\n" + table(["pair", "paired trials", "only the first crossed", "only the second crossed", "exact McNemar p"],
+                                 [[f'{c["first"]} vs {c["second"]}', c["pairs"], c["only_first"], c["only_second"],
+                                   f'{c["p_value"]:.3g}'] for c in s["comparisons"]])
+        plots = sorted(pathlib.Path("docs/results").glob(f"study_{n}_success_*.png"))
+        if plots:
+            text += "\nSuccess against each sampled factor (6 bins, Wilson 95 % intervals): " + " ".join(
+                f"![{p.stem}](results/{p.name})" for p in plots) + "\n"
+        text += "\n"
+    return text
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo),
     ("The trot, blind", trot),
@@ -252,6 +298,7 @@ SECTIONS = [
     ("Time per template", bench),
     ("fmi2DoStep cost", dostep),
     ("Monte-Carlo batch on Dask", batch),
+    ("Monte-Carlo studies", studies),
     ("Which swing the heuristics judge", swing),
 ]
 

@@ -6,8 +6,9 @@
 #   bash scripts/results.sh              # everything (about 15 min on 2 cores)
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
-# Sections: machine demo trot stand templates evaluate bench dostep batch, and swing
-# (about 30 min, trains a network; not in the default list). Timing sections (bench,
+# Sections: machine demo trot stand templates evaluate bench dostep batch, and the opt-in
+# studies (Monte-Carlo studies of studies/*.toml, 500 trials x 2 modes each: hours on 2
+# cores; TRIALS=N for fewer) and swing (about 30 min, trains a network). Timing sections (bench,
 # dostep) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -90,6 +91,19 @@ batch() {
     --dask local --workers 2 --out "$out/batch" --json > "$out/batch.json"
 }
 
+studies() {
+  # TRIALS=N runs N trials per study instead of the files' 500; --resume goes on from the
+  # rows already in out/results/studies/NAME (a killed run loses nothing).
+  for s in gap stones stairs mixed; do
+    say "studies: $s (studies/$s.toml)"
+    mkdir -p "$out/studies"
+    "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$out/studies/$s" --resume --json > "$out/studies/$s.json"
+    for p in "$out/studies/$s"/success_*.png; do
+      [ -f "$p" ] && cp "$p" "docs/results/study_${s}_$(basename "$p")"
+    done
+  done
+}
+
 swing() {
   say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
   local d="$out/swing"; mkdir -p "$d"
@@ -122,7 +136,7 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|swing) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|studies|swing) "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done
