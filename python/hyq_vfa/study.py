@@ -31,6 +31,8 @@ import tempfile
 import threading
 import zipfile
 
+from distributed.diagnostics.plugin import WorkerPlugin
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 HYQ = ROOT / "target" / "release" / "hyq"
 FMU = ROOT / "target" / "fmu" / "hyq_vfa.fmu"
@@ -52,7 +54,7 @@ def bundle_bytes(root: pathlib.Path = ROOT) -> bytes:
     return buf.getvalue()
 
 
-class Bundle:
+class Bundle(WorkerPlugin):
     """A Dask worker plugin: unpacks the bundle into the worker's local directory."""
 
     name = "hyq-bundle"
@@ -115,8 +117,9 @@ class Runner:
             self.proc.wait()
             self.proc = None
 
-    def run(self, k: int, mode: str, timeout: float) -> dict | None:
-        """The row of trial k in mode, or None with self.why set."""
+    def run(self, k: int, mode: str, timeout: float) -> str | None:
+        """The row of trial k in mode (the runner's JSON line, kept verbatim so that its
+        numbers stay the runner's), or None with self.why set."""
         if self.proc is None:
             self._start()
         result: list = []
@@ -140,7 +143,7 @@ class Runner:
             self.why = f"the trial's process died: exit status {self.proc.returncode}: {' | '.join(self.stderr)}"
             self.proc = None
             return None
-        return json.loads(line)
+        return line.strip()
 
     def close(self):
         if self.proc is not None:
@@ -149,9 +152,9 @@ class Runner:
             self.proc = None
 
 
-def run_chunk(digest: str, study_text: str, trials: int, jobs: list, timeout: float) -> list:
-    """A Dask task: the rows of (trial, mode) jobs through the worker's bundle; a job that
-    fails to run is a row with its reason (the study's own failed row)."""
+def run_chunk(digest: str, study_text: str, trials: int, jobs: list, timeout: float) -> dict:
+    """A Dask task: the rows of (trial, mode) jobs through the worker's bundle (a job that
+    fails to run is marked with its reason), and where the bundle was."""
     from distributed import get_worker
 
     bundle = pathlib.Path(get_worker().local_directory) / f"hyq-{digest}"
@@ -168,7 +171,7 @@ def run_chunk(digest: str, study_text: str, trials: int, jobs: list, timeout: fl
                 rows.append(row if row is not None else {"trial": k, "mode": mode, "failed": runner.why})
         finally:
             runner.kill()
-    return rows
+    return {"bundle": str(bundle), "rows": rows}
 
 
 def report(study: pathlib.Path, out: pathlib.Path, trials: int | None) -> dict:
@@ -210,35 +213,38 @@ def run_study(study: pathlib.Path, out: pathlib.Path, dask: str, workers: int = 
         bundle = Bundle(bundle_bytes())
         client.register_plugin(bundle)
         text = study.read_text()
+        bundles = set()
         futures = {client.submit(run_chunk, bundle.digest, text, n, c, timeout, pure=False, retries=1): c for c in chunks}
         from tqdm import tqdm
 
         with rows_path.open("a") as journal:
             for f in tqdm(as_completed(futures), total=len(futures), desc="tasks", file=sys.stderr):
                 try:
-                    got = f.result()
+                    result = f.result()
+                    bundles.add(result["bundle"])
+                    got = result["rows"]
                 except Exception as e:  # the task's worker was lost twice
                     got = [{"trial": k, "mode": m, "failed": f"{type(e).__name__}: {e}"} for k, m in futures[f]]
-                lost = failed_rows(study, n, [(r["trial"], r["mode"], r["failed"]) for r in got if "failed" in r])
-                for r in [r for r in got if "failed" not in r] + lost:
-                    journal.write(json.dumps(r) + "\n")
+                lost = failed_rows(study, n, [(r["trial"], r["mode"], r["failed"]) for r in got if isinstance(r, dict)])
+                for line in [r for r in got if isinstance(r, str)] + lost:
+                    journal.write(line + "\n")
                 journal.flush()
     finally:
         client.close()
         if cluster:
             cluster.close()
-    return report(study, out, trials)
+    return {**report(study, out, trials), "bundles": sorted(bundles)}
 
 
 def failed_rows(study: pathlib.Path, trials: int, failures: list) -> list:
-    """The study's own rows for runs that produced none (the sample's factors, outcome
-    failed, the reason), from the local runner; no trial is run."""
+    """The study's own rows (JSON lines) for runs that produced none (the sample's factors,
+    outcome failed, the reason), from the local runner; no trial is run."""
     if not failures:
         return []
     lines = "".join(f"{k} {m} failed {' '.join(str(why).split())}\n" for k, m, why in failures)
     r = subprocess.run([str(HYQ), "study", str(study), "--worker", "--trials", str(trials)], input=lines,
                        capture_output=True, text=True, check=True)
-    return [json.loads(line) for line in r.stdout.splitlines()]
+    return r.stdout.splitlines()
 
 
 def main(argv=None) -> int:
