@@ -60,14 +60,7 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
             .label(name)
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
-    Ok(())
+    finish(chart, &root, path, SeriesLabelPosition::MiddleRight)
 }
 
 /// A bar chart of named values.
@@ -150,9 +143,22 @@ pub fn rates(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[R
         });
         chart.draw_series(bars.map(|line| PathElement::new(line, c.stroke_width(2)))).map_err(|e| anyhow!("{e}"))?;
     }
+    finish(chart, &root, path, SeriesLabelPosition::LowerLeft)
+}
+
+/// Draw the legend at `position` and write the PNG.
+fn finish<'a, DB: DrawingBackend + 'a>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    path: &Path,
+    position: SeriesLabelPosition,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerLeft)
+        .position(position)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
