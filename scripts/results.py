@@ -289,6 +289,27 @@ def studies(out: pathlib.Path) -> str:
     return text
 
 
+def studybench(out: pathlib.Path) -> str:
+    rows = []
+    for n, label in [("bench", "exact map"), ("bench_camera", "depth camera")]:
+        s = load(out / "studies" / f"{n}.json")
+        if s is None:
+            continue
+        wall = (out / "studies" / f"{n}.wall").read_text().strip() if (out / "studies" / f"{n}.wall").exists() else "-"
+        rows.append([label, s["trials"], wall, f(s["startup_s_mean"] * 1000, 1), f(s["scene_s_mean"] * 1000, 1),
+                     f(s["loop_step_us_mean"], 1), f(s["physics_step_us_mean"], 1), f(s["loop_to_physics"], 2)])
+    if not rows:
+        return missing("studybench")
+    return ("`hyq study studies/bench.toml` and `studies/bench_camera.toml` (`bash scripts/results.sh studybench`): "
+            "seeded 10 s trials of the paper's gap course with the CNN on 2 workers. Set-up is the wall time before "
+            "the first step (scene generation and compilation, then the loop's: FMU reset and initialisation, the "
+            "exact terrain grid); the per-step figures split the loop's wall time into MuJoCo's own step (mj_step on "
+            "the trajectory the loop drives) and the rest (FMU step, map, I/O). Wall-clock figures depend on the "
+            "machine's load at the time.\n\n"
+            + table(["map", "trials", "study wall (s)", "set-up (ms)", "of it scene (ms)", "loop step (us)",
+                     "MuJoCo step (us)", "loop / MuJoCo"], rows))
+
+
 SECTIONS = [
     ("The gap course (the main job)", demo),
     ("The trot, blind", trot),
@@ -299,6 +320,7 @@ SECTIONS = [
     ("fmi2DoStep cost", dostep),
     ("Monte-Carlo batch on Dask", batch),
     ("Monte-Carlo studies", studies),
+    ("Study speed", studybench),
     ("Which swing the heuristics judge", swing),
 ]
 

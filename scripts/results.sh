@@ -8,7 +8,8 @@
 #
 # Sections: machine demo trot stand templates evaluate bench dostep batch, and the opt-in
 # studies (Monte-Carlo studies of studies/*.toml, 500 trials x 2 modes each: hours on 2
-# cores; TRIALS=N for fewer) and swing (about 30 min, trains a network). Timing sections (bench,
+# cores; TRIALS=N for fewer), studybench (the study speed target: 100 gap trials with the
+# CNN, exact map and camera) and swing (about 30 min, trains a network). Timing sections (bench,
 # dostep) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -104,6 +105,16 @@ studies() {
   done
 }
 
+studybench() {
+  # Timing: wants an otherwise idle machine.
+  for s in bench bench_camera; do
+    say "studybench: $s (studies/$s.toml)"
+    mkdir -p "$out/studies"
+    rm -rf "$out/studies/$s"
+    /usr/bin/time -f %e -o "$out/studies/$s.wall" "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$out/studies/$s" --json > "$out/studies/$s.json"
+  done
+}
+
 swing() {
   say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
   local d="$out/swing"; mkdir -p "$d"
@@ -136,7 +147,7 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|studies|swing) "$s" ;;
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|studies|studybench|swing) "$s" ;;
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done

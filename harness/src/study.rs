@@ -115,9 +115,15 @@ pub struct Summary {
     pub modes: Vec<ModeSummary>,
     /// Every pair of modes on the trials where both ran.
     pub comparisons: Vec<Comparison>,
-    /// Mean wall time per row: set-up before the first step, and the whole trial, s.
+    /// Mean wall time per row: set-up before the first step (of it, the scene), and the
+    /// whole trial, s.
     pub startup_s_mean: f64,
+    pub scene_s_mean: f64,
     pub wall_s_mean: f64,
+    /// Mean wall time per loop step and, of it, in MuJoCo's step, us; their ratio.
+    pub loop_step_us_mean: f64,
+    pub physics_step_us_mean: f64,
+    pub loop_to_physics: f64,
     pub out: String,
 }
 
@@ -493,7 +499,12 @@ pub fn summarize(study: &Study, file: &Path, rows: &[Row], out: &Path) -> Summar
         }
     }
     let ran: Vec<&Row> = rows.iter().filter(|r| r.outcome != Outcome::Failed).collect();
-    let mean = |f: &dyn Fn(&Row) -> f64| ran.iter().map(|r| f(r)).sum::<f64>() / ran.len().max(1) as f64;
+    // Rows written before a metric existed lack it (NaN): the means skip them.
+    let mean = |f: &dyn Fn(&Row) -> f64| {
+        let v: Vec<f64> = ran.iter().map(|r| f(r)).filter(|x| x.is_finite()).collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (loop_us, physics_us) = (mean(&|r| r.loop_step_us), mean(&|r| r.physics_step_us));
     Summary {
         study: study.name.clone(),
         file: file.display().to_string(),
@@ -502,7 +513,11 @@ pub fn summarize(study: &Study, file: &Path, rows: &[Row], out: &Path) -> Summar
         modes,
         comparisons,
         startup_s_mean: mean(&|r| r.startup_s),
+        scene_s_mean: mean(&|r| r.scene_s),
         wall_s_mean: mean(&|r| r.wall_s),
+        loop_step_us_mean: loop_us,
+        physics_step_us_mean: physics_us,
+        loop_to_physics: loop_us / physics_us,
         out: out.display().to_string(),
     }
 }
@@ -532,7 +547,16 @@ pub fn markdown(s: &Summary) -> String {
             t += &format!("| {} vs {} | {} | {} | {} | {} |\n", c.first, c.second, c.test.pairs, c.test.only_first, c.test.only_second, p_value(c.test.p_value));
         }
     }
-    t += &format!("\nper trial run: {:.3} s set-up, {:.2} s in all (wall, mean)\n", s.startup_s_mean, s.wall_s_mean);
+    t += &format!(
+        "\nper trial run (wall, mean): {:.3} s set-up (scene {:.3} s, loop set-up {:.3} s), {:.2} s in all; per step {:.1} us, of it MuJoCo's step {:.1} us (loop / MuJoCo {:.2})\n",
+        s.startup_s_mean,
+        s.scene_s_mean,
+        s.startup_s_mean - s.scene_s_mean,
+        s.wall_s_mean,
+        s.loop_step_us_mean,
+        s.physics_step_us_mean,
+        s.loop_to_physics
+    );
     t
 }
 

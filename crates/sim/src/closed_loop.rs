@@ -121,6 +121,9 @@ pub struct Trace {
     /// The run ended early: the FMU or the plant failed (message).
     pub failure: Option<String>,
     pub wall_seconds: f64,
+    /// Of the loop's wall time, the part in the plant's physics steps (MuJoCo's mj_step on
+    /// this very trajectory), s.
+    pub physics_seconds: f64,
     pub trunk_height_target: f64,
     /// With the camera: how close the map was to the terrain where the FMU judged
     /// footholds, one record per map period ([`Trace::map_quality`] sums them).
@@ -291,7 +294,7 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     let mut target = [0.0];
     inst.get_real(&[io.trunk_height], &mut target)?;
     let steps = (cfg.duration / dt).round() as usize;
-    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, trunk_height_target: target[0], map_audit: None };
+    let mut trace = Trace { samples: Vec::with_capacity(steps), failure: None, wall_seconds: 0.0, physics_seconds: 0.0, trunk_height_target: target[0], map_audit: None };
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
     let wall = std::time::Instant::now();
@@ -337,7 +340,10 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
         if let Some(w) = csv.as_mut() {
             write_row(w, &s, &tau, &diag)?;
         }
-        if let Err(e) = plant.step() {
+        let physics = std::time::Instant::now();
+        let stepped = plant.step();
+        trace.physics_seconds += physics.elapsed().as_secs_f64();
+        if let Err(e) = stepped {
             trace.failure = Some(e.to_string());
             break;
         }

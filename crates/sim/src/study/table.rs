@@ -41,6 +41,9 @@ fn columns(rows: &[Row]) -> Vec<Column> {
         real("roll_max_deg", &|r| Some(r.roll_max_deg)),
         real("pitch_max_deg", &|r| Some(r.pitch_max_deg)),
         real("startup_s", &|r| Some(r.startup_s)),
+        real("scene_s", &|r| Some(r.scene_s)),
+        real("loop_step_us", &|r| Some(r.loop_step_us)),
+        real("physics_step_us", &|r| Some(r.physics_step_us)),
         real("wall_s", &|r| Some(r.wall_s)),
         real("map_rmse_m", &|r| r.map_rmse_m),
     ];
@@ -125,6 +128,9 @@ mod tests {
             roll_max_deg: 1.0,
             pitch_max_deg: 2.0,
             startup_s: 0.1,
+            scene_s: 0.02,
+            loop_step_us: 80.0,
+            physics_step_us: 40.0,
             wall_s: 1.0,
             map_rmse_m: None,
         };

@@ -61,6 +61,14 @@ pub struct Row {
     /// Wall time to build the scene and set up the loop (before the first step), s.
     #[serde(deserialize_with = "nan_if_null")]
     pub startup_s: f64,
+    /// Of it, generating and compiling the scene with the sample's robot, s.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub scene_s: f64,
+    /// Wall time per loop step, and of it in MuJoCo's physics step, us.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub loop_step_us: f64,
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub physics_step_us: f64,
     /// Wall time of the whole trial, s.
     #[serde(deserialize_with = "nan_if_null")]
     pub wall_s: f64,
@@ -71,6 +79,10 @@ pub struct Row {
 
 /// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN (a
 /// failed row's metrics).
+fn nan() -> f64 {
+    f64::NAN
+}
+
 fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
@@ -98,6 +110,9 @@ impl Row {
             roll_max_deg: f64::NAN,
             pitch_max_deg: f64::NAN,
             startup_s: f64::NAN,
+            scene_s: f64::NAN,
+            loop_step_us: f64::NAN,
+            physics_step_us: f64::NAN,
             wall_s: f64::NAN,
             map_rmse_m: None,
         }
@@ -149,6 +164,7 @@ fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Re
     let wall = Instant::now();
     let value = super::mode_value(mode).ok_or_else(|| anyhow!("unknown mode '{mode}'"))?;
     let mut plant = plant(sample)?;
+    let scene_s = wall.elapsed().as_secs_f64();
     // Back to the state right after instantiation (fmi2Reset), which is what a fresh
     // instance would be, without redoing the FMU's set-up (its clearance table).
     inst.reset()?;
@@ -198,6 +214,9 @@ fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Re
         roll_max_deg: max_deg(&|x| x.roll),
         pitch_max_deg: max_deg(&|x| x.pitch),
         startup_s: wall_s - trace.wall_seconds,
+        scene_s,
+        loop_step_us: 1e6 * trace.wall_seconds / trace.samples.len().max(1) as f64,
+        physics_step_us: 1e6 * trace.physics_seconds / trace.samples.len().max(1) as f64,
         wall_s,
         map_rmse_m: trace.map_quality(SETTLE_S).map(|q| q.rmse_m),
     })
