@@ -102,7 +102,8 @@ fn a_batch_turns_a_panicking_trial_into_a_failure_row() {
     let out = dir.path().join("batch");
     let o = hyq(&["run", "--seeds", "2", "--duration", "1e20", "--json", "--out", out.to_str().unwrap()], dir.path());
     let summary = json(&o.stdout);
-    assert_eq!((summary["runs"].as_u64(), summary["failures"].as_u64(), summary["falls"].as_u64()), (Some(2), Some(2), Some(2)), "{summary}");
+    // Trials that failed to run are failures, never falls.
+    assert_eq!((summary["runs"].as_u64(), summary["failures"].as_u64(), summary["falls"].as_u64()), (Some(2), Some(2), Some(0)), "{summary}");
     let rows: Vec<serde_json::Value> = std::fs::read_to_string(out.join("runs.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(rows.len(), 2);
     for (seed, r) in rows.iter().enumerate() {
