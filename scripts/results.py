@@ -267,7 +267,8 @@ def studies(out: pathlib.Path) -> str:
             "the time the course takes at the commanded speed; \"stalled\" is neither. Rates are over the trials "
             "that ran, with Wilson 95 % intervals; a trial that failed to run is counted apart, never as a fall. "
             "The paired test is the exact McNemar test on the trials both modes ran. The start pose varies as in "
-            "`hyq run --seeds` (x, y within 2 cm, yaw within 3 deg).\n\n")
+            "`hyq run --seeds` (x, y within 2 cm, yaw within 3 deg). The files ask for 500 trials; each table says "
+            "how many were run (`--resume` extends a study).\n\n")
     for n, what, s in found:
         text += f"### {n}: {what}\n\n"
         if s is None:
