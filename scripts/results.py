@@ -45,7 +45,7 @@ def machine(out: pathlib.Path) -> str:
 
 def batch_row(label: str, s: dict) -> list:
     crossed = "-" if s.get("crossed") is None else f'{s["crossed"]}/{s["runs"]}'
-    return [label, s["runs"], f'{s["runs"] - s["falls"]}/{s["runs"]}', crossed, s["failures"], f(s["speed_mean"]),
+    return [label, s["runs"], f'{s["runs"] - s["falls"] - s["failures"]}/{s["runs"]}', crossed, s["failures"], f(s["speed_mean"]),
             f(s["speed_error_max_pct"], 1), f(s["drift_max"]), f(s["trunk_height_dev_max"]),
             f(s["roll_max_deg"], 2), f(s["pitch_max_deg"], 2)]
 
@@ -506,7 +506,53 @@ def heuristics(out: pathlib.Path) -> str:
     return text
 
 
-# (title, renderer, the section of scripts/results.sh that makes its files)
+STUDIES = [("gap", "the paper's gap course, its dimensions varied: gap 5-20 cm, obstacles 10-20 cm, beam 20-40 cm, "
+            "speed 0.3-0.8 m/s"),
+           ("stones", "stepping stones: rows of five square stones 20-35 cm wide, 10-20 cm high, cracks of 5-15 cm "
+            "down to the ground, 4-6 rows, 0.3-0.7 m/s"),
+           ("stairs", "stairs up to a landing and down: 2-4 steps of 5-12 cm rise and 25-40 cm run, landing "
+            "0.6-1.0 m, 0.4-0.7 m/s"),
+           ("mixed", "every family, with the course yawed up to 15 deg to the start heading, friction 0.5-1.0, a "
+            "payload of 0-10 kg 20 cm fore or aft, joint friction up to 1 N m, 0.4-0.7 m/s")]
+
+
+def pct(r: dict) -> str:
+    return f'{100 * r["rate"]:.1f} [{100 * r["low"]:.1f}, {100 * r["high"]:.1f}]'
+
+
+def studies(out: pathlib.Path) -> str:
+    found = [(n, what, load(out / "studies" / n / "summary.json")) for n, what in STUDIES]
+    if not any(s for _, _, s in found):
+        return missing("studies")
+    text = ("`hyq study studies/NAME.toml` (`bash scripts/results.sh studies`): trial k's course, robot, command "
+            "and start are drawn from (seed, k) alone and run in each correction mode, so the modes meet the same "
+            "samples. Success is crossing the course (the trunk past its far end) without a fall, within 1.5 times "
+            "the time the course takes at the commanded speed; \"stalled\" is neither. Rates are over the trials "
+            "that ran, with Wilson 95 % intervals; a trial that failed to run is counted apart, never as a fall. "
+            "The paired test is the exact McNemar test on the trials both modes ran. The start pose varies as in "
+            "`hyq run --seeds` (x, y within 2 cm, yaw within 3 deg). The files ask for 500 trials; each table says "
+            "how many were run (`--resume` extends a study).\n\n")
+    for n, what, s in found:
+        text += f"### {n}: {what}\n\n"
+        if s is None:
+            text += missing("studies")
+            continue
+        text += f"`hyq study studies/{n}.toml --trials {s['trials']}`, seed {s['seed']}: {s['trials']} trials per mode.\n\n"
+        text += table(["mode", "trials", "crossed", "fell", "stalled", "failed to run", "success % [95 % CI]", "mean speed (m/s)"],
+                      [[m["mode"], m["rows"], m["crossed"], m["fell"], m["stalled"], m["failed"], pct(m["success"]),
+                        f(m["speed_mean"])] for m in s["modes"]])
+        if s["comparisons"]:
+            text += "\n" + table(["pair", "paired trials", "only the first crossed", "only the second crossed", "exact McNemar p"],
+                                 [[f'{c["first"]} vs {c["second"]}', c["pairs"], c["only_first"], c["only_second"],
+                                   f'{c["p_value"]:.3g}'] for c in s["comparisons"]])
+        plots = sorted(pathlib.Path("docs/results").glob(f"study_{n}_success_*.png"))
+        if plots:
+            text += "\nSuccess against each sampled factor (6 bins, Wilson 95 % intervals): " + " ".join(
+                f"![{p.stem}](results/{p.name})" for p in plots) + "\n"
+        text += "\n"
+    return text
+
+
 def depth_source(out: pathlib.Path) -> str:
     x = load(out / "depth_source.json")
     if x is None:
@@ -619,6 +665,28 @@ def flipflop(out: pathlib.Path) -> str:
     text += "\nCommands (with `HYQ_FMU` set to the before or after FMU):\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
     return text
 
+def studybench(out: pathlib.Path) -> str:
+    rows = []
+    for n, label in [("bench", "exact map"), ("bench_camera", "depth camera")]:
+        s = load(out / "studies" / f"{n}.json")
+        if s is None:
+            continue
+        wall = (out / "studies" / f"{n}.wall").read_text().strip() if (out / "studies" / f"{n}.wall").exists() else "-"
+        rows.append([label, s["trials"], wall, f(s["startup_s_mean"] * 1000, 1), f(s["scene_s_mean"] * 1000, 1),
+                     f(s["loop_step_us_mean"], 1), f(s["physics_step_us_mean"], 1), f(s["loop_to_physics"], 2)])
+    if not rows:
+        return missing("studybench")
+    return ("`hyq study studies/bench.toml` and `studies/bench_camera.toml` (`bash scripts/results.sh studybench`): "
+            "seeded 10 s trials of the paper's gap course with the CNN on 2 workers. Set-up is the wall time before "
+            "the first step (scene generation and compilation, then the loop's: FMU reset and initialisation, the "
+            "exact terrain grid); the per-step figures split the loop's wall time into MuJoCo's own step (mj_step on "
+            "the trajectory the loop drives) and the rest (FMU step, map, I/O). Wall-clock figures depend on the "
+            "machine's load at the time.\n\n"
+            + table(["map", "trials", "study wall (s)", "set-up (ms)", "of it scene (ms)", "loop step (us)",
+                     "MuJoCo step (us)", "loop / MuJoCo"], rows))
+
+
+# (title, renderer, the section of scripts/results.sh that makes its files)
 SECTIONS = [
     ("The gap course (the main job)", demo, "demo"),
     ("The gap course with the robot's own map", camera, "camera"),
@@ -634,6 +702,8 @@ SECTIONS = [
     ("The heuristics at their best, and what the CNN buys", heuristics, "heuristics"),
     ("fmi2DoStep cost", dostep, "dostep"),
     ("Monte-Carlo batch on Dask", batch, "batch"),
+    ("Monte-Carlo studies", studies, "studies"),
+    ("Study speed", studybench, "studybench"),
     ("Which swing the heuristics judge", swing, "swing"),
     ("The trial in FMI masters", masters, "masters"),
 ]

@@ -8,8 +8,11 @@
 #
 # Default sections: machine demo trot stand templates evaluate bench dostep batch masters
 # camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), swing (about 30 min,
-# trains a network), heuristics (about 20 min) and flipflop (about 45 min per FMU). Timing
-# sections (bench, dostep, camera_speed, depth_source) want an otherwise idle machine.
+# trains a network), heuristics (about 20 min), flipflop (about 45 min per FMU), studies
+# (Monte-Carlo studies of studies/*.toml, 500 trials x 2 modes each: hours on 2 cores;
+# TRIALS=N for fewer) and studybench (the study speed target: 100 gap trials with the CNN,
+# exact map and camera). Timing sections (bench, dostep, camera_speed, depth_source,
+# studybench) want an otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -139,6 +142,29 @@ camera_speed() {
   done
 }
 
+studies() {
+  # TRIALS=N runs N trials per study instead of the files' 500; --resume goes on from the
+  # rows already in out/results/studies/NAME (a killed run loses nothing).
+  for s in gap stones stairs mixed; do
+    say "studies: $s (studies/$s.toml)"
+    mkdir -p "$out/studies"
+    "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$out/studies/$s" --resume --json > "$out/studies/$s.json"
+    for p in "$out/studies/$s"/success_*.png; do
+      [ -f "$p" ] && cp "$p" "docs/results/study_${s}_$(basename "$p")"
+    done
+  done
+}
+
+studybench() {
+  # Timing: wants an otherwise idle machine.
+  for s in bench bench_camera; do
+    say "studybench: $s (studies/$s.toml)"
+    mkdir -p "$out/studies"
+    rm -rf "$out/studies/$s"
+    /usr/bin/time -f %e -o "$out/studies/$s.wall" "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$out/studies/$s" --json > "$out/studies/$s.json"
+  done
+}
+
 swing() {
   say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
   local d="$out/swing"; mkdir -p "$d"
@@ -259,7 +285,7 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|heuristics)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|heuristics|studies|studybench)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;

@@ -7,4 +7,5 @@ pub mod demo;
 pub mod map_figure;
 pub mod package;
 pub mod run;
+pub mod study;
 pub mod trial;

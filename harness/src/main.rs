@@ -1,7 +1,7 @@
 //! `hyq`: run the hyq_vfa FMU against MuJoCo HyQ, package it, and work with templates.
 
 use clap::{Parser, Subcommand};
-use hyq::{bench, camera_frame, demo, package, run};
+use hyq::{bench, camera_frame, demo, package, run, study};
 use hyq_training::{cnn, templates};
 
 #[derive(Parser, Debug)]
@@ -23,6 +23,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// One frame of HyQ's depth camera in a scene, as a PNG depth image.
     Camera(camera_frame::CameraArgs),
+    /// A Monte-Carlo study from a study file: randomised courses, robots and sensors;
+    /// success rates per correction mode with intervals, rows as JSON lines and Parquet.
+    Study(study::StudyArgs),
     /// Build the .fmu from the release library.
     Package(package::PackageArgs),
     /// Generate, label and show terrain templates.
@@ -50,6 +53,7 @@ fn main() {
         Command::Run(a) => run::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Camera(a) => camera_frame::run(a),
+        Command::Study(a) => study::run(a),
         Command::Package(a) => package::run(a),
         Command::Templates(c) => templates::run(c),
         Command::Bench(a) => bench::run(a),

@@ -3,7 +3,8 @@
 //! exact terrain, or a depth [`camera`] whose returns, placed with a drifting pose
 //! [`estimator`], build an elevation map by [`mapping`]), and the closed loop that runs
 //! an FMU against them ([`closed_loop`]), with what each swing did ([`landing`]), through the
-//! generic importer of `fmi2_import`; or the same loop against the plant FMU ([`fmu_plant`]).
+//! generic importer of `fmi2_import`; or the same loop against the plant FMU ([`fmu_plant`]);
+//! Monte-Carlo studies over generated courses, robots and sensors ([`study`]).
 
 pub mod camera;
 pub mod closed_loop;
@@ -16,3 +17,4 @@ pub mod paths;
 pub mod perception;
 pub mod plant;
 pub mod random;
+pub mod study;
