@@ -19,7 +19,8 @@ struct Cli {
 fn gap_run(mode: u32, seed: u64) -> RunSummary {
     let mode = format!("correction.mode={mode}");
     let seed = seed.to_string();
-    let args = Cli::parse_from(["hyq", "--scene", "gap", "--vx", "0.5", "--duration", "10", "--seed", &seed, "--set", &mode]).run;
+    // The exact map, as the issue that found seed 1002 ran it.
+    let args = Cli::parse_from(["hyq", "--scene", "gap", "--vx", "0.5", "--duration", "10", "--seed", &seed, "--set", &mode, "--perception", "exact"]).run;
     run_one(&args, common::load(), args.seed.unwrap_or(0), None).unwrap()
 }
 

@@ -126,7 +126,9 @@ fn gap_runs(jobs: &[(u32, u64)]) -> Vec<RunSummary> {
     // Any --seeds above 1 makes each seed perturb its start.
     let args = |mode: u32| {
         let mode = format!("correction.mode={mode}");
-        Cli::parse_from(["hyq", "--scene", "gap", "--vx", "0.5", "--duration", "9", "--seeds", "2", "--set", &mode]).run
+        // The exact map: what this test's thresholds were measured with (the camera's runs
+        // are in RESULTS, with their tilts).
+        Cli::parse_from(["hyq", "--scene", "gap", "--vx", "0.5", "--duration", "9", "--seeds", "2", "--set", &mode, "--perception", "exact"]).run
     };
     let fmu = common::load();
     jobs.par_iter().map(|&(mode, seed)| run_one(&args(mode), fmu, seed, None).unwrap()).collect()

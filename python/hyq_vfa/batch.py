@@ -36,6 +36,10 @@ def trial(seed: int, args: dict) -> dict:
                "--set", f"correction.mode={args['correction']}"]
         if args.get("push"):
             cmd += ["--push", args["push"]]
+        # The map's source, as `hyq run` takes it (its default: the camera).
+        if args.get("perception"):
+            cmd += ["--perception", args["perception"], "--perception-noise", str(args.get("perception_noise", 1.0)),
+                    "--drift", str(args.get("drift", 1.0))]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=args["timeout"], cwd=ROOT)
         if r.returncode != 0:
             return {"seed": seed, "failure": (r.stderr.strip() or f"exit code {r.returncode}")[-500:]}
@@ -94,6 +98,10 @@ def main(argv=None) -> int:
     ap.add_argument("--correction", type=int, default=0, help="0 off, 1 CNN, 2 heuristics")
     ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
     ap.add_argument("--timeout", type=float, default=600.0, help="per trial, s")
+    ap.add_argument("--perception", choices=["camera", "exact"], default="camera",
+                    help="the map's source: the robot's depth camera and its own map, or the exact terrain")
+    ap.add_argument("--perception-noise", type=float, default=1.0, help="camera noise, x nominal")
+    ap.add_argument("--drift", type=float, default=1.0, help="pose-estimate drift, x nominal")
     ap.add_argument("--dask", help="scheduler address, or 'local' for a LocalCluster; default: a local pool")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "out" / "batch"))
@@ -101,7 +109,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    args = {k: getattr(a, k) for k in ("scene", "vx", "duration", "correction", "push", "timeout")}
+    args = {k: getattr(a, k) for k in ("scene", "vx", "duration", "correction", "push", "timeout", "perception",
+                                       "perception_noise", "drift")}
     args["out"] = str(out)
     print(f"{a.trials} trials from seed {a.seed} ({'dask ' + a.dask if a.dask else 'local pool'})", file=sys.stderr)
     rows = run_batch(list(range(a.seed, a.seed + a.trials)), args, a.dask, a.workers)
