@@ -709,19 +709,43 @@ SECTIONS = [
 ]
 
 
+def previous_sections(path: pathlib.Path) -> tuple[str, dict[str, str]]:
+    """The document as committed: its measured-on line and each section's text by title, so
+    that a section whose raw output is not on this machine (out/results/ is not kept in
+    git) keeps what it showed instead of being dropped."""
+    try:
+        text = path.read_text()
+    except OSError:
+        return "", {}
+    chunks = text.split("\n## ")
+    measured = next((line + "\n" for line in chunks[0].splitlines() if line.startswith("Measured on: ")), "")
+    sections = {}
+    for chunk in chunks[1:]:
+        title, _, body = chunk.partition("\n")
+        sections[title.strip()] = body.strip("\n") + "\n"
+    return measured, sections
+
+
 def main(argv: list[str]) -> int:
     out = pathlib.Path(argv[1] if len(argv) > 1 else "out/results")
+    measured, kept = previous_sections(pathlib.Path(argv[2]) if len(argv) > 2 else pathlib.Path("docs/RESULTS.md"))
+    here = machine(out)
     parts = ["# Results\n",
              "Written by `bash scripts/results.sh`, which reruns every command named here and renders this "
              "page from their output (`scripts/results.py`); edit neither by hand. The README says what each "
-             "command does.\n",
-             machine(out)]
+             "command does. A section whose raw output was not on the machine that rendered the page keeps "
+             "the text it had, with the commit it ran at.\n",
+             measured if here == missing("machine") and measured else here]
     for title, render, section in SECTIONS:
         parts.append(f"## {title}\n")
+        body = render(out)
+        if body == missing(section) and title in kept:
+            parts.append(kept[title])
+            continue
         commit = out / f"{section}.commit"
         if commit.exists():
             parts.append(f"*`results.sh {section}` ran at commit `{commit.read_text().strip()}`.*\n")
-        parts.append(render(out))
+        parts.append(body)
     sys.stdout.write("\n".join(parts))
     return 0
 

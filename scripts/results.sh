@@ -292,5 +292,8 @@ for s in "${sections[@]}"; do
     *) echo "unknown section: $s" >&2; exit 2 ;;
   esac
 done
-.venv/bin/python scripts/results.py "$out" > docs/RESULTS.md
+# Rendered beside it first: the renderer reads the committed document for the sections not
+# rerun here, and a failed render leaves it as it was.
+.venv/bin/python scripts/results.py "$out" docs/RESULTS.md > docs/RESULTS.md.new
+mv docs/RESULTS.md.new docs/RESULTS.md
 say "wrote docs/RESULTS.md"

@@ -34,7 +34,8 @@
 
 use super::corrector::CellChooser;
 use super::heuristics::{preference_order, Criterion, Evaluation, Heuristic, HeuristicParams, JudgedSwing, CELL_CRITERIA};
-use super::template::{contact_heights, Cell, Leg, Template, TEMPLATE_CELLS};
+use super::template::{columns_within, contact_heights, Cell, Leg, Template, TEMPLATE_CELLS};
+use hyq_robot::kinematics::ReachShell;
 use nalgebra::Vector3;
 
 /// Heights of the touchdown table, m: from `GRID_MIN` in steps of `GRID_STEP`, covering
@@ -55,6 +56,13 @@ const NO_BOUND: i16 = i16::MAX;
 /// reachable for certain; the shin's bounds hold.
 const REACHABLE: u8 = 1;
 const SHIN_BOUNDED: u8 = 2;
+/// The reference's pose is beyond a joint limit for certain (the choice needs no more).
+const BEYOND_LIMITS: u8 = 4;
+/// How far inside its limits (for [`REACHABLE`]) or beyond one (for [`BEYOND_LIMITS`]), rad,
+/// a joint must be at every pose around an interval, and how little any joint may move from
+/// one of these poses to the next for the latter: inside, the pose found from the nominal
+/// one moves as little and stays on the same side.
+const LIMIT_MARGIN: f64 = 0.05;
 
 /// The arc onto one cell, tabulated.
 #[derive(Clone, Debug, Default)]
@@ -176,16 +184,29 @@ struct TouchdownTable {
     /// Per cell `[interval * columns + k]`: the lowest the shin can reach into column k,
     /// relative to the cell's height, in [`BOUND_UNIT`] rounded down ([`NO_BOUND`]: nowhere near).
     bounds: Vec<Vec<i16>>,
+    /// `[cell * GRID_LEVELS + level]`: the shin's ends (knee, and where the foot begins)
+    /// relative to the cell's height, where the leg reaches it.
+    shins: Vec<[Vector3<f64>; 2]>,
+    /// `[cell * INTERVALS + interval]`, where [`SHIN_BOUNDED`]: how far the shin's samples
+    /// may be, inside the interval, from the straight line between the ends' (m).
+    stray: Vec<f64>,
+    /// The shin's samples per pose, less one (the reference's `segment_samples`).
+    shin_steps: usize,
     /// The hip (HAA) joint's centre, template frame, and the longest the leg gets from it
     /// (its links end to end): a target farther away is out of reach whatever the pose.
     hip: Vector3<f64>,
     longest: f64,
+    /// Where the foot can be within the joint limits, and the leg's base in the template
+    /// frame (the shell is in the base frame): a target outside it fails reachability.
+    shell: ReachShell,
+    base: Vector3<f64>,
 }
 
 /// A leg's pose at one grid height: reached, within the limits, the shin's samples relative to the height.
 struct Pose {
     reached: bool,
     within: bool,
+    q: Vector3<f64>,
     shin: Vec<Vector3<f64>>,
 }
 
@@ -195,7 +216,7 @@ impl TouchdownTable {
         let nominal = m.touchdown(leg, &m.foot_on(Cell::CENTRE, 0.0));
         let [haa, hfe, kfe] = nominal.joints;
         let longest = (hfe - haa).norm() + (kfe - hfe).norm() + (nominal.foot - kfe).norm();
-        let mut table = TouchdownTable { flags: vec![0; TEMPLATE_CELLS * INTERVALS], columns: Vec::new(), bounds: Vec::new(), hip: haa, longest };
+        let mut table = TouchdownTable { flags: vec![0; TEMPLATE_CELLS * INTERVALS], columns: Vec::new(), bounds: Vec::new(), shins: vec![[Vector3::repeat(f64::NAN); 2]; TEMPLATE_CELLS * GRID_LEVELS], stray: vec![f64::INFINITY; TEMPLATE_CELLS * INTERVALS], shin_steps: 0, hip: haa, longest, shell: m.reach_shell(leg), base: m.base(leg) };
         for cell in Cell::all() {
             let pose = |g: f64| {
                 let td = m.touchdown(leg, &m.foot_on(cell, g));
@@ -206,25 +227,43 @@ impl TouchdownTable {
                 } else {
                     Vec::new()
                 };
-                Pose { reached, within: td.within_limits, shin }
+                Pose { reached, within: td.within_limits, q: td.q, shin }
             };
             let poses: Vec<Pose> = (0..GRID_LEVELS).map(|j| pose(grid(j))).collect();
+            for (j, x) in poses.iter().enumerate() {
+                if let (Some(&knee), Some(&end)) = (x.shin.first(), x.shin.last()) {
+                    table.shins[cell.index() * GRID_LEVELS + j] = [knee, end];
+                    table.shin_steps = x.shin.len() - 1;
+                }
+            }
             let mut per_interval = vec![[f64::INFINITY; TEMPLATE_CELLS]; INTERVALS];
-            let reachable = |x: &Pose| x.reached && x.within;
+            let limits = m.joint_limits(leg);
+            let reachable = |x: &Pose| x.reached && x.within && (0..3).all(|k| x.q[k] > limits[k].0 + LIMIT_MARGIN && x.q[k] < limits[k].1 - LIMIT_MARGIN);
+            // Joint k's pose is beyond its lower (-1) or upper (+1) limit by the margin.
+            let beyond = |x: &Pose, k: usize, side: f64| x.reached && side * (x.q[k] - if side > 0.0 { limits[k].1 } else { limits[k].0 }) > LIMIT_MARGIN;
             for (i, pair) in poses.windows(2).enumerate() {
                 let (a, b) = (&pair[0], &pair[1]);
+                let around = &poses[i.saturating_sub(1)..(i + 3).min(GRID_LEVELS)];
+                if i >= 1 && i + 3 <= GRID_LEVELS {
+                    let steady = around.windows(2).all(|w| (w[1].q - w[0].q).amax() < LIMIT_MARGIN);
+                    if steady && (0..3).any(|k| [-1.0, 1.0].iter().any(|&side| around.iter().all(|x| beyond(x, k, side)))) {
+                        let mid = pose(0.5 * (grid(i) + grid(i + 1)));
+                        if (0..3).any(|k| [-1.0, 1.0].iter().any(|&side| around.iter().chain([&mid]).all(|x| beyond(x, k, side)))) {
+                            table.flags[cell.index() * INTERVALS + i] = BEYOND_LIMITS;
+                        }
+                    }
+                }
                 // Certain only where the leg reaches the cell within its limits at both ends
                 // and a grid step beyond them: near the limits and beyond, the solution from
                 // the nominal pose jumps between branches from one height to the next, so
                 // there (tall obstacles) the reference's pose decides.
-                let around = &poses[i.saturating_sub(1)..(i + 3).min(GRID_LEVELS)];
                 if !around.iter().all(reachable) {
                     continue;
                 }
                 let mut flags = REACHABLE;
                 // The pose half way, to see how far the samples stray from the ends inside.
                 let mid = pose(0.5 * (grid(i) + grid(i + 1)));
-                if a.shin.len() == b.shin.len() && mid.shin.len() == a.shin.len() {
+                if a.shin.len() == b.shin.len() && mid.shin.len() == a.shin.len() && a.shin.len() == table.shin_steps + 1 {
                     // Every sample between the ends stays within `grown` of one of them, so
                     // its sphere lies inside theirs grown as much.
                     let apart = |x: &[Vector3<f64>], y: &[Vector3<f64>]| x.iter().zip(y).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
@@ -236,6 +275,12 @@ impl TouchdownTable {
                             lowest[col.index()] = lowest[col.index()].min(t);
                         }
                     }
+                    // Between the ends the shin's ends leave the straight line between theirs
+                    // by about what they do half way: twice that, plus the slack, bounds it.
+                    let off_line = |x: &Vector3<f64>, y: &Vector3<f64>, m: &Vector3<f64>| (m - (x + y) * 0.5).norm();
+                    let (ka, kb, km) = (a.shin[0], b.shin[0], mid.shin[0]);
+                    let (ea, eb, em) = (a.shin[table.shin_steps], b.shin[table.shin_steps], mid.shin[table.shin_steps]);
+                    table.stray[cell.index() * INTERVALS + i] = 2.0 * off_line(&ka, &kb, &km).max(off_line(&ea, &eb, &em)) + DRIFT_SLACK;
                     flags |= SHIN_BOUNDED;
                 }
                 table.flags[cell.index() * INTERVALS + i] = flags;
@@ -277,13 +322,52 @@ impl TouchdownTable {
         self.flags.get(c * INTERVALS + i).map(|&f| (f, i))
     }
 
-    /// Whether the shin, for certain, touches no column of `hs` on cell `c` at height `h` in interval `i`.
+    /// Whether the shin, for certain, touches no column of `hs` on cell `c` at height `h` in
+    /// interval `i` (by the bounds: cheap, and enough for most cells).
     #[inline]
     fn shin_clear(&self, c: usize, i: usize, h: f64, hs: &[f64; TEMPLATE_CELLS]) -> bool {
         let (Some(columns), Some(bounds)) = (self.columns.get(c), self.bounds.get(c)) else { return false };
         let Some(bounds) = bounds.get(i * columns.len()..(i + 1) * columns.len()) else { return false };
         // NaN (unknown) compares false: no obstacle, as in the reference.
         columns.iter().zip(bounds).all(|(&b, &bound)| !(hs.get(b as usize).is_some_and(|&x| x - h > bound as f64 * BOUND_UNIT)))
+    }
+
+    /// The shin on cell `c` at height `h` in interval `i` against the heights `hs` where the
+    /// bounds do not clear it: Some(false) it touches no column for certain, Some(true) it
+    /// touches one for certain, None the reference's pose must decide.
+    fn shin_hits(&self, c: usize, i: usize, h: f64, heights: &Heights, p: &HeuristicParams) -> Option<bool> {
+        let hs = &heights.hs;
+        // The shin at this height from its ends' at the interval's, each
+        // sample within `stray` of where the reference's pose puts it, so a column inside
+        // the spheres shrunk by that much is touched, and one outside them grown as much is not.
+        let [ka, ea] = *self.shins.get(c * GRID_LEVELS + i)?;
+        let [kb, eb] = *self.shins.get(c * GRID_LEVELS + i + 1)?;
+        let stray = *self.stray.get(c * INTERVALS + i)?;
+        let s = (h - grid(i)) / GRID_STEP;
+        let lift = Vector3::new(0.0, 0.0, h);
+        let (knee, end) = (ka + (kb - ka) * s + lift, ea + (eb - ea) * s + lift);
+        let n = self.shin_steps.max(1);
+        // The reaches of `contact_heights` for the spheres shrunk and grown.
+        let (inner, outer) = (p.shin_radius - stray - p.collision_tolerance, p.shin_radius + stray - p.collision_tolerance);
+        let mut clear = true;
+        for j in 0..=n {
+            let q = knee + (end - knee) * (j as f64 / n as f64);
+            // A sphere whose bottom is above every column touches none (the reference's test too).
+            if q.z - (p.shin_radius + stray) >= heights.top {
+                continue;
+            }
+            for (col, side) in columns_within(&q, outer) {
+                // NaN (unknown) compares false: no obstacle, as in the reference.
+                let Some(&x) = hs.get(col.index()) else { continue };
+                if x > q.z - (outer * outer - side).sqrt() {
+                    if inner > 0.0 && side < inner * inner && x > q.z - (inner * inner - side).sqrt() {
+                        return Some(true);
+                    }
+                    clear = false;
+                }
+            }
+        }
+        clear.then_some(false)
     }
 }
 
@@ -348,7 +432,7 @@ impl FastHeuristic {
         let heights = Heights::of(t);
         let mut rejected = [0u8; TEMPLATE_CELLS];
         for cell in Cell::all() {
-            rejected[cell.index()] = self.criteria(t, &heights, cell, false);
+            rejected[cell.index()] = self.criteria(t, &heights, cell);
         }
         self.reference.conclude(t.leg, rejected)
     }
@@ -357,18 +441,48 @@ impl FastHeuristic {
     /// `optimal`, computing only the cells the choice needs.
     pub fn best(&self, t: &Template) -> Option<Cell> {
         let heights = Heights::of(t);
-        // Per cell: 0 not computed yet, 1 passes its own criteria, 2 fails one.
-        let mut state = [0u8; TEMPLATE_CELLS];
+        let mut state = [Quick::NotYet; TEMPLATE_CELLS];
         let order = &self.order[!t.leg.is_left() as usize];
         'candidates: for &c in order {
+            // A candidate's disk is tried with what the tables decide first, so that the
+            // reference's pose is computed only for cells of disks that nothing else rules out.
+            let mut pending = false;
             for &(dr, dc) in &self.disk {
                 let Some(nb) = c.offset_by(dr, dc) else { continue };
                 let s = &mut state[nb.index()];
-                if *s == 0 {
-                    *s = if self.criteria(t, &heights, nb, true) & CELL_CRITERIA != 0 { 2 } else { 1 };
+                if *s == Quick::NotYet {
+                    *s = match self.decided(t, &heights, nb, true) {
+                        Ok(bits) if bits & CELL_CRITERIA != 0 => Quick::Fails,
+                        Ok(_) => Quick::Passes,
+                        Err(_) => match self.touchdown_table(t.leg, nb, heights.hs[nb.index()]) {
+                            Some(_) => Quick::NeedsShin,
+                            None => Quick::NeedsPose,
+                        },
+                    };
                 }
-                if *s == 2 {
-                    continue 'candidates;
+                match *s {
+                    Quick::Fails => continue 'candidates,
+                    Quick::NeedsShin | Quick::NeedsPose => pending = true,
+                    _ => {}
+                }
+            }
+            if pending {
+                // The shins the tabulated poses decide first (cheap), then the reference's poses.
+                for needs in [Quick::NeedsShin, Quick::NeedsPose] {
+                    for &(dr, dc) in &self.disk {
+                        let Some(nb) = c.offset_by(dr, dc) else { continue };
+                        let s = &mut state[nb.index()];
+                        if *s == needs {
+                            *s = match self.touchdown(t, &heights, nb, true, needs == Quick::NeedsPose) {
+                                Some(bits) if bits & CELL_CRITERIA != 0 => Quick::Fails,
+                                Some(_) => Quick::Passes,
+                                None => Quick::NeedsPose,
+                            };
+                        }
+                        if *s == Quick::Fails {
+                            continue 'candidates;
+                        }
+                    }
                 }
             }
             return Some(c);
@@ -376,21 +490,32 @@ impl FastHeuristic {
         None
     }
 
-    /// Criteria 1 to 4 (and unknown) of one cell; with `any`, only whether one fails
-    /// (the first failing found, cheapest first).
+    /// Criteria 1 to 4 (and unknown) of one cell.
     #[inline]
-    fn criteria(&self, t: &Template, heights: &Heights, cell: Cell, any: bool) -> u8 {
+    fn criteria(&self, t: &Template, heights: &Heights, cell: Cell) -> u8 {
+        match self.decided(t, heights, cell, false) {
+            Ok(bits) => bits,
+            Err(bits) => bits | self.touchdown(t, heights, cell, false, true).unwrap_or_default(),
+        }
+    }
+
+    /// Criteria 1 to 4 (and unknown) of one cell as far as the tables decide them: Ok with
+    /// every criterion's bit, or Err with those of the others when reachability and the
+    /// shin need the reference's pose. With `any`, only whether one fails (the first
+    /// failing found, cheapest first).
+    #[inline]
+    fn decided(&self, t: &Template, heights: &Heights, cell: Cell, any: bool) -> Result<u8, u8> {
         let c = cell.index();
         let h = heights.hs[c];
         if h.is_nan() {
-            return Criterion::Unknown.bit();
+            return Ok(Criterion::Unknown.bit());
         }
         let r = &self.reference;
         let mut bits = 0;
         if r.is_rough(t, cell, h) {
             bits |= Criterion::Roughness.bit();
             if any {
-                return bits;
+                return Ok(bits);
             }
         }
         let foot = || r.motion().foot_on(cell, h);
@@ -401,21 +526,66 @@ impl FastHeuristic {
         if frontal {
             bits |= Criterion::FrontalCollision.bit();
             if any {
-                return bits;
+                return Ok(bits);
             }
         }
-        let table = self.touchdowns.get(t.leg.index());
+        let Some(table) = self.touchdowns.get(t.leg.index()) else { return Err(bits) };
         // Beyond the leg's length from the hip: the reference's foot falls short by more than its tolerance.
-        if table.is_some_and(|table| (foot() - table.hip).norm() > table.longest + 2.0 * r.params().ik_tolerance) {
-            return bits | Criterion::Reachability.bit();
+        if (foot() - table.hip).norm() > table.longest + 2.0 * r.params().ik_tolerance {
+            return Ok(bits | Criterion::Reachability.bit());
         }
-        let at = table.and_then(|table| Some((table, table.at(c, h)?)));
+        let at = table.at(c, h);
+        let flags = at.map_or(0, |(f, _)| f);
+        // For the choice, a failure is enough: beyond the limits, or outside the shell, the
+        // reference's pose is short of the cell or beyond a joint limit (which of the two,
+        // and the shin of a pose beyond the limits, only the full verdict needs).
+        if any && (flags & BEYOND_LIMITS != 0 || (flags & REACHABLE == 0 && table.shell.excludes(&(foot() - table.base), r.params().ik_tolerance))) {
+            return Ok(bits | Criterion::Reachability.bit());
+        }
         match at {
-            Some((table, (flags, i))) if flags & REACHABLE != 0 && flags & SHIN_BOUNDED != 0 && table.shin_clear(c, i, h, &heights.hs) => bits,
-            // Near the shin, or near the reach's limits: the reference's pose decides.
-            _ => bits | r.touchdown_criteria(t, heights.top, &foot()),
+            Some((flags, i)) if flags & REACHABLE != 0 && flags & SHIN_BOUNDED != 0 && table.shin_clear(c, i, h, &heights.hs) => Ok(bits),
+            // Near a column, or near the reach's limits: [`Self::touchdown`] decides.
+            _ => Err(bits),
         }
     }
+
+    /// Reachability and the shin of a cell [`Self::decided`] left open: the shin from the
+    /// tabulated poses where they decide it, elsewhere (with `pose`; None without) the
+    /// reference's pose. With `any`, only whether one fails: a shin that touches for
+    /// certain fails the cell whatever its reach, while the full verdict takes the
+    /// reference's pose there (near its limits the leg may fail to reach too).
+    fn touchdown(&self, t: &Template, heights: &Heights, cell: Cell, any: bool, pose: bool) -> Option<u8> {
+        let (c, h, r) = (cell.index(), heights.hs[cell.index()], &self.reference);
+        if let Some((table, i)) = self.touchdown_table(t.leg, cell, h) {
+            match table.shin_hits(c, i, h, heights, r.params()) {
+                Some(true) if any => return Some(Criterion::ShinCollision.bit()),
+                Some(false) => return Some(0),
+                _ => {}
+            }
+        }
+        pose.then(|| r.touchdown_criteria(t, heights.top, &r.motion().foot_on(cell, h)))
+    }
+
+    /// The leg's table and the interval of cell `cell` at height `h` where the tables hold
+    /// its poses: reachable, the shin bounded.
+    #[inline]
+    fn touchdown_table(&self, leg: Leg, cell: Cell, h: f64) -> Option<(&TouchdownTable, usize)> {
+        let table = self.touchdowns.get(leg.index())?;
+        let (flags, i) = table.at(cell.index(), h)?;
+        (flags & REACHABLE != 0 && flags & SHIN_BOUNDED != 0).then_some((table, i))
+    }
+}
+
+/// What [`FastHeuristic::best`] knows of a cell's own criteria.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Quick {
+    NotYet,
+    Passes,
+    Fails,
+    /// Passes what the bounds decide; the tabulated poses decide the shin.
+    NeedsShin,
+    /// Passes what the tables decide; the reference's pose decides the rest.
+    NeedsPose,
 }
 
 impl CellChooser for &FastHeuristic {

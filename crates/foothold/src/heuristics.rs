@@ -429,7 +429,10 @@ pub(crate) mod tests {
                 t.heights[c.row][c.col] = 0.4;
             }
             let e = h.evaluate(&t);
-            for c in Cell::all().filter(|&c| inner(c)) {
+            // Not the front row of a front leg: 14 cm ahead of the nominal foothold it is
+            // under the hip, where the knee folded almost to its limit reaches the block's top.
+            let under_hip = |c: Cell| leg.is_front() && c.offset().0 == 7;
+            for c in Cell::all().filter(|&c| inner(c) && !under_hip(c)) {
                 assert!(e.rejects(c, Criterion::Reachability), "{leg:?} {c:?}");
             }
             for c in Cell::all().filter(|&c| outer(c) && c.offset().0.abs() <= 4) {

@@ -193,6 +193,16 @@ impl NominalMotion {
     }
 
     /// Base origin at touchdown in the template frame, m (the trunk is horizontal).
+    /// The joint limits of `leg` (HAA, HFE, KFE: lower, upper), rad.
+    pub fn joint_limits(&self, leg: Leg) -> [(f64, f64); 3] {
+        self.kin.legs[leg.index()].joints.each_ref().map(|j| (j.lower, j.upper))
+    }
+
+    /// Where the foot of `leg` can be within its joint limits (base frame).
+    pub fn reach_shell(&self, leg: Leg) -> hyq_robot::kinematics::ReachShell {
+        self.kin.reach_shell(leg.index())
+    }
+
     pub fn base(&self, leg: Leg) -> Vector3<f64> {
         self.base[leg.index()]
     }

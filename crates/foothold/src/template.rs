@@ -152,20 +152,27 @@ fn index_span(x: f64, reach: f64) -> Option<(usize, usize)> {
 /// per cell (which the CNN's clearance planes tabulate).
 pub fn contact_heights(centre: &Vector3<f64>, radius: f64, tolerance: f64) -> impl Iterator<Item = (Cell, f64)> {
     let reach = radius - tolerance;
+    let cz = centre.z;
+    columns_within(centre, reach).map(move |(cell, side)| (cell, cz - (reach * reach - side).sqrt()))
+}
+
+/// The cells whose square lies within `reach` of `centre` sideways, each with the square
+/// of that distance (none when `reach` is not positive or anything is not finite).
+pub fn columns_within(centre: &Vector3<f64>, reach: f64) -> impl Iterator<Item = (Cell, f64)> {
     let valid = reach > 0.0 && reach.is_finite() && centre.iter().all(|v| v.is_finite());
     let span = |x: f64| if valid { index_span(x, reach) } else { None };
     let (rows, cols) = match (span(centre.x), span(centre.y)) {
         (Some((r0, r1)), Some((c0, c1))) => (r0..=r1, c0..=c1),
         _ => (1..=0, 1..=0),
     };
-    let (cx, cy, cz) = (centre.x, centre.y, centre.z);
+    let (cx, cy) = (centre.x, centre.y);
     rows.flat_map(move |row| cols.clone().map(move |col| Cell { row, col })).filter_map(move |cell| {
         let p = cell.position();
         let half = CELL_SIZE / 2.0;
         let dx = ((cx - p.x).abs() - half).max(0.0);
         let dy = ((cy - p.y).abs() - half).max(0.0);
         let side = dx * dx + dy * dy;
-        (side < reach * reach).then(|| (cell, cz - (reach * reach - side).sqrt()))
+        (side < reach * reach).then_some((cell, side))
     })
 }
 

@@ -50,6 +50,39 @@ pub struct IkSolution {
     pub within_limits: bool,
 }
 
+/// Bounds, from outside, of where a leg's foot centre can be with every joint within its
+/// limits (the base frame): HFE's centre circles HAA's axis at a fixed radius and height
+/// along it, and the foot lies between `min` and `max` from HFE's centre (the knee's
+/// range). HFE's own limits and HAA's are not used, so a target outside this shell is out
+/// of reach for certain, one inside it may or may not be reachable.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReachShell {
+    /// HAA's centre and axis (unit), base frame.
+    pub centre: Vector3<f64>,
+    pub axis: Vector3<f64>,
+    /// HFE's centre: along the axis from HAA's centre, and away from the axis, m.
+    pub hfe_axial: f64,
+    pub hfe_radius: f64,
+    /// Nearest and farthest the foot centre gets from HFE's centre, m.
+    pub min: f64,
+    pub max: f64,
+}
+
+impl ReachShell {
+    /// Whether no configuration within the joint limits puts the foot centre within
+    /// `tolerance` of `target` (base frame), for certain (a hair of rounding spared).
+    pub fn excludes(&self, target: &Vector3<f64>, tolerance: f64) -> bool {
+        let t = target - self.centre;
+        let along = t.dot(&self.axis) - self.hfe_axial;
+        let away = (t - self.axis * t.dot(&self.axis)).norm();
+        // From the target to HFE's circle: nearest and farthest.
+        let near = (along * along + (away - self.hfe_radius).powi(2)).sqrt();
+        let far = (along * along + (away + self.hfe_radius).powi(2)).sqrt();
+        const ROUNDING: f64 = 1e-9;
+        near > self.max + tolerance + ROUNDING || far < self.min - tolerance - ROUNDING
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Kinematics {
     pub legs: [LegChain; N_LEGS],
@@ -177,18 +210,26 @@ impl Kinematics {
         const TOLERANCE: f64 = 1e-9;
         // Damping keeps steps bounded near singular (fully stretched) configurations.
         const DAMPING2: f64 = 1e-6;
+        const MAX_STEP: f64 = 0.5;
         let mut q = *guess;
         let mut error = f64::INFINITY;
-        for _ in 0..ITERATIONS {
+        for i in 0..ITERATIONS {
             let (p, j) = self.foot_jacobian(leg, &q);
             let e = target - p;
             error = e.norm();
-            if error < TOLERANCE {
+            // No step after the last error: the limits are judged on the pose it measures.
+            if error < TOLERANCE || i + 1 == ITERATIONS {
                 break;
             }
             let jjt = j * j.transpose() + Matrix3::identity() * DAMPING2;
             match jjt.try_inverse() {
-                Some(inv) => q += j.transpose() * (inv * e),
+                // A step is at most MAX_STEP per joint: near a singularity (the foot close to
+                // HAA's axis) an undamped-enough step can spin a joint by whole turns, onto
+                // an angle outside its limits for the same pose, or onto the other knee branch.
+                Some(inv) => {
+                    let step = j.transpose() * (inv * e);
+                    q += step * (MAX_STEP / step.amax()).min(1.0);
+                }
                 None => break,
             }
         }
@@ -223,6 +264,35 @@ impl Kinematics {
             }
         }
         moment / self.total_mass
+    }
+
+    /// The shell that holds the foot of `leg` at every configuration within its joint
+    /// limits (see [`ReachShell`]).
+    pub fn reach_shell(&self, leg: usize) -> ReachShell {
+        let [haa, hfe, kfe] = &self.legs[leg].joints;
+        let axis = haa.origin.rotation * haa.axis.into_inner();
+        // HFE's centre about HAA's axis: it circles it, at a fixed height along the axis.
+        let o = haa.axis.into_inner();
+        let hfe_at = hfe.origin.translation.vector;
+        let hfe_axial = hfe_at.dot(&o);
+        let hfe_radius = (hfe_at - o * hfe_axial).norm();
+        // The foot from HFE's centre is L1 + R(k, q) L2 (q the knee's angle), so its
+        // distance there is a function of the knee alone: |L1|^2 + |L2|^2 + 2 (P cos q + Q sin q + S).
+        let l1 = kfe.origin.rotation.inverse() * kfe.origin.translation.vector;
+        let l2 = self.legs[leg].foot.translation.vector;
+        let k = kfe.axis.into_inner();
+        let (p, q, s) = (l1.dot(&l2) - l1.dot(&k) * k.dot(&l2), l1.dot(&k.cross(&l2)), l1.dot(&k) * k.dot(&l2));
+        let d2 = |a: f64| l1.norm_squared() + l2.norm_squared() + 2.0 * (p * a.cos() + q * a.sin() + s);
+        let stationary = q.atan2(p);
+        let mut candidates = vec![kfe.lower, kfe.upper];
+        for n in -3..=3 {
+            let a = stationary + n as f64 * std::f64::consts::PI;
+            if a > kfe.lower && a < kfe.upper {
+                candidates.push(a);
+            }
+        }
+        let (min2, max2) = candidates.iter().map(|&a| d2(a).max(0.0)).fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        ReachShell { centre: haa.origin.translation.vector, axis, hfe_axial, hfe_radius, min: min2.sqrt(), max: max2.sqrt() }
     }
 
     /// Clamp a joint configuration of `leg` into its URDF limits.
@@ -290,6 +360,27 @@ mod tests {
                 let dv = (potential(leg, &(q + dq)) - potential(leg, &(q - dq))) / 2e-6;
                 assert!((tau[c] - dv).abs() < 1e-5, "leg {leg} joint {c}: {} vs {dv}", tau[c]);
             }
+        }
+    }
+
+    #[test]
+    fn the_reach_shell_holds_every_foot_within_the_limits() {
+        let k = kin();
+        let mut state = 7u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for leg in 0..N_LEGS {
+            let shell = k.reach_shell(leg);
+            let j = &k.legs[leg].joints;
+            for _ in 0..20_000 {
+                let q = Vector3::from_fn(|i, _| j[i].lower + (j[i].upper - j[i].lower) * next());
+                assert!(!shell.excludes(&k.foot_position(leg, &q), 0.0), "leg {leg}: {q:?}");
+            }
+            // At the hip, and a metre away: out of reach.
+            assert!(shell.excludes(&j[0].origin.translation.vector, 0.001));
+            assert!(shell.excludes(&(j[0].origin.translation.vector + Vector3::new(0.0, 0.0, -1.0)), 0.001));
         }
     }
 
