@@ -383,6 +383,7 @@ def masters(out: pathlib.Path) -> str:
         ("OSP libcosim (libcosimpy), 2 local slaves", "libcosim", "python -m hyq_vfa.cosim --stop-time 15 --json"),
         ("`fmpy simulate` of the container FMU", "container", "python -m hyq_vfa.trial_fmu --simulate 15"),
         ("the Python loop (both FMUs through fmpy)", "python", "python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --perception exact --json"),
+        ("fmpy's SSP master (`fmpy.ssp`) on `hyq_trial.ssp`, 10 s", "fmpy_ssp", "python -m hyq_vfa.ssp --stop-time 10 --json"),
     ]:
         r = load(d / f"{name}.json")
         if r is None:
@@ -400,10 +401,11 @@ def masters(out: pathlib.Path) -> str:
             "section's start / end; so they are low bounds, not the machine's speed); libcosim's includes neither its "
             "set-up of the 5,176 connections nor the FMUs' loading.\n\n"
             + table(["master", "crossed", "fell", "real-time factor", "command"], rows)
-            + "\nNot in the table: `fmpy.ssp.simulate_ssp` of `hyq_trial.ssp` stops at its first step, because fmpy's SSP "
-              "master gives every connected input 0.0 before any output was read (the controller refuses a zero "
-              "quaternion); `CosimExecution.from_ssp_file` of the same SSP grew past 9 GB of memory in its set-up and "
-              "was stopped.\n")
+            + "\nfmpy's SSP master gives every connected input 0.0 before it has read any output: the controller answers "
+              "that first step with zero torques and fmi2Warning (no robot state yet), and the SSP's parameter bindings "
+              "(the default experiment) are handed to it by `hyq_vfa.ssp`, since fmpy reads them but does not apply "
+              "them by itself. Not in the table: `CosimExecution.from_ssp_file` of the same SSP grew past 9 GB of memory "
+              "in its set-up and was stopped.\n")
 
 
 def heuristics(out: pathlib.Path) -> str:

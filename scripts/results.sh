@@ -247,6 +247,8 @@ masters() {
   .venv/bin/python -m hyq_vfa.cosim --stop-time 15 --json > "$d/libcosim.json"
   .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 > "$d/container.json"
   .venv/bin/python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --perception exact --json > "$d/python.json"
+  # fmpy's SSP master moves every value through Python one call at a time: 10 s (about 7 min).
+  .venv/bin/python -m hyq_vfa.ssp --stop-time 10 --json > "$d/fmpy_ssp.json"
   cut -d' ' -f1-3 /proc/loadavg >> "$d/loadavg.txt"
 }
 

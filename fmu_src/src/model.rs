@@ -1,7 +1,7 @@
 //! The HyQ controller as an FMI model: reads the inputs, runs the controller,
 //! writes the outputs. The only file that knows both the variables and the legs.
 
-use fmi2_export::{Io, Model, Variables};
+use fmi2_export::{Io, Model, Stepped, Variables};
 use hyq_locomotion::gait::GaitParams;
 use hyq_robot::kinematics::Kinematics;
 use hyq_locomotion::controller::{Command, Locomotion, LocomotionParams, LocomotionState, NominalFootholds};
@@ -62,6 +62,17 @@ const CORRECTOR: fn(f64) -> CorrectorParams =
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {
     let i = vr as usize;
     Vector3::new(io.real[i], io.real[i + 1], io.real[i + 2])
+}
+
+/// Why a step with no state yet is passive.
+const UNCONNECTED: &str = "base.orientation is all zero: no robot state has reached the controller yet (a master that \
+     steps before passing any output on); the joint torques are zero for this step and the controller has not started";
+
+/// The orientation exactly all zero: no state was ever set (a quaternion that is only far
+/// from unit length is still refused as a bad input).
+fn unconnected(io: &Io) -> bool {
+    let o = real::BASE_ORIENTATION as usize;
+    io.real[o..o + 4].iter().all(|&v| v == 0.0)
 }
 
 fn read_state(io: &Io) -> Result<RobotState, String> {
@@ -261,7 +272,11 @@ impl Model for HyqModel {
         self.compute(io, 0.0)
     }
 
-    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<(), String> {
+    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<Stepped, String> {
+        if unconnected(io) {
+            io.real[real::JOINT_TORQUE as usize..real::JOINT_TORQUE as usize + N_JOINTS].fill(0.0);
+            return Ok(Stepped::Warning(UNCONNECTED));
+        }
         // Long communication steps are cut into ticks the filters are stable with.
         let n = (h / config::MAX_TICK).ceil().max(1.0) as usize;
         let mut evaluation = 0.0;
@@ -270,7 +285,7 @@ impl Model for HyqModel {
             evaluation += io.real[real::EVALUATION_TIME as usize];
         }
         io.real[real::EVALUATION_TIME as usize] = evaluation;
-        Ok(())
+        Ok(Stepped::Done)
     }
 
     fn save(&self) -> Result<Vec<u8>, String> {

@@ -67,6 +67,11 @@ pub fn connections() -> Vec<Connection> {
     all
 }
 
+/// The plant's diagnostics (`trial.*` outputs), which no controller input takes.
+pub fn trial_outputs() -> Vec<Variable> {
+    model_description::plant::variables().into_iter().filter(|v| v.causality == Causality::Output && v.name.starts_with("trial.")).collect()
+}
+
 fn type_element(t: VarType) -> &'static str {
     match t {
         VarType::Real => "ssc:Real",
@@ -97,6 +102,13 @@ pub fn ssd(controller_fmu: &str, plant_fmu: &str) -> String {
                 if component == name {
                     let _ = writeln!(w, r#"          <ssd:Connector name="{}" kind="{kind}"><{}/></ssd:Connector>"#, escape(&v.name), type_element(v.var_type));
                 }
+            }
+        }
+        // The trial's verdicts, connected to nothing: a master records connectors, so these
+        // are what tells it whether HyQ crossed.
+        if name == PLANT {
+            for v in trial_outputs() {
+                let _ = writeln!(w, r#"          <ssd:Connector name="{}" kind="output"><{}/></ssd:Connector>"#, escape(&v.name), type_element(v.var_type));
             }
         }
         let _ = writeln!(w, "        </ssd:Connectors>");
@@ -170,5 +182,9 @@ mod tests {
         assert!(x.contains(r#"startElement="plant" startConnector="map.height[80,64]" endElement="controller" endConnector="map.height[80,64]""#));
         assert!(x.contains(r#"<ssv:Parameter name="command.velocity.x"><ssv:Real value="0.5"/>"#));
         assert_eq!(x.matches("<ssd:Connection ").count(), connections().len());
+        // The verdicts are there for a master to record.
+        for name in ["trial.fell", "trial.crossed", "trial.distance"] {
+            assert!(x.contains(&format!(r#"<ssd:Connector name="{name}" kind="output">"#)), "{name}");
+        }
     }
 }

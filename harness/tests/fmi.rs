@@ -162,6 +162,31 @@ fn nan_or_inf_input_is_refused_with_its_name_and_not_stored() {
 }
 
 #[test]
+fn a_step_before_any_state_is_passive_with_a_warning_and_a_bad_quaternion_is_refused() {
+    // fmpy's SSP master sets every connected input to 0.0 before it has read any output.
+    let fmu = common::load();
+    let d = fmu.description.clone();
+    let quaternion = d.vrs(&["base.orientation.w", "base.orientation.x", "base.orientation.y", "base.orientation.z"], ScalarType::Real).unwrap();
+    let mut i = ready(fmu);
+    i.set_debug_logging(true, &["logStatusWarning"]).unwrap();
+    i.set_real(&quaternion, &[0.0; 4]).unwrap();
+    i.do_step(0.0, DT).unwrap();
+    let warned = i.messages().iter().any(|m| m.status == Fmi2Status::Warning as i32 && m.category == "logStatusWarning" && m.message.contains("no robot state"));
+    assert!(warned, "{:?}", i.messages());
+    assert!(torques(&i).iter().all(|&t| t == 0.0), "{:?}", torques(&i));
+    // Once a state arrives the controller starts, and steps without a warning.
+    i.set_real(&quaternion, &[1.0, 0.0, 0.0, 0.0]).unwrap();
+    let before = i.messages().len();
+    i.do_step(DT, DT).unwrap();
+    assert!(i.messages()[before..].iter().all(|m| m.status < Fmi2Status::Warning as i32), "{:?}", i.messages());
+    assert!(torques(&i).iter().any(|&t| t != 0.0));
+    // A quaternion far from unit length is a bad input, not a missing one.
+    i.set_real(&quaternion, &[0.3, 0.0, 0.0, 0.0]).unwrap();
+    let r = i.do_step(2.0 * DT, DT);
+    refused(&i, r, "not a unit quaternion");
+}
+
+#[test]
 fn terminate_ends_stepping_and_keeps_the_outputs_readable() {
     let fmu = common::load();
     let mut i = ready(fmu);

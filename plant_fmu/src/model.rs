@@ -4,7 +4,7 @@
 //! physics step the torques are applied and MuJoCo steps, the perception follows the new
 //! state, and every map period the map window is refreshed.
 
-use fmi2_export::{Io, Model, Variables};
+use fmi2_export::{Io, Model, Stepped, Variables};
 use hyq_robot::legs::N_LEGS;
 use hyq_sim::closed_loop::{state_vector, Sample};
 use hyq_sim::perception::{exact_scan, CameraSetup, Perception, PerceptionMode, TerrainScan, MAP_PERIOD_STEPS};
@@ -211,7 +211,7 @@ impl Model for PlantModel {
         Ok(())
     }
 
-    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<(), String> {
+    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<Stepped, String> {
         let Some(trial) = self.trial.as_mut() else {
             return Err("the plant was not initialised".into());
         };
@@ -224,7 +224,7 @@ impl Model for PlantModel {
             s = trial.step(io)?;
         }
         trial.write(io, &s);
-        Ok(())
+        Ok(Stepped::Done)
     }
 
     fn save(&self) -> Result<Vec<u8>, String> {

@@ -9,13 +9,12 @@ Usage: python -m hyq_vfa.cosim [--stop-time 15] [--json]
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from fmpy import read_model_description
 
-from .trial_fmu import CONTROLLER, PARAMETERS, PLANT, connections
+from .trial_fmu import CONTROLLER, PARAMETERS, PLANT, connections, report
 
 ROOT = Path(__file__).resolve().parents[2]
 STEP_NS = 1_000_000  # 1 ms
@@ -63,8 +62,7 @@ def main(argv=None):
     p.add_argument("--stop-time", type=float, default=15.0)
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    r = run(a.controller, a.plant, a.stop_time)
-    print(json.dumps(r) if a.json else "\n".join(f"{k:<16} {v}" for k, v in r.items()))
+    report(run(a.controller, a.plant, a.stop_time), a.json)
 
 
 if __name__ == "__main__":

@@ -150,6 +150,11 @@ def simulate(fmu: Path, stop_time: float) -> dict:
             "realtime_factor": stop_time / wall}
 
 
+def report(r: dict, as_json: bool) -> None:
+    """A master's result: one JSON line, or a key per line."""
+    print(json.dumps(r) if as_json else "\n".join(f"{k:<16} {v}" for k, v in r.items()))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--controller", type=Path, default=ROOT / "target/fmu/hyq_vfa.fmu")

@@ -78,6 +78,18 @@ def test_fmpy_reads_every_connection_of_the_ssp():
         {("plant", n, "controller", n) for n in plant_to_controller} | {("controller", n, "plant", n) for n in torques}
 
 
+def test_fmpy_ssp_runs_the_trial_with_the_ssps_bindings():
+    """fmpy's own SSP master: zeros to every input before any output is read (the controller
+    answers that step with zero torques and a warning), then HyQ stands and starts its trot."""
+    from hyq_vfa import ssp
+
+    names = {p.name: p.value for p in ssp.bindings(SSP).parameters}
+    assert names["controller.command.velocity.x"] == 0.5 and names["controller.command.trot"] is True
+    r = ssp.run(SSP, stop_time=0.3, step=0.001)
+    assert r["steps"] == 300 and not r["fell"], r
+    assert r["z"] > 0.5 and r["x"] > 0.005, r  # up, and moving off
+
+
 def test_an_ssp_whose_fmu_is_missing_fails_in_the_master_with_that_reason(tmp_path):
     broken = tmp_path / "broken.ssp"
     with zipfile.ZipFile(SSP) as src, zipfile.ZipFile(broken, "w") as dst:

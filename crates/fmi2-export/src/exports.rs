@@ -5,7 +5,7 @@
 use super::instance::{FmiResult, Instance, Logged, Snapshot, ANY};
 use super::logger::{emit, Category, Logger};
 use super::types::*;
-use super::Model;
+use super::{Model, Stepped};
 use fmi2::VarType;
 use std::ffi::{CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -361,7 +361,13 @@ pub fn unsupported<M: Model>(c: Fmi2Component, function: &str) -> Fmi2Status {
 }
 
 pub fn do_step<M: Model>(c: Fmi2Component, t: f64, h: f64, _no_prior: Fmi2Boolean) -> Fmi2Status {
-    with::<M>(c, "fmi2DoStep", |i| i.do_step(t, h))
+    let mut warned = false;
+    let status = with::<M>(c, "fmi2DoStep", |i| i.do_step(t, h).map(|s| warned = s != Stepped::Done));
+    if warned && status == Fmi2Status::Ok {
+        Fmi2Status::Warning
+    } else {
+        status
+    }
 }
 
 /// The fmi2Get*Status pattern: `answer` gives the value for the one kind this FMU

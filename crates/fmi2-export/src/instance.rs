@@ -1,7 +1,8 @@
 //! One FMU instance: the FMI 2.0 Co-Simulation state machine around a [`Model`].
 
-use super::logger::Logger;
-use super::{Io, Model};
+use super::logger::{Category, Logger};
+use super::types::Fmi2Status;
+use super::{Io, Model, Stepped};
 use fmi2::{Causality, VarType, Variability, Variable};
 use serde::{Deserialize, Serialize};
 
@@ -207,7 +208,7 @@ impl<M: Model> Instance<M> {
 
     /// A step from another time than the FMU's own is refused and changes nothing, as
     /// the Reference FMUs do: the model cannot jump in time.
-    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult {
+    pub fn do_step(&mut self, t: f64, h: f64) -> FmiResult<Stepped> {
         self.check("fmi2DoStep", State::StepComplete as u32)?;
         if !(h > 0.0 && h.is_finite() && t.is_finite()) {
             self.logger.error(&format!("fmi2DoStep: communication step {h} from {t} is not a positive finite step"));
@@ -217,11 +218,15 @@ impl<M: Model> Instance<M> {
             self.logger.error(&format!("fmi2DoStep: communication point {t} differs from the FMU time {}; the step was refused", self.time));
             return Err(Logged);
         }
-        if let Err(e) = self.model.do_step(&mut self.io, t, h) {
-            return Err(self.fail(&format!("fmi2DoStep at t = {t}: {e}")));
+        let stepped = match self.model.do_step(&mut self.io, t, h) {
+            Ok(s) => s,
+            Err(e) => return Err(self.fail(&format!("fmi2DoStep at t = {t}: {e}"))),
+        };
+        if let Stepped::Warning(message) = stepped {
+            self.logger.log(Fmi2Status::Warning, Category::Warning, &format!("fmi2DoStep at t = {t}: {message}"));
         }
         self.time = t + h;
-        Ok(())
+        Ok(stepped)
     }
 
     pub fn snapshot(&mut self) -> FmiResult<Snapshot<M>> {

@@ -58,6 +58,14 @@ impl Variables {
     }
 }
 
+/// A step that went through: plainly, or with something the importer should know
+/// (fmi2Warning, the message logged under the warning category).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stepped {
+    Done,
+    Warning(&'static str),
+}
+
 /// What a model provides to the FMI layer.
 pub trait Model: Clone + Send + Sized + 'static {
     /// The model's variables (one table per process: keep it in a `OnceLock`).
@@ -68,7 +76,7 @@ pub trait Model: Clone + Send + Sized + 'static {
     fn initialize(&mut self, io: &mut Io) -> Result<(), String>;
     /// Advance from `t` by `h` seconds: read inputs from `io`, write outputs to it.
     /// Must not allocate.
-    fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<(), String>;
+    fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<Stepped, String>;
     /// The model's own dynamic state, for fmi2SerializeFMUstate (an error if this
     /// state cannot be serialized).
     fn save(&self) -> Result<Vec<u8>, String>;

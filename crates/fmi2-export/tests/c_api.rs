@@ -4,7 +4,7 @@
 
 use fmi2::types::*;
 use fmi2::{Causality, ModelDescription, VarType, Variability, Variable};
-use fmi2_export::{Io, Model, Variables};
+use fmi2_export::{Io, Model, Stepped, Variables};
 use std::ffi::{c_char, c_void, CStr, CString};
 use std::path::Path;
 use std::ptr::{null, null_mut};
@@ -55,11 +55,11 @@ impl Model for Doubler {
         Ok(())
     }
 
-    fn do_step(&mut self, io: &mut Io, _t: f64, _h: f64) -> Result<(), String> {
+    fn do_step(&mut self, io: &mut Io, _t: f64, _h: f64) -> Result<Stepped, String> {
         assert!(io.real[0] != 13.0, "thirteen");
         self.steps += 1;
         io.real[2] = io.real[0] * io.real[1];
-        Ok(())
+        Ok(if io.real[0] == 7.0 { Stepped::Warning("seven") } else { Stepped::Done })
     }
 
     fn save(&self) -> Result<Vec<u8>, String> {
@@ -136,6 +136,7 @@ impl Fixture {
         let expected = match status {
             Fmi2Status::Error => "logStatusError",
             Fmi2Status::Discard => "logStatusDiscard",
+            Fmi2Status::Warning => "logStatusWarning",
             _ => "logEvents",
         };
         assert_eq!((*s, category.as_str()), (status, expected), "{message}");
@@ -325,6 +326,20 @@ fn unsupported_functions_are_errors_that_change_nothing() {
         assert_eq!(CStr::from_ptr(fmi::fmi2GetTypesPlatform()).to_str(), Ok("default"));
         // Not an Error state: the instance steps on.
         assert_eq!(fmi::fmi2DoStep(c, 0.0, 0.001, 1), Fmi2Status::Ok);
+    }
+}
+
+#[test]
+fn a_step_with_a_warning_is_fmi2_warning_with_its_message_and_steps_on() {
+    let f = Fixture::stepping();
+    let c = f.c;
+    unsafe {
+        assert_eq!(fmi::fmi2SetDebugLogging(c, 1, 0, std::ptr::null()), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2SetReal(c, &0, 1, &7.0), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2DoStep(c, 0.0, 0.001, 1), Fmi2Status::Warning);
+        f.said(Fmi2Status::Warning, "fmi2DoStep at t = 0: seven");
+        assert_eq!(fmi::fmi2SetReal(c, &0, 1, &1.0), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2DoStep(c, 0.001, 0.001, 1), Fmi2Status::Ok);
     }
 }
 

@@ -17,16 +17,25 @@
 //!   to end fails for certain (the leg is solved by inverse kinematics for every cell at
 //!   heights 1 cm apart; that the solver misses a cell there says nothing of the heights
 //!   between, where it may converge). A cell is reachable for certain where it is at both
-//!   ends of its centimetre of height and a step beyond them; the shin then passes for certain when every column lies below
-//!   the lowest point the shin's spheres, grown by how far any sample moved between the
-//!   ends or twice as far as it strays half way (plus [`DRIFT_SLACK`]), could reach. Elsewhere the reference's own code decides:
-//!   within 2 cm of the reach's limits (where the pose found from the nominal one jumps
-//!   between branches from one height to the next), a column near the shin, a height off
-//!   the grid.
+//!   ends of its centimetre of height and a step beyond them, every joint [`LIMIT_MARGIN`]
+//!   inside its limits. The shin then passes for certain when every column lies below the
+//!   lowest point the shin's spheres, grown by how far any sample moved between the ends
+//!   or twice as far as it strays half way (plus [`DRIFT_SLACK`]), could reach; near a
+//!   column, the shin at the cell's height is drawn between its ends' tabulated places and
+//!   tested with its spheres shrunk and grown by how far its samples may stray from that
+//!   line (twice their stray half way, plus the slack). Elsewhere the reference's own code
+//!   decides: near the reach's limits (where the pose found from the nominal one can jump
+//!   between branches from one height to the next), a column within the stray of the
+//!   shin's surface, a height off the grid.
 //! - **Margin and optimum**: the reference's own code for the full verdict; for the choice
 //!   alone ([`FastHeuristic::best`]), the cells in order of preference, each with its
 //!   margin disk, computing each cell's criteria once, cheapest first, and stopping at the
-//!   first cell whose disk passes: the cell the full verdict would make optimal.
+//!   first cell whose disk passes: the cell the full verdict would make optimal. A failure
+//!   is all the choice needs, so it also rules a cell out where the leg is beyond a joint
+//!   limit at every pose around its height ([`LIMIT_MARGIN`] beyond, moving less than that
+//!   from one to the next), outside the shell the limits allow the foot
+//!   ([`hyq_robot::kinematics::ReachShell`]), or where the shin touches a column for
+//!   certain; and it tries a disk with what the tables decide before any pose of it.
 //!
 //! Built once from a [`Heuristic`] (allocates; about 200,000 leg poses). The evaluation
 //! allocates nothing. `harness/tests/heuristics.rs` and `hyq templates check` compare
