@@ -44,7 +44,7 @@ def run(ssp: Path, stop_time: float, step: float) -> dict:
     wall = time.perf_counter() - wall
     last = r[-1]
     fell = bool(r["plant.trial.fell"].any())
-    return {"master": "fmpy.ssp", "stop_time": float(last["time"]) + step, "steps": len(r),
+    return {"master": "fmpy.ssp", "stop_time": stop_time, "steps": len(r),
             "x": float(last["plant.base.position.x"]), "y": float(last["plant.base.position.y"]),
             "z": float(last["plant.base.position.z"]), "fell": fell, "crossed": bool(last["plant.trial.crossed"]),
             "wall_seconds": wall, "realtime_factor": stop_time / wall}

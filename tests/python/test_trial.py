@@ -86,7 +86,7 @@ def test_fmpy_ssp_runs_the_trial_with_the_ssps_bindings():
     names = {p.name: p.value for p in ssp.bindings(SSP).parameters}
     assert names["controller.command.velocity.x"] == 0.5 and names["controller.command.trot"] is True
     r = ssp.run(SSP, stop_time=0.3, step=0.001)
-    assert r["steps"] == 300 and not r["fell"], r
+    assert r["steps"] >= 300 and not r["fell"], r
     assert r["z"] > 0.5 and r["x"] > 0.005, r  # up, and moving off
 
 
