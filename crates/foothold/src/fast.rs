@@ -43,7 +43,7 @@
 
 use super::corrector::CellChooser;
 use super::heuristics::{preference_order, Criterion, Evaluation, Heuristic, HeuristicParams, JudgedSwing, CELL_CRITERIA};
-use super::template::{columns_within, contact_heights, Cell, Leg, Template, TEMPLATE_CELLS};
+use super::template::{contact_heights, Cell, Leg, Template, CELL_SIZE, TEMPLATE_CELLS};
 use hyq_robot::kinematics::ReachShell;
 use nalgebra::Vector3;
 
@@ -289,7 +289,13 @@ impl TouchdownTable {
                     let off_line = |x: &Vector3<f64>, y: &Vector3<f64>, m: &Vector3<f64>| (m - (x + y) * 0.5).norm();
                     let (ka, kb, km) = (a.shin[0], b.shin[0], mid.shin[0]);
                     let (ea, eb, em) = (a.shin[table.shin_steps], b.shin[table.shin_steps], mid.shin[table.shin_steps]);
-                    table.stray[cell.index() * INTERVALS + i] = 2.0 * off_line(&ka, &kb, &km).max(off_line(&ea, &eb, &em)) + DRIFT_SLACK;
+                    let stray = 2.0 * off_line(&ka, &kb, &km).max(off_line(&ea, &eb, &em)) + DRIFT_SLACK;
+                    // Only where a sphere grown by the stray at any height between lies inside
+                    // the ends' spheres the bounds grew (half the ends apart away at most): then
+                    // a column the bounds clear is clear of it too, and only the others need a look.
+                    if 0.5 * apart(&a.shin, &b.shin) + stray <= moved + DRIFT_SLACK {
+                        table.stray[cell.index() * INTERVALS + i] = stray;
+                    }
                     flags |= SHIN_BOUNDED;
                 }
                 table.flags[cell.index() * INTERVALS + i] = flags;
@@ -355,20 +361,27 @@ impl TouchdownTable {
         let s = (h - grid(i)) / GRID_STEP;
         let lift = Vector3::new(0.0, 0.0, h);
         let (knee, end) = (ka + (kb - ka) * s + lift, ea + (eb - ea) * s + lift);
+        if !stray.is_finite() {
+            return None;
+        }
         let n = self.shin_steps.max(1);
         // The reaches of `contact_heights` for the spheres shrunk and grown.
         let (inner, outer) = (p.shin_radius - stray - p.collision_tolerance, p.shin_radius + stray - p.collision_tolerance);
+        let (columns, bounds) = (self.columns.get(c)?, self.bounds.get(c)?);
+        let bounds = bounds.get(i * columns.len()..(i + 1) * columns.len())?;
+        let half = CELL_SIZE / 2.0;
         let mut clear = true;
-        for j in 0..=n {
-            let q = knee + (end - knee) * (j as f64 / n as f64);
-            // A sphere whose bottom is above every column touches none (the reference's test too).
-            if q.z - (p.shin_radius + stray) >= heights.top {
-                continue;
-            }
-            for (col, side) in columns_within(&q, outer) {
-                // NaN (unknown) compares false: no obstacle, as in the reference.
-                let Some(&x) = hs.get(col.index()) else { continue };
-                if x > q.z - (outer * outer - side).sqrt() {
+        // The columns above their bound, each against every sample (the rest are clear).
+        for (&b, &bound) in columns.iter().zip(bounds) {
+            // NaN (unknown) compares false: no obstacle, as in the reference.
+            let Some(&x) = hs.get(b as usize).filter(|&&x| x - h > bound as f64 * BOUND_UNIT) else { continue };
+            let Some(square) = Cell::from_index(b as usize).map(|cell| cell.position()) else { return None };
+            for j in 0..=n {
+                let q = knee + (end - knee) * (j as f64 / n as f64);
+                let dx = ((q.x - square.x).abs() - half).max(0.0);
+                let dy = ((q.y - square.y).abs() - half).max(0.0);
+                let side = dx * dx + dy * dy;
+                if side < outer * outer && x > q.z - (outer * outer - side).sqrt() {
                     if inner > 0.0 && side < inner * inner && x > q.z - (inner * inner - side).sqrt() {
                         return Some(true);
                     }
@@ -453,6 +466,13 @@ impl FastHeuristic {
         let mut state = [Quick::NotYet; TEMPLATE_CELLS];
         let order = &self.order[!t.leg.is_left() as usize];
         'candidates: for &c in order {
+            // A cell of the disk already known to fail rules the candidate out before any
+            // cell of it is computed (nearest first, most neighbours have been).
+            for &(dr, dc) in &self.disk {
+                if c.offset_by(dr, dc).is_some_and(|nb| state[nb.index()] == Quick::Fails) {
+                    continue 'candidates;
+                }
+            }
             // A candidate's disk is tried with what the tables decide first, so that the
             // reference's pose is computed only for cells of disks that nothing else rules out.
             let mut pending = false;
@@ -528,6 +548,22 @@ impl FastHeuristic {
             }
         }
         let foot = || r.motion().foot_on(cell, h);
+        let table = self.touchdowns.get(t.leg.index());
+        let at = table.and_then(|table| table.at(c, h));
+        let flags = at.map_or(0, |(f, _)| f);
+        // Beyond the leg's length from the hip: the reference's foot falls short by more than its tolerance.
+        let far = |table: &TouchdownTable| (foot() - table.hip).norm() > table.longest + 2.0 * r.params().ik_tolerance;
+        // For the choice, a failure is enough, and these tests are cheaper than the arc's:
+        // too far, beyond the limits, or outside the shell, the reference's pose is short of
+        // the cell or beyond a joint limit (which of the two, and the shin of a pose beyond
+        // the limits, only the full verdict needs).
+        if any
+            && table.is_some_and(|table| {
+                far(table) || flags & BEYOND_LIMITS != 0 || (flags & REACHABLE == 0 && table.shell.excludes(&(foot() - table.base), r.params().ik_tolerance))
+            })
+        {
+            return Ok(Criterion::Reachability.bit());
+        }
         let frontal = match &self.arc {
             Some(arc) => arc.hits(c, h, &heights.hs),
             None => r.frontal_hits(t, heights.top, &foot()),
@@ -538,17 +574,8 @@ impl FastHeuristic {
                 return Ok(bits);
             }
         }
-        let Some(table) = self.touchdowns.get(t.leg.index()) else { return Err(bits) };
-        // Beyond the leg's length from the hip: the reference's foot falls short by more than its tolerance.
-        if (foot() - table.hip).norm() > table.longest + 2.0 * r.params().ik_tolerance {
-            return Ok(bits | Criterion::Reachability.bit());
-        }
-        let at = table.at(c, h);
-        let flags = at.map_or(0, |(f, _)| f);
-        // For the choice, a failure is enough: beyond the limits, or outside the shell, the
-        // reference's pose is short of the cell or beyond a joint limit (which of the two,
-        // and the shin of a pose beyond the limits, only the full verdict needs).
-        if any && (flags & BEYOND_LIMITS != 0 || (flags & REACHABLE == 0 && table.shell.excludes(&(foot() - table.base), r.params().ik_tolerance))) {
+        let Some(table) = table else { return Err(bits) };
+        if far(table) {
             return Ok(bits | Criterion::Reachability.bit());
         }
         match at {

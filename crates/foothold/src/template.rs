@@ -158,7 +158,7 @@ pub fn contact_heights(centre: &Vector3<f64>, radius: f64, tolerance: f64) -> im
 
 /// The cells whose square lies within `reach` of `centre` sideways, each with the square
 /// of that distance (none when `reach` is not positive or anything is not finite).
-pub fn columns_within(centre: &Vector3<f64>, reach: f64) -> impl Iterator<Item = (Cell, f64)> {
+fn columns_within(centre: &Vector3<f64>, reach: f64) -> impl Iterator<Item = (Cell, f64)> {
     let valid = reach > 0.0 && reach.is_finite() && centre.iter().all(|v| v.is_finite());
     let span = |x: f64| if valid { index_span(x, reach) } else { None };
     let (rows, cols) = match (span(centre.x), span(centre.y)) {
