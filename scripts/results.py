@@ -419,8 +419,13 @@ def heuristics(out: pathlib.Path) -> str:
             "the swing and the shin anew for every cell. `hyq_foothold::fast` gives the same verdicts from tables "
             "built once (about a second): the arc's samples and square roots per cell (exact: the same "
             "floating-point operations), the leg's poses 1 cm apart in height as certificates for reachability "
-            "and the shin, the reference's own code where a certificate does not decide, and for the choice "
-            "alone the cells nearest first with an early exit. The FMU's mode 2 and the labels use it.\n\n")
+            "and the shin (near a column, the shin drawn between its tabulated ends and tested with its spheres "
+            "shrunk and grown by how far it may stray), the reference's own code where a certificate does not "
+            "decide, and for the choice alone the cells nearest first with an early exit, a disk with a known "
+            "failing cell skipped, and a cell beyond the joint limits or outside the leg's reach shell ruled out "
+            "without a pose. The FMU's mode 2 and the labels use it. The reference's inverse kinematics bounds "
+            "its steps (0.5 rad per joint): unbounded, near HAA's axis it spun joints by whole turns and judged "
+            "reachable cells out of reach, chaotically within a millimetre of height.\n\n")
     if check is not None:
         rows = []
         for x in check["sources"]:
@@ -447,7 +452,7 @@ def heuristics(out: pathlib.Path) -> str:
                 [f"CNN `{r0['cnn_arch']}`, the choice (FMU mode 1)", rng("cnn_us_median", 2), rng("cnn_us_p99", 2), rng("cnn_us_max"), rng("cnn_us_best_p99", 2)],
                 ["CNN, every cell", rng("cnn_all_cells_us_median", 2), rng("cnn_all_cells_us_p99", 2), "-", "-"]]
         text += (f"\n**Speed.** `hyq bench --json`, {len(runs)} runs of {r0['count']} generated templates (seed "
-                 f"{r0['seed']}), one core, SIMD `{r0['simd']}`, the machine shared with other jobs: each cell the "
+                 f"{r0['seed']}), one core of the 2-core machine, SIMD `{r0['simd']}`: each cell the "
                  "median over the runs (range). \"best p99\": per template the fastest of 5 passes, then the p99 "
                  "(what the evaluator costs without the interruptions of a shared machine).\n\n"
                  + table(["evaluator", "median (us)", "p99 (us)", "max (us)", "best p99 (us)"], rows))
@@ -458,7 +463,9 @@ def heuristics(out: pathlib.Path) -> str:
                  f"\nTargets for the fast heuristics' choice: median at most 20 us ({fast_med:.1f}: "
                  f"{'met' if fast_med <= 20 else 'not met'}), max at most 100 us ({fast_max:.0f}: "
                  f"{'met' if fast_max <= 100 else 'not met'}; the tail is templates with tall obstacles or steps down "
-                 "near the leg's reach, where only the reference's inverse kinematics decides exactly).\n")
+                 "near the leg's reach and no safe cell, where every cell is judged and the reference's inverse "
+                 "kinematics still decides a few; a single timing of the maximum also takes the machine's "
+                 "interruptions, which \"best p99\" leaves out).\n")
     labels = [load(d / f"label_{h}.json") for h in ("train", "test")]
     if all(labels):
         n, sec = sum(x["count"] for x in labels), sum(x["seconds"] for x in labels)
