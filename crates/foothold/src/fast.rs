@@ -337,14 +337,21 @@ impl TouchdownTable {
         self.flags.get(c * INTERVALS + i).map(|&f| (f, i))
     }
 
+    /// The columns of `hs` that rise above the lowest the shin on cell `c` reaches in
+    /// interval `i` (at height `h`), with their heights; None when the cell has no bounds there.
+    #[inline]
+    fn above_bounds<'a>(&'a self, c: usize, i: usize, h: f64, hs: &'a [f64; TEMPLATE_CELLS]) -> Option<impl Iterator<Item = (u8, f64)> + 'a> {
+        let (columns, bounds) = (self.columns.get(c)?, self.bounds.get(c)?);
+        let bounds = bounds.get(i * columns.len()..(i + 1) * columns.len())?;
+        // NaN (unknown) compares false: no obstacle, as in the reference.
+        Some(columns.iter().zip(bounds).filter_map(move |(&b, &bound)| hs.get(b as usize).filter(|&&x| x - h > bound as f64 * BOUND_UNIT).map(|&x| (b, x))))
+    }
+
     /// Whether the shin, for certain, touches no column of `hs` on cell `c` at height `h` in
     /// interval `i` (by the bounds: cheap, and enough for most cells).
     #[inline]
     fn shin_clear(&self, c: usize, i: usize, h: f64, hs: &[f64; TEMPLATE_CELLS]) -> bool {
-        let (Some(columns), Some(bounds)) = (self.columns.get(c), self.bounds.get(c)) else { return false };
-        let Some(bounds) = bounds.get(i * columns.len()..(i + 1) * columns.len()) else { return false };
-        // NaN (unknown) compares false: no obstacle, as in the reference.
-        columns.iter().zip(bounds).all(|(&b, &bound)| !(hs.get(b as usize).is_some_and(|&x| x - h > bound as f64 * BOUND_UNIT)))
+        self.above_bounds(c, i, h, hs).is_some_and(|mut above| above.next().is_none())
     }
 
     /// The shin on cell `c` at height `h` in interval `i` against the heights `hs` where the
@@ -358,23 +365,19 @@ impl TouchdownTable {
         let [ka, ea] = *self.shins.get(c * GRID_LEVELS + i)?;
         let [kb, eb] = *self.shins.get(c * GRID_LEVELS + i + 1)?;
         let stray = *self.stray.get(c * INTERVALS + i)?;
-        let s = (h - grid(i)) / GRID_STEP;
-        let lift = Vector3::new(0.0, 0.0, h);
-        let (knee, end) = (ka + (kb - ka) * s + lift, ea + (eb - ea) * s + lift);
         if !stray.is_finite() {
             return None;
         }
+        let s = (h - grid(i)) / GRID_STEP;
+        let lift = Vector3::new(0.0, 0.0, h);
+        let (knee, end) = (ka + (kb - ka) * s + lift, ea + (eb - ea) * s + lift);
         let n = self.shin_steps.max(1);
         // The reaches of `contact_heights` for the spheres shrunk and grown.
         let (inner, outer) = (p.shin_radius - stray - p.collision_tolerance, p.shin_radius + stray - p.collision_tolerance);
-        let (columns, bounds) = (self.columns.get(c)?, self.bounds.get(c)?);
-        let bounds = bounds.get(i * columns.len()..(i + 1) * columns.len())?;
         let half = CELL_SIZE / 2.0;
         let mut clear = true;
         // The columns above their bound, each against every sample (the rest are clear).
-        for (&b, &bound) in columns.iter().zip(bounds) {
-            // NaN (unknown) compares false: no obstacle, as in the reference.
-            let Some(&x) = hs.get(b as usize).filter(|&&x| x - h > bound as f64 * BOUND_UNIT) else { continue };
+        for (b, x) in self.above_bounds(c, i, h, hs)? {
             let Some(square) = Cell::from_index(b as usize).map(|cell| cell.position()) else { return None };
             for j in 0..=n {
                 let q = knee + (end - knee) * (j as f64 / n as f64);
