@@ -38,6 +38,14 @@ pub const CORRECTION_HYSTERESIS: f64 = 0.04;
 /// 60 rad/s, a 24 cm switch (across the 10 cm gap) is refused after 66 % of the 0.24 s
 /// swing, a 4 cm one after 81 %.
 pub const CORRECTION_LANDING_TOLERANCE: f64 = 0.01;
+/// Share of the swing after which a safe target is kept even if another cell is nearer the
+/// nominal foothold by more than the hysteresis, 1 (a target turned unsafe is still
+/// replaced). Chosen here: mid-swing. By then the foot has covered half its horizontal travel
+/// and moves at its peak speed, up to 3.5 m/s; a switch back across an obstacle reverses it,
+/// and the leg lags the reversed reference by centimetres even where the filtered target
+/// converges in time (gap course, camera map: a 21 cm switch at 65 % left the foot 6 cm
+/// short of its cell, over the gap).
+pub const CORRECTION_PREFERENCE_UNTIL: f64 = 0.5;
 
 // Swing.
 

@@ -57,6 +57,7 @@ const CORRECTOR: fn(f64) -> CorrectorParams =
         foot_radius,
         hysteresis: config::CORRECTION_HYSTERESIS,
         landing_tolerance: config::CORRECTION_LANDING_TOLERANCE,
+        preference_until: config::CORRECTION_PREFERENCE_UNTIL,
     };
 
 fn vec3(io: &Io, vr: u32) -> Vector3<f64> {

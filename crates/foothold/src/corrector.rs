@@ -117,6 +117,9 @@ pub struct CorrectorParams {
     /// this of the new target, m: late in the swing the target moves no further than the
     /// foot can follow.
     pub landing_tolerance: f64,
+    /// Share of the swing after which a safe target is kept even if another cell is better
+    /// by more than the hysteresis: later, only a target turned unsafe is replaced.
+    pub preference_until: f64,
 }
 
 /// One tick of correction: the map, the evaluator and the state it updates.
@@ -156,6 +159,7 @@ fn decide(
     template: &Template,
     aimed: Option<(Option<Cell>, f64)>,
     best: Option<Cell>,
+    progress: f64,
     landing: &dyn Fn(Option<Cell>) -> (Option<Cell>, bool),
 ) -> Decision {
     let (aiming, kept, kept_distance) = match aimed {
@@ -180,7 +184,7 @@ fn decide(
         let around = (k.row.saturating_sub(1)..=k.row + 1).flat_map(|row| (k.col.saturating_sub(1)..=k.col + 1).filter_map(move |col| Cell::new(row, col)));
         Some(k).filter(safe_at).or_else(|| around.filter(safe_at).min_by_key(|c| (c.row.abs_diff(k.row) + c.col.abs_diff(k.col), preference(template.leg, *c))))
     });
-    let better = best.is_some_and(|b| b.position().norm() + params.hysteresis < kept_distance);
+    let better = progress <= params.preference_until && best.is_some_and(|b| b.position().norm() + params.hysteresis < kept_distance);
     if let Some(h) = held.filter(|_| !better) {
         return if Some(h) == kept { Decision::Keep(kept) } else { Decision::Aim { cell: Some(h), switch: false } };
     }
@@ -237,7 +241,7 @@ impl<C: CellChooser> FootholdAdjuster for Correcting<'_, C> {
                         let at = q.landing(&goal);
                         (to_cell(Vector2::new(at.x, at.y)), (at.xy() - goal.xy()).norm() <= params.landing_tolerance)
                     };
-                    decide(&mut self.chooser, &params, &template, aimed, best, &landing)
+                    decide(&mut self.chooser, &params, &template, aimed, best, q.progress, &landing)
                 };
                 self.evaluation_seconds += started.elapsed().as_secs_f64();
                 lc.aimed = true;
@@ -273,16 +277,27 @@ mod tests {
     /// Map cells of 1 cm, x 0..1 m, y -0.3..0.3 m; ground at 0 with a 10 cm trench across
     /// the path, 30 cm deep, centred on x = 0.5 m (cells 45..=55), unless `filled`.
     fn trench(filled: bool) -> Vec<f64> {
+        holes(if filled { &[] } else { &[(45, 55)] })
+    }
+
+    /// The same map with 30 cm deep holes across the path at the given rows (x in cm).
+    fn holes(rows_cm: &[(usize, usize)]) -> Vec<f64> {
         let (rows, cols) = (101, 61);
-        (0..rows * cols).map(|k| if !filled && (45..=55).contains(&(k / cols)) { -0.3 } else { 0.0 }).collect()
+        (0..rows * cols).map(|k| if rows_cm.iter().any(|&(a, b)| (a..=b).contains(&(k / cols))) { -0.3 } else { 0.0 }).collect()
     }
 
     fn map(heights: &[f64]) -> ElevationMap<'_, f64> {
         ElevationMap::new([0.0, -0.3], 0.0, 0.01, 101, 61, heights).unwrap()
     }
 
-    const PARAMS: CorrectorParams =
-        CorrectorParams { period: 0.004, last_progress: 0.85, foot_radius: 0.02, hysteresis: 0.04, landing_tolerance: 0.01 };
+    const PARAMS: CorrectorParams = CorrectorParams {
+        period: 0.004,
+        last_progress: 0.85,
+        foot_radius: 0.02,
+        hysteresis: 0.04,
+        landing_tolerance: 0.01,
+        preference_until: 0.5,
+    };
     const SWING: f64 = 0.24;
     const BANDWIDTH: f64 = 60.0;
 
@@ -342,21 +357,37 @@ mod tests {
         assert!((last.x - 0.5).abs() > 0.05 + 0.02, "aims at x = {}", last.x);
     }
 
-    #[test]
-    fn a_late_switch_that_the_foot_cannot_follow_is_not_made() {
+    /// The swing at a fixed nominal foothold over the trench, the map turning into `after` at
+    /// progress `at`: whether it switched (once) for each `(at, switched)`, and where it aims:
+    /// at the nominal cell after a switch, still beside the trench without.
+    fn map_change(after: Vec<f64>, cases: [(f64, bool); 2]) {
         let h = heuristic();
-        let (gap, filled) = (leaked(trench(false)), leaked(trench(true)));
-        // The trench turns out filled (a map update) at progress `at`: the nominal cell is now
-        // the best, far nearer than the kept one. Early the swing takes it; late it may not.
-        for (at, switched) in [(0.3, true), (0.8, false)] {
-            let (targets, lc) = swing(&h, &|_| 0.5, &|s| if s < at { gap } else { filled });
-            assert_eq!(lc.switches == 1, switched, "filled at {at}: {} switches", lc.switches);
-            let last = targets.last().unwrap();
+        let (gap, after) = (leaked(trench(false)), leaked(after));
+        for (at, switched) in cases {
+            let (targets, lc) = swing(&h, &|_| 0.5, &|s| if s < at { gap } else { after });
+            assert_eq!(lc.switches == 1, switched, "map changed at {at}: {} switches", lc.switches);
+            let off = (targets.last().unwrap().x - 0.5).abs();
             if switched {
-                assert!((last.x - 0.5).abs() < 0.011, "filled at {at}: aims at x = {}", last.x);
+                assert!(off < 0.011, "map changed at {at}: aims {off} m off the nominal foothold");
             } else {
-                assert!((last.x - 0.5).abs() > 0.07, "filled at {at}: aims at x = {}", last.x);
+                assert!(off > 0.07, "map changed at {at}: aims {off} m off the nominal foothold");
             }
         }
+    }
+
+    #[test]
+    fn a_better_cell_late_in_the_swing_does_not_replace_a_safe_target() {
+        // The trench turns out filled (a map update): the nominal cell is now the best, far
+        // nearer than the target, which stays safe. Before mid-swing the swing takes it;
+        // after, it keeps its target (the foot could still get there at 60 %).
+        map_change(trench(true), [(0.3, true), (0.6, false)]);
+    }
+
+    #[test]
+    fn a_late_switch_that_the_foot_cannot_follow_is_not_made() {
+        // The map moves the holes onto both sides of the nominal cell: the target (beside the
+        // trench) turns unsafe and the nominal cell is the nearest safe one, about 9 cm away.
+        // Early the swing goes there; late the foot could not follow.
+        map_change(holes(&[(35, 45), (55, 65)]), [(0.3, true), (0.8, false)]);
     }
 }
