@@ -146,6 +146,33 @@ fn fastest_pass(us: &[f64], n: usize) -> Vec<f64> {
     (0..n).map(|t| us.iter().skip(t).step_by(n.max(1)).copied().fold(f64::INFINITY, f64::min)).collect()
 }
 
+/// One evaluator's timings over the passes of [`time_passes`], µs.
+struct Timings {
+    median: f64,
+    p99: f64,
+    max: f64,
+    /// Over the templates, each at its fastest pass.
+    best_median: f64,
+    best_p99: f64,
+}
+
+impl Timings {
+    fn of(mut us: Vec<f64>, templates: usize) -> Timings {
+        let mut best = fastest_pass(&us, templates);
+        best.sort_by(f64::total_cmp);
+        us.sort_by(f64::total_cmp);
+        let p99 = percentile(&us, 99.0);
+        let (_, median, max) = spread(us);
+        Timings { median, p99, max, best_median: percentile(&best, 50.0), best_p99: percentile(&best, 99.0) }
+    }
+}
+
+/// Median and p99 of per-item timings, µs.
+fn median_p99(mut us: Vec<f64>) -> (f64, f64) {
+    us.sort_by(f64::total_cmp);
+    (percentile(&us, 50.0), percentile(&us, 99.0))
+}
+
 /// Min, median and max of per-item timings, µs.
 fn spread(mut us: Vec<f64>) -> (f64, f64, f64) {
     us.sort_by(f64::total_cmp);
@@ -187,39 +214,27 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .collect();
     let (min, median, max) = spread(us);
     let fast = FastHeuristic::new(h);
-    let mut fast_us = time_passes(&templates, args.repeat, |t| fast.best(t));
-    let mut fast_best = fastest_pass(&fast_us, templates.len());
-    fast_best.sort_by(f64::total_cmp);
-    fast_us.sort_by(f64::total_cmp);
-    let mut fast_all = time_passes(&templates, args.repeat, |t| fast.evaluate(t));
-    fast_all.sort_by(f64::total_cmp);
-    let (_, fast_median, fast_max) = spread(fast_us.clone());
-    let fast_p99 = percentile(&fast_us, 99.0);
+    let f = Timings::of(time_passes(&templates, args.repeat, |t| fast.best(t)), templates.len());
+    let fast_all = median_p99(time_passes(&templates, args.repeat, |t| fast.evaluate(t)));
     let weights = args.weights.clone().unwrap_or_else(|| hyq_sim::paths::root().join(hyq_training::cnn::WEIGHTS));
     let cnn = if args.weights.is_some() || weights.exists() { Some(hyq_training::cnn::model::load_cnn(&weights)?) } else { None };
     let cnn_timing = cnn.as_ref().map(|cnn| {
-        let mut us = time_cnn(cnn, &templates, args.repeat, false);
-        let mut all = time_cnn(cnn, &templates, args.repeat, true);
-        all.sort_by(f64::total_cmp);
-        let mut best = fastest_pass(&us, templates.len());
-        best.sort_by(f64::total_cmp);
-        us.sort_by(f64::total_cmp);
-        let (_, cnn_median, cnn_max) = spread(us.clone());
-        let p99 = percentile(&us, 99.0);
+        let c = Timings::of(time_cnn(cnn, &templates, args.repeat, false), templates.len());
+        let all = median_p99(time_cnn(cnn, &templates, args.repeat, true));
         CnnTiming {
             cnn_arch: arch_string(cnn.arch()),
             cnn_macs: cnn.macs(),
-            cnn_us_median: cnn_median,
-            cnn_us_p99: p99,
-            cnn_us_max: cnn_max,
-            cnn_us_best_median: percentile(&best, 50.0),
-            cnn_us_best_p99: percentile(&best, 99.0),
-            cnn_all_cells_us_median: percentile(&all, 50.0),
-            cnn_all_cells_us_p99: percentile(&all, 99.0),
-            speedup_median: median / cnn_median,
-            speedup_over_fast_median: fast_median / cnn_median,
-            speedup_over_fast_p99: fast_p99 / p99,
-            four_legs_p99_pct_of_4ms: 100.0 * 4.0 * p99 / 4000.0,
+            cnn_us_median: c.median,
+            cnn_us_p99: c.p99,
+            cnn_us_max: c.max,
+            cnn_us_best_median: c.best_median,
+            cnn_us_best_p99: c.best_p99,
+            cnn_all_cells_us_median: all.0,
+            cnn_all_cells_us_p99: all.1,
+            speedup_median: median / c.median,
+            speedup_over_fast_median: f.median / c.median,
+            speedup_over_fast_p99: f.p99 / c.p99,
+            four_legs_p99_pct_of_4ms: 100.0 * 4.0 * c.p99 / 4000.0,
             simd: simd_path().to_string(),
         }
     });
@@ -229,14 +244,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
         heuristic_us_min: min,
         heuristic_us_median: median,
         heuristic_us_max: max,
-        heuristic_fast_us_median: fast_median,
-        heuristic_fast_us_p99: fast_p99,
-        heuristic_fast_us_max: fast_max,
-        heuristic_fast_us_best_median: percentile(&fast_best, 50.0),
-        heuristic_fast_us_best_p99: percentile(&fast_best, 99.0),
-        heuristic_fast_all_cells_us_median: percentile(&fast_all, 50.0),
-        heuristic_fast_all_cells_us_p99: percentile(&fast_all, 99.0),
-        fast_speedup_median: median / fast_median,
+        heuristic_fast_us_median: f.median,
+        heuristic_fast_us_p99: f.p99,
+        heuristic_fast_us_max: f.max,
+        heuristic_fast_us_best_median: f.best_median,
+        heuristic_fast_us_best_p99: f.best_p99,
+        heuristic_fast_all_cells_us_median: fast_all.0,
+        heuristic_fast_all_cells_us_p99: fast_all.1,
+        fast_speedup_median: median / f.median,
         cnn: cnn_timing.clone(),
     };
     if args.json {
@@ -244,7 +259,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     } else {
         println!("{:<12} {:>10} {:>10} {:>10} {:>10}   (us per template)", "evaluator", "min", "median", "p99", "max");
         println!("{:<12} {:>10.1} {:>10.1} {:>10} {:>10.1}   (the reference, every cell)", "heuristic", min, median, "", max);
-        println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}   (fast exact, the choice: mode 2)", "fast", "", fast_median, fast_p99, fast_max);
+        println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}   (fast exact, the choice: mode 2)", "fast", "", f.median, f.p99, f.max);
         println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "fast best", "", s.heuristic_fast_us_best_median, s.heuristic_fast_us_best_p99, args.repeat);
         println!("{:<12} {:>10} {:>10.2} {:>10.2}   (fast exact, every cell: the labels)", "fast all", "", s.heuristic_fast_all_cells_us_median, s.heuristic_fast_all_cells_us_p99);
         match &cnn_timing {
