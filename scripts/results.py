@@ -646,7 +646,8 @@ def flipflop(out: pathlib.Path) -> str:
         return missing("flipflop")
     commit = (d / "before" / "commit.txt").read_text().strip() if (d / "before" / "commit.txt").exists() else "unknown"
     text = ("A swing keeps the cell it aims at while that cell stays safe, unless another safe cell is nearer the "
-            "nominal foothold by more than 4 cm, and switches only if the filtered target would set the foot within "
+            "nominal foothold by more than 4 cm (before mid-swing; after it, only a target turned unsafe is replaced), "
+            "and switches only if the filtered target would set the foot within "
             "1 cm of the new cell and on a safe cell (README, \"Continuous correction that does not flip-flop\"). *Before*: the FMU built at "
             f"commit `{commit[:12]}` (each 4 ms evaluation chose afresh); *after*: this checkout's. Each row is "
             "`hyq run ... --duration 10 --vx 0.5 --no-logs --json` with the seeds and options given below it; the gap's "
