@@ -696,6 +696,32 @@ def studybench(out: pathlib.Path) -> str:
                      "MuJoCo step (us)", "loop / MuJoCo"], rows))
 
 
+def contact(out: pathlib.Path) -> str:
+    rows = []
+    for n, label in [("contact_condim6", "condim 6, elliptic (shipped)"), ("contact_condim4", "condim 4, elliptic"),
+                     ("contact_condim3", "condim 3, elliptic"), ("contact_condim3_pyramidal", "condim 3, pyramidal")]:
+        s = load(out / "contact" / f"{n}.json")
+        if s is None:
+            continue
+        m = s["modes"][0]
+        wall = (out / "contact" / f"{n}.wall").read_text().strip() if (out / "contact" / f"{n}.wall").exists() else "-"
+        rows.append([label, m["rows"], m["crossed"], m["fell"], wall, f(s["physics_step_us_mean"], 1), f(s["loop_step_us_mean"], 1),
+                     f(s["loop_to_physics"], 2), f(s.get("slip_mean_mm"), 1), f(s.get("slip_max_mm"), 1),
+                     f(s.get("heading_drift_deg_max"), 1)])
+    if not rows:
+        return missing("contact")
+    return ("The feet's contact model, reviewed (`bash scripts/results.sh contact`: `hyq study studies/contact_*.toml`, "
+            "the bench's 100 seeded 10 s gap trials with the CNN on 2 workers, the feet's condim and the friction cone "
+            "set by the study's `[contact]`). Slip: per stance of at least 0.1 s after the first 2 s, the horizontal "
+            "travel of the foot's centre from the first to the last sample in contact (a rolling foot moves its centre "
+            "too), averaged over the stances of a trial, then over the trials (mean), or the largest (max). Heading: the "
+            "trunk's largest turn from its heading at 2 s (the command holds it). Wall-clock figures depend on the "
+            "machine's load at the time.\n\n"
+            + table(["contact model", "trials", "crossed", "fell", "study wall (s)", "MuJoCo step (us)", "loop step (us)",
+                     "loop / MuJoCo", "slip per stance, mean (mm)", "slip per stance, max (mm)", "heading turn, max (deg)"],
+                    rows))
+
+
 # (title, renderer, the section of scripts/results.sh that makes its files)
 SECTIONS = [
     ("The gap course (the main job)", demo, "demo"),
@@ -714,6 +740,7 @@ SECTIONS = [
     ("Monte-Carlo batch on Dask", batch, "batch"),
     ("Monte-Carlo studies", studies, "studies"),
     ("Study speed", studybench, "studybench"),
+    ("The feet's contact model", contact, "contact"),
     ("Which swing the heuristics judge", swing, "swing"),
     ("The trial in FMI masters", masters, "masters"),
 ]

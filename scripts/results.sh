@@ -10,9 +10,10 @@
 # camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), swing (about 30 min,
 # trains a network), heuristics (about 20 min), flipflop (about 45 min per FMU), studies
 # (Monte-Carlo studies of studies/*.toml, 500 trials x 2 modes each: hours on 2 cores;
-# TRIALS=N for fewer) and studybench (the study speed target: 100 gap trials with the CNN,
-# exact map and camera). Timing sections (bench, dostep, camera_speed, depth_source,
-# studybench) want an otherwise idle machine.
+# TRIALS=N for fewer), studybench (the study speed target: 100 gap trials with the CNN,
+# exact map and camera) and contact (those gap trials at each contact model, about 3 min).
+# Timing sections (bench, dostep, camera_speed, depth_source, studybench, contact) want an
+# otherwise idle machine.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -165,6 +166,17 @@ studybench() {
   done
 }
 
+contact() {
+  # The contact review: the bench's gap trials with the feet at condim 3, 4 and 6, and 3 with
+  # pyramidal cones (timing: wants an otherwise idle machine).
+  local d="$out/contact"; mkdir -p "$d"
+  for s in contact_condim6 contact_condim4 contact_condim3 contact_condim3_pyramidal; do
+    say "contact: $s (studies/$s.toml)"
+    rm -rf "${d:?}/$s"
+    /usr/bin/time -f %e -o "$d/$s.wall" "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$d/$s" --json > "$d/$s.json"
+  done
+}
+
 swing() {
   say "swing: the heuristics judging the paper's arc against the flown swing (about 30 min: labels, trains a network)"
   local d="$out/swing"; mkdir -p "$d"
@@ -287,7 +299,7 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|heuristics|studies|studybench)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|heuristics|studies|studybench|contact)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;

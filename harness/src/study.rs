@@ -124,6 +124,12 @@ pub struct Summary {
     pub loop_step_us_mean: f64,
     pub physics_step_us_mean: f64,
     pub loop_to_physics: f64,
+    /// The feet in stance (after settling, rows that ran): the mean over rows of a foot's
+    /// mean travel over one stance, and the largest travel, mm; the trunk's largest turn
+    /// of heading, deg (null where no row has them).
+    pub slip_mean_mm: Option<f64>,
+    pub slip_max_mm: Option<f64>,
+    pub heading_drift_deg_max: Option<f64>,
     pub out: String,
 }
 
@@ -505,6 +511,9 @@ pub fn summarize(study: &Study, file: &Path, rows: &[Row], out: &Path) -> Summar
         v.iter().sum::<f64>() / v.len() as f64
     };
     let (loop_us, physics_us) = (mean(&|r| r.loop_step_us), mean(&|r| r.physics_step_us));
+    let known = |f: &dyn Fn(&Row) -> Option<f64>| ran.iter().filter_map(|r| f(r)).filter(|x| x.is_finite()).collect::<Vec<f64>>();
+    let slips = known(&|r| r.slip_mean_mm);
+    let largest = |v: Vec<f64>| v.into_iter().reduce(f64::max);
     Summary {
         study: study.name.clone(),
         file: file.display().to_string(),
@@ -518,6 +527,9 @@ pub fn summarize(study: &Study, file: &Path, rows: &[Row], out: &Path) -> Summar
         loop_step_us_mean: loop_us,
         physics_step_us_mean: physics_us,
         loop_to_physics: loop_us / physics_us,
+        slip_mean_mm: (!slips.is_empty()).then(|| slips.iter().sum::<f64>() / slips.len() as f64),
+        slip_max_mm: largest(known(&|r| r.slip_max_mm)),
+        heading_drift_deg_max: largest(known(&|r| r.heading_drift_deg)),
         out: out.display().to_string(),
     }
 }
@@ -557,6 +569,12 @@ pub fn markdown(s: &Summary) -> String {
         s.physics_step_us_mean,
         s.loop_to_physics
     );
+    if let (Some(mean), Some(max)) = (s.slip_mean_mm, s.slip_max_mm) {
+        t += &format!(
+            "feet in stance: {mean:.1} mm of travel per stance on average, {max:.1} mm at most; the trunk turned {:.1} deg at most\n",
+            s.heading_drift_deg_max.unwrap_or(f64::NAN)
+        );
+    }
     t
 }
 

@@ -127,6 +127,10 @@ pub struct Sample {
     pub velocity_h: [f64; 2],
     /// Foot centres, world frame.
     pub feet: [[f64; 3]; 4],
+    /// The feet touching the terrain (the plant's contacts).
+    pub contact: [bool; 4],
+    /// Heading of the trunk, rad.
+    pub heading: f64,
 }
 
 impl Sample {
@@ -143,7 +147,7 @@ impl Sample {
         let yaw = heading(&s.orientation);
         let (c, sn) = (yaw.cos(), yaw.sin());
         let velocity_h = [c * s.velocity[0] + sn * s.velocity[1], -sn * s.velocity[0] + c * s.velocity[1]];
-        Sample { time: s.time, position: s.position, trunk_height, roll, pitch, velocity_h, feet }
+        Sample { time: s.time, position: s.position, trunk_height, roll, pitch, velocity_h, feet, contact: s.contact, heading: yaw }
     }
 
     /// A fall, the one definition every front end uses: the trunk below 0.3 m over the
@@ -179,6 +183,45 @@ impl Trace {
         self.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
     }
 
+    /// How far the feet slid in stance from time `from` on: per stance of at least
+    /// [`MIN_STANCE`], the horizontal distance the foot's centre moved between the first
+    /// and the last sample in contact (a foot that rolls moves its centre too: about its
+    /// radius times the angle it rolls through). None without such a stance.
+    pub fn stance_slip(&self, from: f64) -> Option<StanceSlip> {
+        let (mut n, mut sum, mut max) = (0usize, 0.0, 0.0f64);
+        let samples: Vec<&Sample> = self.samples.iter().filter(|x| x.time >= from).collect();
+        for leg in 0..4 {
+            let mut start: Option<&Sample> = None;
+            for (k, x) in samples.iter().enumerate() {
+                let ends = !x.contact[leg] || k + 1 == samples.len();
+                match start {
+                    None if x.contact[leg] => start = Some(x),
+                    Some(first) if ends => {
+                        let last = if x.contact[leg] { x } else { samples[k - 1] };
+                        if last.time - first.time >= MIN_STANCE {
+                            let d = ((last.feet[leg][0] - first.feet[leg][0]).powi(2) + (last.feet[leg][1] - first.feet[leg][1]).powi(2)).sqrt();
+                            n += 1;
+                            sum += d;
+                            max = max.max(d);
+                        }
+                        start = None;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        (n > 0).then(|| StanceSlip { stances: n, mean_m: sum / n as f64, max_m: max })
+    }
+
+    /// The largest turn of the trunk's heading from where it was at time `from`, rad
+    /// (the command holds the heading unless it asks for a yaw rate).
+    pub fn heading_drift(&self, from: f64) -> Option<f64> {
+        let mut after = self.samples.iter().filter(|x| x.time >= from);
+        let first = after.next()?.heading;
+        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        Some(after.map(|x| wrap(x.heading - first).abs()).fold(0.0, f64::max))
+    }
+
     /// The map's quality over the templates judged from time `from` on (None without
     /// the camera).
     pub fn map_quality(&self, from: f64) -> Option<MapQuality> {
@@ -196,6 +239,18 @@ impl Trace {
             cells,
         })
     }
+}
+
+/// A stance shorter than this is a touch, not a step, s (the trot's stances last about 0.35 s).
+pub const MIN_STANCE: f64 = 0.1;
+
+/// How far the feet slid in stance ([`Trace::stance_slip`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StanceSlip {
+    pub stances: usize,
+    /// Mean and largest horizontal travel of a foot's centre over one stance, m.
+    pub mean_m: f64,
+    pub max_m: f64,
 }
 
 /// The loop's wall time by stage, s (what is left of `wall_seconds` is the loop's own

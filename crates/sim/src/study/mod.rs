@@ -259,6 +259,24 @@ impl Default for StartSpec {
     }
 }
 
+/// The feet's contact model where a study changes the shipped one (condim 6: sliding,
+/// torsional and rolling friction; elliptic cones): the foot geoms' contact dimension
+/// (3 sliding only, 4 and torsion, 6 and rolling; MuJoCo takes the larger of a contact's
+/// two geoms, and the terrain's are 3) and the friction cone.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactSpec {
+    pub condim: Option<i32>,
+    pub cone: Option<Cone>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Cone {
+    Pyramidal,
+    Elliptic,
+}
+
 /// A correction mode by name and its `correction.mode` value.
 pub const MODES: [(&str, f64); 3] = [("off", 0.0), ("cnn", 1.0), ("heuristic", 2.0)];
 
@@ -284,6 +302,8 @@ pub struct Study {
     pub perception: PerceptionSpec,
     #[serde(default)]
     pub start: StartSpec,
+    #[serde(default)]
+    pub contact: ContactSpec,
 }
 
 /// Metrics ignore the first seconds (the drop and the start of the gait), as `hyq run` does.
@@ -351,6 +371,11 @@ impl Study {
         self.start.x.check("start.x", -0.5, 0.5)?;
         self.start.y.check("start.y", -0.5, 0.5)?;
         self.start.yaw_deg.check("start.yaw_deg", -45.0, 45.0)?;
+        if let Some(c) = self.contact.condim {
+            if ![3, 4, 6].contains(&c) {
+                bail!("contact.condim = {c}: must be 3 (sliding friction), 4 (and torsional) or 6 (and rolling)");
+            }
+        }
         Ok(())
     }
 
@@ -437,6 +462,7 @@ impl Study {
             perception_seed,
             start,
             duration,
+            contact: self.contact.clone(),
             factors: f.0,
         }
     }
@@ -516,6 +542,8 @@ pub struct Sample {
     /// dx m, dy m, dyaw deg.
     pub start: [f64; 3],
     pub duration: f64,
+    /// The study's contact model (the same for every trial).
+    pub contact: ContactSpec,
     /// Every sampled factor by name (the family's dimensions, then the rest).
     pub factors: BTreeMap<String, f64>,
 }
@@ -585,5 +613,10 @@ payload_kg = [0, 10]
         assert!(bad("family = \"mixed\"", "family = \"ramp\"").contains("ramp"));
         assert!(bad("trials = 10", "trials = 10\nwind = 3").contains("wind"));
         assert!(bad("trials = 10", "trials = 0").contains("trials"));
+        let contact = |c: &str| Study::parse(&format!("{GAP}[contact]\n{c}\n"));
+        assert!(contact("condim = 5").unwrap_err().to_string().contains("contact.condim"));
+        assert!(contact("cone = \"round\"").unwrap_err().to_string().contains("round"));
+        let s = contact("condim = 3\ncone = \"pyramidal\"").unwrap();
+        assert_eq!(s.sample(0).contact, ContactSpec { condim: Some(3), cone: Some(Cone::Pyramidal) });
     }
 }

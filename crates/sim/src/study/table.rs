@@ -46,6 +46,9 @@ fn columns(rows: &[Row]) -> Vec<Column> {
         real("physics_step_us", &|r| Some(r.physics_step_us)),
         real("wall_s", &|r| Some(r.wall_s)),
         real("map_rmse_m", &|r| r.map_rmse_m),
+        real("slip_mean_mm", &|r| r.slip_mean_mm),
+        real("slip_max_mm", &|r| r.slip_max_mm),
+        real("heading_drift_deg", &|r| r.heading_drift_deg),
     ];
     let names: BTreeSet<&String> = rows.iter().flat_map(|r| r.factors.keys()).collect();
     for n in names {
@@ -133,6 +136,9 @@ mod tests {
             physics_step_us: 40.0,
             wall_s: 1.0,
             map_rmse_m: None,
+            slip_mean_mm: None,
+            slip_max_mm: None,
+            heading_drift_deg: None,
         };
         let rows = vec![row(0, "gap.gap", None), row(1, "stairs.rise", Some("timed out"))];
         let dir = tempfile::tempdir().unwrap();

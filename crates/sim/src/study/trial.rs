@@ -2,7 +2,7 @@
 //! memory, the closed loop run, and the row that records it. Whatever goes wrong (an
 //! error, a diverging plant, even a panic) is the row's failure with its reason.
 
-use super::{PerceptionKind, Sample, Study, SETTLE_S};
+use super::{Cone, PerceptionKind, Sample, Study, SETTLE_S};
 use crate::closed_loop::{self, LoopConfig};
 use crate::perception::{CameraSetup, PerceptionMode};
 use crate::plant::{set_constants, Plant};
@@ -75,6 +75,14 @@ pub struct Row {
     /// With the camera: RMS height error of the swing legs' template cells, m.
     #[serde(default)]
     pub map_rmse_m: Option<f64>,
+    /// After settling: a foot's mean and largest horizontal travel over one stance, mm
+    /// ([`closed_loop::Trace::stance_slip`]), and the trunk's largest turn of heading, deg.
+    #[serde(default)]
+    pub slip_mean_mm: Option<f64>,
+    #[serde(default)]
+    pub slip_max_mm: Option<f64>,
+    #[serde(default)]
+    pub heading_drift_deg: Option<f64>,
 }
 
 /// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN (a
@@ -115,6 +123,9 @@ impl Row {
             physics_step_us: f64::NAN,
             wall_s: f64::NAN,
             map_rmse_m: None,
+            slip_mean_mm: None,
+            slip_max_mm: None,
+            heading_drift_deg: None,
         }
     }
 }
@@ -198,6 +209,7 @@ fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Re
         Outcome::Stalled
     };
     let settled: Vec<_> = trace.samples.iter().filter(|x| x.time >= SETTLE_S).collect();
+    let slip = trace.stance_slip(SETTLE_S);
     let max_deg = |f: &dyn Fn(&closed_loop::Sample) -> f64| settled.iter().map(|x| f(x).abs()).fold(0.0, f64::max).to_degrees();
     Ok(Row {
         trial: sample.trial,
@@ -219,6 +231,9 @@ fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Re
         physics_step_us: 1e6 * trace.time.physics_s / trace.samples.len().max(1) as f64,
         wall_s,
         map_rmse_m: trace.map_quality(SETTLE_S).map(|q| q.rmse_m),
+        slip_mean_mm: slip.map(|s| s.mean_m * 1000.0),
+        slip_max_mm: slip.map(|s| s.max_m * 1000.0),
+        heading_drift_deg: trace.heading_drift(SETTLE_S).map(f64::to_degrees),
     })
 }
 
@@ -227,16 +242,32 @@ const PAYLOAD_BOX: [f64; 3] = [0.3, 0.2, 0.1];
 const PAYLOAD_Z: f64 = 0.1;
 
 /// The sample's robot and contact: sliding friction of the feet and of the terrain (MuJoCo
-/// takes the larger of a contact's two geoms, so both are set), dry friction in the leg
-/// joints, and the payload added to the trunk's mass and inertia.
+/// takes the larger of a contact's two geoms, so both are set), the feet's contact model
+/// where the study sets one, dry friction in the leg joints, and the payload added to the
+/// trunk's mass and inertia.
 fn edit_robot(m: &mut MjModel, sample: &Sample) -> Result<()> {
     let id = |m: &MjModel, t: mjtObj, name: &str| m.name_to_id(t, name).with_context(|| format!("the scene has no {t:?} named {name}"));
     let mut geoms: Vec<usize> = (0..m.ngeom() as usize).filter(|&g| m.geom_bodyid()[g] == 0).collect();
     for leg in LEGS {
         geoms.push(id(m, mjtObj::mjOBJ_GEOM, &format!("{leg}_foot"))?);
     }
-    for g in geoms {
+    for &g in &geoms {
         m.geom_friction_mut()[g][0] = sample.friction;
+    }
+    if let Some(condim) = sample.contact.condim {
+        for &g in &geoms[geoms.len() - LEGS.len()..] {
+            // SAFETY: MuJoCo reads a geom's condim afresh in every collision pass and
+            // sizes each step's contact rows from it; nothing compiled depends on it.
+            unsafe { m.geom_condim_mut()[g] = condim };
+        }
+    }
+    if let Some(cone) = sample.contact.cone {
+        let cone = match cone {
+            Cone::Pyramidal => mujoco_rs::mujoco_c::mjtCone::mjCONE_PYRAMIDAL,
+            Cone::Elliptic => mujoco_rs::mujoco_c::mjtCone::mjCONE_ELLIPTIC,
+        };
+        // SAFETY: a plain option field that mj_step reads on every step.
+        unsafe { m.ffi_mut().opt.cone = cone as i32 };
     }
     for j in 0..N_JOINTS {
         let joint = id(m, mjtObj::mjOBJ_JOINT, &joint_name(j))?;
@@ -310,6 +341,18 @@ mod tests {
         let back: Row = serde_json::from_str(&serde_json::to_string(&row).unwrap()).unwrap();
         assert!(back.progress_m.is_nan() && back.wall_s.is_nan());
         assert_eq!((back.trial, back.outcome, back.reason.as_deref(), &back.factors), (2, Outcome::Failed, Some("timed out"), &row.factors));
+    }
+
+    #[test]
+    fn the_feet_take_the_studys_contact_model() {
+        let study = |contact: &str| crate::study::Study::parse(&format!("name = \"t\"\nseed = 1\ntrials = 1\nmodes = [\"off\"]\n[course]\nfamily = \"gap\"\n{contact}")).unwrap();
+        let feet = |p: &Plant| LEGS.iter().map(|leg| p.model().geom_condim()[p.model().name_to_id(mjtObj::mjOBJ_GEOM, &format!("{leg}_foot")).unwrap()]).collect::<Vec<_>>();
+        let shipped = plant(&study("").sample(0)).unwrap();
+        assert_eq!(feet(&shipped), [6; 4]);
+        assert_eq!(shipped.model().ffi().opt.cone, mujoco_rs::mujoco_c::mjtCone::mjCONE_ELLIPTIC as i32);
+        let edited = plant(&study("[contact]\ncondim = 3\ncone = \"pyramidal\"\n").sample(0)).unwrap();
+        assert_eq!(feet(&edited), [3; 4]);
+        assert_eq!(edited.model().ffi().opt.cone, mujoco_rs::mujoco_c::mjtCone::mjCONE_PYRAMIDAL as i32);
     }
 
     #[test]
