@@ -35,8 +35,9 @@ impl std::error::Error for MapError {}
 pub struct ElevationMap<'a, T = f64> {
     /// World (x, y) of the centre of cell (0, 0), m.
     origin: Vector2<f64>,
-    /// Rotation of the map's axes about world z, rad.
-    yaw: f64,
+    /// From world axes to the map's: the rotation by -yaw about world z (computed once,
+    /// not on every lookup: a template takes 225, a map window thousands).
+    to_map: Rotation2<f64>,
     /// Cell side, m.
     resolution: f64,
     rows: usize,
@@ -52,7 +53,7 @@ impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
         if !(resolution.is_finite() && resolution > 0.0 && yaw.is_finite() && origin.iter().all(|v| v.is_finite())) {
             return Err(MapError::Geometry);
         }
-        Ok(Self { origin: Vector2::from(origin), yaw, resolution, rows, cols, heights })
+        Ok(Self { origin: Vector2::from(origin), to_map: Rotation2::new(-yaw), resolution, rows, cols, heights })
     }
 
     pub fn rows(&self) -> usize {
@@ -69,7 +70,7 @@ impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
         // Weights this small are rounding noise of a point that lies on a grid line.
         const NEGLIGIBLE: f64 = 1e-9;
-        let local = Rotation2::new(-self.yaw) * (Vector2::new(x, y) - self.origin) / self.resolution;
+        let local = self.to_map * (Vector2::new(x, y) - self.origin) / self.resolution;
         if !(local.x.is_finite() && local.y.is_finite()) {
             return None;
         }
