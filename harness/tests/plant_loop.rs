@@ -49,6 +49,11 @@ fn the_plant_fmu_trots_the_gap_course_as_the_built_in_plant_does() {
         assert_eq!(builtin.1.len(), fmu_run.1.len());
         let worst = builtin.1.iter().zip(&fmu_run.1).map(|(a, b)| (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
         assert!(worst < 1e-3, "seed {seed}: the trunk paths differ by {worst} m");
+        // Both loops audit the swings the same way: the same swings, switches and landings.
+        let (a, b) = (&builtin.0.swings, &fmu_run.0.swings);
+        assert!(a.swings > 20, "seed {seed}: {} swings", a.swings);
+        assert_eq!((a.swings, a.switches_per_swing_max), (b.swings, b.switches_per_swing_max), "seed {seed}");
+        assert!((a.landing_error_mean_m - b.landing_error_mean_m).abs() < 1e-3, "seed {seed}: {a:?} against {b:?}");
         // The trial moved: it is a comparison of trots, not of two robots standing still.
         assert!(builtin.1.last().unwrap()[0] > 2.0, "seed {seed} did not get past the gap");
     }

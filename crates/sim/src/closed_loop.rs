@@ -400,9 +400,7 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     };
     let mut s = plant.state();
     let mut trace = initialized(inst, &io, cfg, &state_vector(&s), &s.contact, dt)?;
-    let mut duty_factor = [0.0];
-    inst.get_real(&[fmu.description.vr("gait.duty_factor", ScalarType::Real)?], &mut duty_factor)?;
-    let mut swings = SwingAudit::new(fmu, &io.diagnostic_names, duty_factor[0])?;
+    let mut swings = SwingAudit::of_instance(fmu, inst, &io.diagnostic_names)?;
     let mut stance = [true; LEGS.len()];
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];

@@ -4,6 +4,7 @@
 //! same result through either plant.
 
 use crate::closed_loop::{begin, initialized, state_names, torque_names, write_row, Diagnostics, Io, LoopConfig, Sample, Trace};
+use crate::landing::SwingAudit;
 use crate::perception::{map_names, MAP_PERIOD_STEPS};
 use crate::plant::PlantState;
 use anyhow::{Context, Result};
@@ -80,6 +81,9 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance
     let mut values = vec![0.0; pio.state.len()];
     let mut s = read_state(plant, &pio, 0.0, &mut values)?;
     let mut trace = initialized(inst, &io, cfg, &values, &s.contact, dt)?;
+    let mut swings = SwingAudit::of_instance(fmu, inst, &io.diagnostic_names)?;
+    let mut stance = [true; N_LEGS];
+    let mut feet = sample(plant, &pio, &s)?.feet;
     let map_vrs = fmu.description.vrs(&map_names(), ScalarType::Real)?;
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
@@ -106,12 +110,14 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance
             inst.do_step(t, dt)?;
             inst.get_real(&io.torque, &mut tau)?;
             inst.get_real(&io.diagnostics, &mut diag)?;
+            inst.get_boolean(swings.stance_vrs(), &mut stance)?;
             Ok(())
         })();
         if let Err(e) = stepped {
             trace.failure = Some(e.to_string());
             break;
         }
+        swings.observe(t, &stance, &feet, &diag);
         if let Some(obs) = cfg.observer.as_mut() {
             let m = ElevationMap::new([map[0], map[1]], map[2], MAP_RESOLUTION, MAP_ROWS, MAP_COLS, &map[3..])
                 .expect("the map's size matches its grid by construction");
@@ -129,9 +135,12 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance
         // fall on the same side of the settling time.
         time += dt;
         s = read_state(plant, &pio, time, &mut values)?;
-        trace.samples.push(sample(plant, &pio, &s)?);
+        let now = sample(plant, &pio, &s)?;
+        feet = now.feet;
+        trace.samples.push(now);
     }
     trace.wall_seconds = wall.elapsed().as_secs_f64();
+    trace.swings = swings.records;
     if let Some(mut w) = csv {
         w.flush()?;
     }

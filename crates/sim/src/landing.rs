@@ -7,7 +7,7 @@
 //! where its swing ended, so the swing's target is the one it had when the swing ended.
 
 use anyhow::{Context, Result};
-use fmi2_import::{Fmu, ScalarType};
+use fmi2_import::{Fmu, Instance, ScalarType};
 use hyq_robot::legs::{LEGS, N_LEGS};
 
 /// A change of a swing's correction (corrected minus nominal foothold) by more than this
@@ -80,6 +80,13 @@ impl SwingAudit {
     }
 
     /// The value references of the stance flags, to read after each step.
+    /// The audit of an instance just initialised: the gait's duty factor read from it.
+    pub fn of_instance(fmu: &Fmu, inst: &mut Instance, names: &[String]) -> Result<Self> {
+        let mut duty_factor = [0.0];
+        inst.get_real(&[fmu.description.vr("gait.duty_factor", ScalarType::Real)?], &mut duty_factor)?;
+        Self::new(fmu, names, duty_factor[0])
+    }
+
     pub fn stance_vrs(&self) -> &[u32] {
         &self.stance
     }
