@@ -32,11 +32,11 @@ pub const CORRECTION_LAST_PROGRESS: f64 = 0.85;
 /// smallest margin such a tie never crosses from one evaluation to the next, and small
 /// against the 14 cm reach of a template, so a clearly better cell still wins.
 pub const CORRECTION_HYSTERESIS: f64 = 0.04;
-/// Late-swing limit, m: a switch is made only if the foot, following the filtered target,
-/// would set down within this of the new cell's centre (and on a safe cell). Chosen here:
-/// half a 2 cm cell, so the foot lands in the cell it was sent to. With the filter's
-/// 60 rad/s, a 24 cm switch (across the 10 cm gap) is refused after 66 % of the 0.24 s
-/// swing, a 4 cm one after 81 %.
+/// Late-swing limit, m: a switch is made only if the foot, following the filtered target
+/// with the swing PD's lag, would set down within this of the new cell's centre (and on a
+/// safe cell). Chosen here: half a 2 cm cell, so the foot lands in the cell it was sent
+/// to. With the filter's 60 rad/s and the 27 ms lag, a 24 cm switch (across the 10 cm
+/// gap) is refused after 54 % of the 0.24 s swing, a 4 cm one after 70 %.
 pub const CORRECTION_LANDING_TOLERANCE: f64 = 0.01;
 /// Share of the swing after which a safe target is kept even if another cell is nearer the
 /// nominal foothold by more than the hysteresis, 1 (a target turned unsafe is still

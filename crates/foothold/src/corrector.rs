@@ -320,6 +320,7 @@ mod tests {
                 filter,
                 bandwidth: BANDWIDTH,
                 remaining: (1.0 - progress) * SWING,
+                lag: 40.0 / 1500.0,
             };
             let mut c = Correcting { params: PARAMS, map: Some(map(heights(progress))), chooser: heuristic, state: &mut state, time: k as f64 * 0.001, evaluation_seconds: 0.0 };
             let target = c.adjust(&q);

@@ -58,14 +58,18 @@ pub struct FootholdQuery {
     pub filter: TargetFilter,
     pub bandwidth: f64,
     pub remaining: f64,
+    /// How far behind its reference the foot falls, s: the swing PD's time constant
+    /// Kd / Kp (40 / 1500 N/m: 27 ms). A foot moving at its peak speed, 3 to 4.5 m/s,
+    /// overshoots a reference that turns back by about that speed times it (10 cm, seen).
+    pub lag: f64,
 }
 
 impl FootholdQuery {
-    /// Where the foot sets down if the swing aims at `target` from now on: the filtered
-    /// target at the end of the swing (from 90 % of the swing on, the reference is the
-    /// filtered target itself).
+    /// Where the foot sets down if the swing aims at `target` from now on: where the
+    /// filtered target is one lag before the end of the swing (from 90 % of the swing on
+    /// the reference is the filtered target itself, and the foot follows it that late).
     pub fn landing(&self, target: &Vector3<f64>) -> Vector3<f64> {
-        self.filter.position_after(target, self.bandwidth, self.remaining)
+        self.filter.position_after(target, self.bandwidth, self.remaining - self.lag)
     }
 }
 
@@ -273,6 +277,7 @@ impl Locomotion {
                         filter: l.target,
                         bandwidth: p.swing.target_bandwidth,
                         remaining: (1.0 - progress) * swing_time,
+                        lag: p.swing_kd / p.swing_kp,
                     };
                     out.target[leg] = adjuster.adjust(&query);
                 }
