@@ -189,24 +189,16 @@ impl Trace {
     /// radius times the angle it rolls through). None without such a stance.
     pub fn stance_slip(&self, from: f64) -> Option<StanceSlip> {
         let (mut n, mut sum, mut max) = (0usize, 0.0, 0.0f64);
-        let samples: Vec<&Sample> = self.samples.iter().filter(|x| x.time >= from).collect();
+        let settled = &self.samples[self.samples.partition_point(|x| x.time < from)..];
         for leg in 0..4 {
-            let mut start: Option<&Sample> = None;
-            for (k, x) in samples.iter().enumerate() {
-                let ends = !x.contact[leg] || k + 1 == samples.len();
-                match start {
-                    None if x.contact[leg] => start = Some(x),
-                    Some(first) if ends => {
-                        let last = if x.contact[leg] { x } else { samples[k - 1] };
-                        if last.time - first.time >= MIN_STANCE {
-                            let d = ((last.feet[leg][0] - first.feet[leg][0]).powi(2) + (last.feet[leg][1] - first.feet[leg][1]).powi(2)).sqrt();
-                            n += 1;
-                            sum += d;
-                            max = max.max(d);
-                        }
-                        start = None;
-                    }
-                    _ => {}
+            // Runs of samples with the same contact flag; the stances are the runs in contact.
+            for run in settled.chunk_by(|a, b| a.contact[leg] == b.contact[leg]).filter(|r| r[0].contact[leg]) {
+                let (first, last) = (&run[0], &run[run.len() - 1]);
+                if last.time - first.time >= MIN_STANCE {
+                    let d = ((last.feet[leg][0] - first.feet[leg][0]).powi(2) + (last.feet[leg][1] - first.feet[leg][1]).powi(2)).sqrt();
+                    n += 1;
+                    sum += d;
+                    max = max.max(d);
                 }
             }
         }

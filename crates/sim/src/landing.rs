@@ -79,7 +79,6 @@ impl SwingAudit {
         Ok(a)
     }
 
-    /// The value references of the stance flags, to read after each step.
     /// The audit of an instance just initialised: the gait's duty factor read from it.
     pub fn of_instance(fmu: &Fmu, inst: &mut Instance, names: &[String]) -> Result<Self> {
         let mut duty_factor = [0.0];
@@ -87,6 +86,7 @@ impl SwingAudit {
         Self::new(fmu, names, duty_factor[0])
     }
 
+    /// The value references of the stance flags, to read after each step.
     pub fn stance_vrs(&self) -> &[u32] {
         &self.stance
     }

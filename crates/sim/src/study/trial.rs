@@ -247,15 +247,13 @@ const PAYLOAD_Z: f64 = 0.1;
 /// trunk's mass and inertia.
 fn edit_robot(m: &mut MjModel, sample: &Sample) -> Result<()> {
     let id = |m: &MjModel, t: mjtObj, name: &str| m.name_to_id(t, name).with_context(|| format!("the scene has no {t:?} named {name}"));
-    let mut geoms: Vec<usize> = (0..m.ngeom() as usize).filter(|&g| m.geom_bodyid()[g] == 0).collect();
-    for leg in LEGS {
-        geoms.push(id(m, mjtObj::mjOBJ_GEOM, &format!("{leg}_foot"))?);
-    }
-    for &g in &geoms {
+    let terrain: Vec<usize> = (0..m.ngeom() as usize).filter(|&g| m.geom_bodyid()[g] == 0).collect();
+    let feet = LEGS.iter().map(|leg| id(m, mjtObj::mjOBJ_GEOM, &format!("{leg}_foot"))).collect::<Result<Vec<usize>>>()?;
+    for &g in terrain.iter().chain(&feet) {
         m.geom_friction_mut()[g][0] = sample.friction;
     }
     if let Some(condim) = sample.contact.condim {
-        for &g in &geoms[geoms.len() - LEGS.len()..] {
+        for &g in &feet {
             // SAFETY: MuJoCo reads a geom's condim afresh in every collision pass and
             // sizes each step's contact rows from it; nothing compiled depends on it.
             unsafe { m.geom_condim_mut()[g] = condim };
