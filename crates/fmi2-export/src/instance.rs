@@ -152,13 +152,12 @@ impl<M: Model> Instance<M> {
     }
 
     fn variable(&self, function: &str, t: VarType, vr: u32) -> FmiResult<&'static Variable> {
-        match M::variables().of_type(t).get(vr as usize) {
-            Some(v) => Ok(v),
-            None => {
-                self.logger.error(&format!("{function}: no {t:?} variable has value reference {vr}"));
-                Err(Logged)
-            }
-        }
+        M::variables().of_type(t).get(vr as usize).ok_or_else(|| self.no_variable(function, t, vr))
+    }
+
+    fn no_variable(&self, function: &str, t: VarType, vr: u32) -> Logged {
+        self.logger.error(&format!("{function}: no {t:?} variable has value reference {vr}"));
+        Logged
     }
 
     /// Check every value reference before touching any value, so a bad call changes nothing.
@@ -181,21 +180,25 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, &Variable) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
+    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, bool) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
         self.check(function, SETTABLE)?;
+        let access = M::variables().access(t);
         for (&vr, &value) in vrs.iter().zip(values) {
-            let v = self.variable(function, t, vr)?;
-            let allowed = match (v.causality, self.state) {
+            let Some(a) = access.get(vr as usize) else {
+                return Err(self.no_variable(function, t, vr));
+            };
+            let allowed = match (a.causality, self.state) {
                 (Causality::Output, _) => false,
                 (Causality::Input, _) => true,
-                (Causality::Parameter, State::StepComplete) => v.variability == Variability::Tunable,
+                (Causality::Parameter, State::StepComplete) => a.variability == Variability::Tunable,
                 (Causality::Parameter, _) => true,
             };
             if !allowed {
-                let state = self.state;
+                let (state, v) = (self.state, self.variable(function, t, vr)?);
                 return Err(self.fail(&format!("{function}: {} ({:?}, {:?}) cannot be set in state {state:?}", v.name, v.causality, v.variability)));
             }
-            if !legal(value, v) {
+            if !legal(value, a.accepts_nan) {
+                let v = self.variable(function, t, vr)?;
                 let what = if v.accepts_nan { "finite or NaN (unknown)" } else { "finite" };
                 return Err(self.fail(&format!("{function}: {} must be {what}; the value was refused", v.name)));
             }

@@ -9,7 +9,7 @@ pub mod logger;
 pub mod uri;
 
 pub use fmi2::types;
-use fmi2::{ModelDescription, VarType, Variable};
+use fmi2::{Causality, ModelDescription, VarType, Variability, Variable};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -27,17 +27,44 @@ pub struct Variables {
     pub real: Vec<Variable>,
     pub integer: Vec<Variable>,
     pub boolean: Vec<Variable>,
+    /// What fmi2Set* checks of each variable, per type, in the same order: a few bytes
+    /// each, so a call that sets the map's 5,123 inputs does not walk the full records.
+    access: [Vec<Access>; 3],
+}
+
+/// The part of a [`Variable`] that decides whether a value may be set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Access {
+    pub causality: Causality,
+    pub variability: Variability,
+    pub accepts_nan: bool,
+}
+
+impl Access {
+    fn of(v: &Variable) -> Self {
+        Self { causality: v.causality, variability: v.variability, accepts_nan: v.accepts_nan }
+    }
+}
+
+fn type_index(t: VarType) -> usize {
+    match t {
+        VarType::Real => 0,
+        VarType::Integer => 1,
+        VarType::Boolean => 2,
+    }
 }
 
 impl Variables {
     /// The table of `d`, split by type; for a model's [`Model::variables`], built once.
     pub fn new(d: &ModelDescription) -> Variables {
-        Variables {
-            guid: d.guid(),
-            real: d.of_type(VarType::Real),
-            integer: d.of_type(VarType::Integer),
-            boolean: d.of_type(VarType::Boolean),
-        }
+        let (real, integer, boolean) = (d.of_type(VarType::Real), d.of_type(VarType::Integer), d.of_type(VarType::Boolean));
+        let access = [&real, &integer, &boolean].map(|vs| vs.iter().map(Access::of).collect());
+        Variables { guid: d.guid(), real, integer, boolean, access }
+    }
+
+    /// [`Variables::of_type`]'s access checks, indexed by value reference.
+    pub fn access(&self, t: VarType) -> &[Access] {
+        &self.access[type_index(t)]
     }
 
     pub fn of_type(&self, t: VarType) -> &[Variable] {

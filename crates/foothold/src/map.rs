@@ -5,7 +5,7 @@
 //! map's x axis, columns along its y axis, and `heights[i * cols + j]` holds the height.
 //! The FMU wraps its input array in an [`ElevationMap`] without copying it.
 
-use super::template::{Cell, Leg, Template, TEMPLATE_SIZE};
+use super::template::{Cell, Leg, Template, CELL_SIZE, TEMPLATE_SIZE};
 use nalgebra::{Rotation2, Vector2};
 
 /// Why a map cannot be used.
@@ -68,14 +68,51 @@ impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
     /// surrounding cell centres, m. None when a cell that contributes is unknown or
     /// outside the map: an unknown cell stays unknown rather than being guessed.
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
+        self.at_local(self.to_map * (Vector2::new(x, y) - self.origin) / self.resolution)
+    }
+
+    /// Fill `heights` (`rows` x `cols`, row-major) with the heights at the centres of
+    /// another grid's cells (NaN where [`ElevationMap::height_at`] has none): cell (i, j)
+    /// at `origin + R(yaw) (i resolution, j resolution)`. The points are stepped along the
+    /// grid instead of transformed one by one (equal to `height_at` up to rounding).
+    pub fn resample(&self, origin: [f64; 2], yaw: f64, resolution: f64, cols: usize, heights: &mut [f64]) {
+        let scale = resolution / self.resolution;
+        let step = self.to_map * Rotation2::new(yaw);
+        let (down, across) = (step * Vector2::new(scale, 0.0), step * Vector2::new(0.0, scale));
+        let start = self.to_map * (Vector2::from(origin) - self.origin) / self.resolution;
+        for (i, row) in heights.chunks_mut(cols).enumerate() {
+            let first = start + down * i as f64;
+            for (j, h) in row.iter_mut().enumerate() {
+                *h = self.at_local(first + across * j as f64).unwrap_or(f64::NAN);
+            }
+        }
+    }
+
+    /// [`ElevationMap::height_at`] at a point in the map's own frame, in cells.
+    fn at_local(&self, local: Vector2<f64>) -> Option<f64> {
         // Weights this small are rounding noise of a point that lies on a grid line.
         const NEGLIGIBLE: f64 = 1e-9;
-        let local = self.to_map * (Vector2::new(x, y) - self.origin) / self.resolution;
         if !(local.x.is_finite() && local.y.is_finite()) {
             return None;
         }
-        let (i0, j0) = (local.x.floor(), local.y.floor());
+        let (i0, j0) = (floor(local.x), floor(local.y));
         let (ti, tj) = (local.x - i0, local.y - j0);
+        if i0 >= 0.0 && j0 >= 0.0 && i0 + 1.0 < self.rows as f64 && j0 + 1.0 < self.cols as f64 {
+            // Inside: the four cells exist, and the weights are not branched on (on a
+            // grid line they flip between 0 and 1 unpredictably, and the map window
+            // samples the 1 cm terrain on its grid lines). Same sum, same order.
+            let k = i0 as usize * self.cols + j0 as usize;
+            let cells = [k, k + 1, k + self.cols, k + self.cols + 1];
+            let weights = [(1.0 - ti) * (1.0 - tj), (1.0 - ti) * tj, ti * (1.0 - tj), ti * tj];
+            let (mut sum, mut known) = (0.0, true);
+            for (w, k) in weights.into_iter().zip(cells) {
+                let h: f64 = self.heights[k].into();
+                let used = w > NEGLIGIBLE;
+                known &= !used || h.is_finite();
+                sum += if used { w * h } else { 0.0 };
+            }
+            return known.then_some(sum);
+        }
         let mut sum = 0.0;
         for (di, wi) in [(0.0, 1.0 - ti), (1.0, ti)] {
             for (dj, wj) in [(0.0, 1.0 - tj), (1.0, tj)] {
@@ -98,18 +135,33 @@ impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
     }
 }
 
+/// `x.floor()` for finite `x`, inline: on the baseline x86-64 target `f64::floor` is a
+/// call into libm, and a map window or a template makes thousands of lookups.
+#[inline]
+fn floor(x: f64) -> f64 {
+    // From 2^52 on every f64 is an integer.
+    if x.abs() >= 4_503_599_627_370_496.0 {
+        return x;
+    }
+    // Truncated towards zero, then one down if that went up; no branch on it (a point
+    // on a grid line lands either side of it unpredictably).
+    let t = x as i64 as f64;
+    t - f64::from(u8::from(t > x))
+}
+
 impl Template {
     /// The template of `leg` around the nominal foothold `foothold` (world x, y), with
     /// the horizontal frame at `yaw` (rad about world z) and heights measured from
     /// `reference` (world z of the reference ground, see [`crate::template`]).
     pub fn extract<T: Copy + Into<f64>>(map: &ElevationMap<T>, leg: Leg, foothold: [f64; 2], yaw: f64, reference: f64) -> Template {
-        let rotation = Rotation2::new(yaw);
-        let foothold = Vector2::from(foothold);
+        // The template is itself a grid: its corner cell, then the map resampled on it.
+        let corner = Vector2::from(foothold) + Rotation2::new(yaw) * Cell { row: 0, col: 0 }.position();
+        let mut sampled = [f64::NAN; TEMPLATE_SIZE * TEMPLATE_SIZE];
+        map.resample([corner.x, corner.y], yaw, CELL_SIZE, TEMPLATE_SIZE, &mut sampled);
         let mut heights = [[f32::NAN; TEMPLATE_SIZE]; TEMPLATE_SIZE];
-        for cell in Cell::all() {
-            let p = foothold + rotation * cell.position();
-            if let Some(h) = map.height_at(p.x, p.y) {
-                heights[cell.row][cell.col] = (h - reference) as f32;
+        for (row, values) in heights.iter_mut().zip(sampled.chunks(TEMPLATE_SIZE)) {
+            for (h, &v) in row.iter_mut().zip(values) {
+                *h = (v - reference) as f32;
             }
         }
         Template { leg, heights }
@@ -119,7 +171,20 @@ impl Template {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::template::CELL_SIZE;
+
+    #[test]
+    fn inline_floor_is_floor() {
+        let special = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1.0 - f64::EPSILON, -1e-300, 4_503_599_627_370_495.5, -4_503_599_627_370_495.5, 9.3e18, -9.3e18, 1e300, -1e300];
+        let mut x = 0.123_f64;
+        let spread = (0..10_000).map(|_| {
+            x = (x * 7919.0 + 0.618).fract();
+            (x - 0.5) * 2e4
+        });
+        for v in special.into_iter().chain(spread) {
+            assert_eq!(floor(v).to_bits() & !(1 << 63), v.floor().to_bits() & !(1 << 63), "{v}");
+            assert_eq!(floor(v), v.floor(), "{v}");
+        }
+    }
 
     /// A map of `n x n` cells holding `f(x, y)` at each cell centre (world frame).
     fn sampled(origin: [f64; 2], yaw: f64, res: f64, n: usize, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
@@ -148,6 +213,36 @@ mod tests {
                 let got = t.height(cell).expect("inside the map");
                 assert!((got - (plane(p.x, p.y) - 0.1)).abs() < 1e-6, "yaw {yaw} {cell:?}");
             }
+        }
+    }
+
+    #[test]
+    fn a_resampled_grid_holds_the_heights_at_its_cell_centres() {
+        // A step (so cells on and off its edge differ), an unknown patch, a rotated grid
+        // that runs off the map: every cell as `height_at` gives it, NaN where it gives none.
+        let terrain = |x: f64, y: f64| if x > 0.2 { 0.15 } else { 0.02 * y };
+        let mut h = sampled([-0.5, -0.5], 0.0, 0.01, 120, terrain);
+        h[60 * 120 + 40..60 * 120 + 50].fill(f64::NAN);
+        let map = ElevationMap::new([-0.5, -0.5], 0.0, 0.01, 120, 120, &h).unwrap();
+        for (origin, yaw) in [([-0.45, -0.4], 0.0), ([-0.2, -0.6], 0.37), ([0.3, 0.1], -2.9)] {
+            let (rows, cols) = (30, 25);
+            let mut out = vec![0.0; rows * cols];
+            map.resample(origin, yaw, 0.02, cols, &mut out);
+            let (mut known, mut unknown) = (0, 0);
+            for (k, got) in out.iter().enumerate() {
+                let p = Vector2::from(origin) + Rotation2::new(yaw) * Vector2::new((k / cols) as f64, (k % cols) as f64) * 0.02;
+                match map.height_at(p.x, p.y) {
+                    Some(want) => {
+                        assert!((got - want).abs() < 1e-9, "cell {k}: {got} against {want}");
+                        known += 1;
+                    }
+                    None => {
+                        assert!(got.is_nan(), "cell {k}: {got} where the map has no height");
+                        unknown += 1;
+                    }
+                }
+            }
+            assert!(known > 0 && (yaw == 0.0 || unknown > 0), "yaw {yaw}: {known} known, {unknown} unknown");
         }
     }
 

@@ -270,10 +270,7 @@ impl Perception {
         self.values[2] = yaw;
         match self.camera.as_deref() {
             Some(c) => fill_window(&mut self.values[3..], origin, yaw, |x, y| c.height_at(x, y)),
-            None => {
-                let terrain = self.scan.map();
-                fill_window(&mut self.values[3..], origin, yaw, |x, y| terrain.height_at(x, y).unwrap_or(f64::NAN));
-            }
+            None => self.scan.map().resample([origin.x, origin.y], yaw, MAP_RESOLUTION, MAP_COLS, &mut self.values[3..]),
         }
     }
 }
