@@ -356,8 +356,8 @@ def camera_speed(out: pathlib.Path) -> str:
         return missing("camera_speed")
     text = ("`hyq run --scene gap --vx 0.5 --duration 10 --seed 0 [--perception camera] --json`, 3 runs each, one "
             "core: the real-time factor (simulated over wall time) and where the loop's wall time went "
-            "(`time_split`, medians over the runs, ms per simulated second; the rest is the loop's own "
-            "bookkeeping: the trace, the map audit, the log).\n\n")
+            "(`time_split`, medians over the runs, ms per simulated second; MuJoCo step is mj_step alone; the rest is "
+            "the loop's own bookkeeping: reading the plant's state, the trace, the swing and map audits, the log).\n\n")
     rows = []
     parts = ["camera_s", "mapping_s", "window_s", "fmu_s", "physics_s"]
     for label, runs in [("exact map", exact), ("camera", cam)]:
@@ -689,8 +689,8 @@ def studybench(out: pathlib.Path) -> str:
     return ("`hyq study studies/bench.toml` and `studies/bench_camera.toml` (`bash scripts/results.sh studybench`): "
             "seeded 10 s trials of the paper's gap course with the CNN on 2 workers. Set-up is the wall time before "
             "the first step (scene generation and compilation, then the loop's: FMU reset and initialisation, the "
-            "exact terrain grid); the per-step figures split the loop's wall time into MuJoCo's own step (mj_step on "
-            "the trajectory the loop drives) and the rest (FMU step, map, I/O). Wall-clock figures depend on the "
+            "exact terrain grid); the per-step figures split the loop's wall time into MuJoCo's own step (mj_step alone, timed on "
+            "the trajectory the loop drives) and the rest (FMU step, map window, reading the plant's state, the trace). Wall-clock figures depend on the "
             "machine's load at the time.\n\n"
             + table(["map", "trials", "study wall (s)", "set-up (ms)", "of it scene (ms)", "loop step (us)",
                      "MuJoCo step (us)", "loop / MuJoCo"], rows))
@@ -698,8 +698,8 @@ def studybench(out: pathlib.Path) -> str:
 
 def contact(out: pathlib.Path) -> str:
     rows = []
-    for n, label in [("contact_condim6", "condim 6, elliptic (shipped)"), ("contact_condim4", "condim 4, elliptic"),
-                     ("contact_condim3", "condim 3, elliptic"), ("contact_condim3_pyramidal", "condim 3, pyramidal")]:
+    for n, label in [("contact_condim6", "condim 6, elliptic"), ("contact_condim4", "condim 4, elliptic"),
+                     ("contact_condim3", "condim 3, elliptic (shipped)"), ("contact_condim3_pyramidal", "condim 3, pyramidal")]:
         s = load(out / "contact" / f"{n}.json")
         if s is None:
             continue

@@ -139,6 +139,26 @@ fn map(io: &Io) -> Result<ElevationMap<'_, f64>, String> {
 }
 
 impl HyqModel {
+    /// Build the heuristics of mode 2 (about 0.6 s of tables, shared by the process's
+    /// instances) once the mode asks for them: at the end of initialisation, or when
+    /// the mode is set to 2 between steps, never in a step. They assume the gait the
+    /// parameters describe (fixed after initialisation).
+    fn prepare_heuristic(&mut self, io: &Io) -> Result<(), String> {
+        let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
+        if mode != Mode::Heuristic || self.heuristic.is_some() {
+            return Ok(());
+        }
+        let params = HeuristicParams {
+            trunk_height: io.real[real::TRUNK_HEIGHT as usize],
+            step_height: io.real[(real::GAIT + 2) as usize],
+            swing: self.judged_swing,
+            ..HeuristicParams::default()
+        };
+        self.heuristic = Some(shared_heuristic(&self.urdf, &self.kinematics, params)?);
+        self.state.heuristic = Some(params);
+        Ok(())
+    }
+
     fn compute(&mut self, io: &mut Io, dt: f64) -> Result<(), String> {
         let s = read_state(io)?;
         let p = read_params(io)?;
@@ -161,7 +181,7 @@ impl HyqModel {
                 let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
                 (out, c.evaluation_seconds)
             }
-            (Mode::Heuristic, None) => return Err("correction.mode 2: the heuristics are built at the end of initialisation".into()),
+            (Mode::Heuristic, None) => return Err("correction.mode 2: the heuristics were not built (they are when the mode is set)".into()),
             (Mode::Off, _) => (self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut NominalFootholds), 0.0),
         };
         io.real[real::EVALUATION_TIME as usize] = evaluation_seconds;
@@ -260,15 +280,7 @@ impl Model for HyqModel {
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {
-        // The heuristics assume the gait the parameters now describe.
-        let params = HeuristicParams {
-            trunk_height: io.real[real::TRUNK_HEIGHT as usize],
-            step_height: io.real[(real::GAIT + 2) as usize],
-            swing: self.judged_swing,
-            ..HeuristicParams::default()
-        };
-        self.heuristic = Some(shared_heuristic(&self.urdf, &self.kinematics, params)?);
-        self.state.heuristic = Some(params);
+        self.prepare_heuristic(io)?;
         // Outputs at t0 without advancing the gait.
         self.compute(io, 0.0)
     }
@@ -287,6 +299,10 @@ impl Model for HyqModel {
         }
         io.real[real::EVALUATION_TIME as usize] = evaluation;
         Ok(Stepped::Done)
+    }
+
+    fn tuned(&mut self, io: &Io) -> Result<(), String> {
+        self.prepare_heuristic(io)
     }
 
     fn save(&self) -> Result<Vec<u8>, String> {
@@ -336,13 +352,30 @@ mod tests {
     fn judged(dir: &Path) -> (JudgedSwing, JudgedSwing) {
         let mut model = HyqModel::instantiate(dir).unwrap();
         let mut io = HyqModel::variables().start_io();
+        io.integer[integer::CORRECTION_MODE as usize] = 2;
         model.initialize(&mut io).unwrap();
-        let heuristic = model.heuristic.as_ref().expect("built at initialisation").params().swing;
+        let heuristic = model.heuristic.as_ref().expect("built at initialisation in mode 2").params().swing;
         let table = model.cnn.as_ref().and_then(|c| c.clearance()).expect("the shipped network reads the planes").judged_swing();
         // A restored state keeps the heuristics it was built with.
         let restored = model.restore(&model.save().unwrap()).unwrap();
         assert_eq!(restored.heuristic.as_ref().map(|h| h.params().swing), Some(heuristic));
         (heuristic, table)
+    }
+
+    #[test]
+    fn the_heuristics_are_built_when_mode_2_asks_for_them_and_not_in_a_step() {
+        let dir = resources("lazy", None);
+        let mut model = HyqModel::instantiate(&dir).unwrap();
+        let mut io = HyqModel::variables().start_io();
+        io.integer[integer::CORRECTION_MODE as usize] = 1;
+        model.initialize(&mut io).unwrap();
+        assert!(model.heuristic.is_none(), "the CNN's mode needs no heuristic tables");
+        io.integer[integer::CORRECTION_MODE as usize] = 2;
+        model.tuned(&io).unwrap();
+        let built = model.heuristic.clone().expect("built when the mode was set");
+        model.tuned(&io).unwrap();
+        assert!(Arc::ptr_eq(&built, model.heuristic.as_ref().unwrap()), "built once");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

@@ -170,7 +170,9 @@ def write_mjcf():
          # of other robot geoms), never with each other; group 2 keeps them out of terrain rays.
          '      <geom contype="2" conaffinity="1" group="2" rgba="0.55 0.57 0.6 1"/>\n',
          '      <default class="foot">\n',
-         f'        <geom type="sphere" size="{FOOT_RADIUS}" condim="6" friction="0.9 0.02 0.001" rgba="0.1 0.1 0.1 1"/>\n',
+         # condim 3 (sliding friction only): the contact review (docs/RESULTS.md, "The feet's
+         # contact model") found condim 6 twice the cost with the same outcomes and no less slip.
+         f'        <geom type="sphere" size="{FOOT_RADIUS}" condim="3" friction="0.9 0.02 0.001" rgba="0.1 0.1 0.1 1"/>\n',
          '      </default>\n',
          '      <default class="visual">\n',
          '        <geom contype="0" conaffinity="0" group="1"/>\n',

@@ -10,7 +10,7 @@
       <motor ctrlrange="-150.0 150.0" forcerange="-150.0 150.0"/>
       <geom contype="2" conaffinity="1" group="2" rgba="0.55 0.57 0.6 1"/>
       <default class="foot">
-        <geom type="sphere" size="0.02175" condim="6" friction="0.9 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
+        <geom type="sphere" size="0.02175" condim="3" friction="0.9 0.02 0.001" rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="visual">
         <geom contype="0" conaffinity="0" group="1"/>

@@ -183,10 +183,12 @@ impl<M: Model> Instance<M> {
     pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, bool) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
         self.check(function, SETTABLE)?;
         let access = M::variables().access(t);
+        let mut tuned = false;
         for (&vr, &value) in vrs.iter().zip(values) {
             let Some(a) = access.get(vr as usize) else {
                 return Err(self.no_variable(function, t, vr));
             };
+            tuned |= a.causality == Causality::Parameter && self.state == State::StepComplete;
             let allowed = match (a.causality, self.state) {
                 (Causality::Output, _) => false,
                 (Causality::Input, _) => true,
@@ -205,6 +207,11 @@ impl<M: Model> Instance<M> {
         }
         for (&vr, &value) in vrs.iter().zip(values) {
             write(&mut self.io, vr as usize, value);
+        }
+        if tuned {
+            if let Err(e) = self.model.tuned(&self.io) {
+                return Err(self.fail(&format!("{function}: {e}")));
+            }
         }
         Ok(())
     }

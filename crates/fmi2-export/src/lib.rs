@@ -104,6 +104,13 @@ pub trait Model: Clone + Send + Sized + 'static {
     /// Advance from `t` by `h` seconds: read inputs from `io`, write outputs to it.
     /// Must not allocate.
     fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<Stepped, String>;
+    /// A tunable parameter was set between steps (its new value is in `io`): prepare
+    /// what the value needs here, so fmi2DoStep does not have to. An error refuses the
+    /// call and puts the instance in the Error state.
+    fn tuned(&mut self, io: &Io) -> Result<(), String> {
+        let _ = io;
+        Ok(())
+    }
     /// The model's own dynamic state, for fmi2SerializeFMUstate (an error if this
     /// state cannot be serialized).
     fn save(&self) -> Result<Vec<u8>, String>;

@@ -92,27 +92,32 @@ impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
     fn at_local(&self, local: Vector2<f64>) -> Option<f64> {
         // Weights this small are rounding noise of a point that lies on a grid line.
         const NEGLIGIBLE: f64 = 1e-9;
-        if !(local.x.is_finite() && local.y.is_finite()) {
-            return None;
-        }
-        let (i0, j0) = (floor(local.x), floor(local.y));
-        let (ti, tj) = (local.x - i0, local.y - j0);
-        if i0 >= 0.0 && j0 >= 0.0 && i0 + 1.0 < self.rows as f64 && j0 + 1.0 < self.cols as f64 {
+        if local.x >= 0.0 && local.y >= 0.0 && local.x < self.rows.saturating_sub(1) as f64 && local.y < self.cols.saturating_sub(1) as f64 {
             // Inside: the four cells exist, and the weights are not branched on (on a
             // grid line they flip between 0 and 1 unpredictably, and the map window
-            // samples the 1 cm terrain on its grid lines). Same sum, same order.
+            // samples the 1 cm terrain on its grid lines). The same sum, in the same
+            // order, as the general case below.
+            // SAFETY: both are finite, non-negative and below the grid's size (just checked).
+            // (Signed: one instruction each way on x86-64, where unsigned takes several.)
+            let (i0, j0): (i64, i64) = unsafe { (local.x.to_int_unchecked(), local.y.to_int_unchecked()) };
+            let (ti, tj) = (local.x - i0 as f64, local.y - j0 as f64);
             let k = i0 as usize * self.cols + j0 as usize;
-            let cells = [k, k + 1, k + self.cols, k + self.cols + 1];
+            let (near, far) = (&self.heights[k..k + 2], &self.heights[k + self.cols..k + self.cols + 2]);
             let weights = [(1.0 - ti) * (1.0 - tj), (1.0 - ti) * tj, ti * (1.0 - tj), ti * tj];
             let (mut sum, mut known) = (0.0, true);
-            for (w, k) in weights.into_iter().zip(cells) {
-                let h: f64 = self.heights[k].into();
+            for (w, &h) in weights.into_iter().zip(near.iter().chain(far)) {
+                let h: f64 = h.into();
                 let used = w > NEGLIGIBLE;
                 known &= !used || h.is_finite();
                 sum += if used { w * h } else { 0.0 };
             }
             return known.then_some(sum);
         }
+        if !(local.x.is_finite() && local.y.is_finite()) {
+            return None;
+        }
+        let (i0, j0) = (floor(local.x), floor(local.y));
+        let (ti, tj) = (local.x - i0, local.y - j0);
         let mut sum = 0.0;
         for (di, wi) in [(0.0, 1.0 - ti), (1.0, ti)] {
             for (dj, wj) in [(0.0, 1.0 - tj), (1.0, tj)] {

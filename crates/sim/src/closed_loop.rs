@@ -258,7 +258,7 @@ pub struct TimeSplit {
     pub window_s: f64,
     /// The FMU: inputs, doStep, outputs.
     pub fmu_s: f64,
-    /// MuJoCo's step and reading the plant's state.
+    /// MuJoCo's own step (mj_step and the check that it stayed finite).
     pub physics_s: f64,
 }
 
@@ -396,6 +396,8 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     let mut stance = [true; LEGS.len()];
     let mut tau = [0.0; N_JOINTS];
     let mut diag = vec![0.0; io.diagnostics.len()];
+    // The swing audit, the trace, the log: the rest of the wall time (not kept).
+    let mut bookkeeping_s = 0.0;
     let wall = std::time::Instant::now();
     for k in 0..cfg.steps(dt) {
         let t = k as f64 * dt;
@@ -449,9 +451,10 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
         if let Some(w) = csv.as_mut() {
             write_row(w, &s, &tau, &diag)?;
         }
+        lap(&mut bookkeeping_s);
         let stepped = plant.step();
-        s = plant.state();
         lap(&mut trace.time.physics_s);
+        s = plant.state();
         if let Err(e) = stepped {
             trace.failure = Some(e.to_string());
             break;

@@ -259,8 +259,8 @@ impl Default for StartSpec {
     }
 }
 
-/// The feet's contact model where a study changes the shipped one (condim 6: sliding,
-/// torsional and rolling friction; elliptic cones): the foot geoms' contact dimension
+/// The feet's contact model where a study changes the shipped one (condim 3: sliding
+/// friction only; elliptic cones): the foot geoms' contact dimension
 /// (3 sliding only, 4 and torsion, 6 and rolling; MuJoCo takes the larger of a contact's
 /// two geoms, and the terrain's are 3) and the friction cone.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -346,10 +346,10 @@ mod tests {
         let study = |contact: &str| crate::study::Study::parse(&format!("name = \"t\"\nseed = 1\ntrials = 1\nmodes = [\"off\"]\n[course]\nfamily = \"gap\"\n{contact}")).unwrap();
         let feet = |p: &Plant| LEGS.iter().map(|leg| p.model().geom_condim()[p.model().name_to_id(mjtObj::mjOBJ_GEOM, &format!("{leg}_foot")).unwrap()]).collect::<Vec<_>>();
         let shipped = plant(&study("").sample(0)).unwrap();
-        assert_eq!(feet(&shipped), [6; 4]);
+        assert_eq!(feet(&shipped), [3; 4]);
         assert_eq!(shipped.model().ffi().opt.cone, mujoco_rs::mujoco_c::mjtCone::mjCONE_ELLIPTIC as i32);
-        let edited = plant(&study("[contact]\ncondim = 3\ncone = \"pyramidal\"\n").sample(0)).unwrap();
-        assert_eq!(feet(&edited), [3; 4]);
+        let edited = plant(&study("[contact]\ncondim = 6\ncone = \"pyramidal\"\n").sample(0)).unwrap();
+        assert_eq!(feet(&edited), [6; 4]);
         assert_eq!(edited.model().ffi().opt.cone, mujoco_rs::mujoco_c::mjtCone::mjCONE_PYRAMIDAL as i32);
     }
 
