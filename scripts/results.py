@@ -719,7 +719,26 @@ def contact(out: pathlib.Path) -> str:
             "machine's load at the time.\n\n"
             + table(["contact model", "trials", "crossed", "fell", "study wall (s)", "MuJoCo step (us)", "loop step (us)",
                      "loop / MuJoCo", "slip per stance, mean (mm)", "slip per stance, max (mm)", "heading turn, max (deg)"],
-                    rows))
+                    rows)
+            + contact_edges(out))
+
+
+def contact_edges(out: pathlib.Path) -> str:
+    rows = []
+    for n, label in [("contact_stairs_condim6", "condim 6, elliptic"), ("contact_stairs_condim3", "condim 3, elliptic (shipped)")]:
+        s = load(out / "contact" / f"{n}.json")
+        if s is None:
+            continue
+        for m in s["modes"]:
+            ok = m["success"]
+            rows.append([label, m["mode"], m["rows"], m["crossed"], m["fell"], m["stalled"], m["failed"],
+                         f"{100 * ok['rate']:.1f} [{100 * ok['low']:.1f}, {100 * ok['high']:.1f}]"])
+    if not rows:
+        return ""
+    return ("\n\nWhere feet meet edges: `studies/contact_stairs_condim{6,3}.toml`, the stairs study's first 100 samples "
+            "(2-4 steps of 5-12 cm up to a landing and down, 0.4-0.7 m/s), blind and with the CNN, at each model; the "
+            "same samples in every row. Success with Wilson 95 % intervals.\n\n"
+            + table(["contact model", "mode", "trials", "crossed", "fell", "stalled", "failed to run", "success % [95 % CI]"], rows))
 
 
 # (title, renderer, the section of scripts/results.sh that makes its files)

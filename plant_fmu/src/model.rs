@@ -64,6 +64,8 @@ struct Saved {
     setup: Setup,
     progress: Progress,
     physics: Vec<f64>,
+    /// Where the map window was placed (origin, yaw): it moves only every cell or so.
+    window: Option<([f64; 2], f64)>,
 }
 
 fn read_setup(io: &Io) -> Result<Setup, String> {
@@ -238,7 +240,8 @@ impl Model for PlantModel {
         }
         let mut physics = Vec::new();
         trial.plant.physics_state(&mut physics);
-        postcard::to_allocvec(&Some(Saved { setup: trial.setup, progress: trial.progress, physics })).map_err(|e| e.to_string())
+        let window = trial.perception.placement().map(|(o, yaw)| ([o.x, o.y], yaw));
+        postcard::to_allocvec(&Some(Saved { setup: trial.setup, progress: trial.progress, physics, window })).map_err(|e| e.to_string())
     }
 
     fn restore(&self, bytes: &[u8]) -> Result<Self, String> {
@@ -252,6 +255,9 @@ impl Model for PlantModel {
         let mut trial = self.build(saved.setup)?;
         trial.plant.set_physics_state(&saved.physics).map_err(|e| format!("{e:#}"))?;
         trial.progress = saved.progress;
+        if let Some((origin, yaw)) = saved.window {
+            trial.perception.place(origin.into(), yaw);
+        }
         Ok(Self { trial: Some(Box::new(trial)), ..self.clone() })
     }
 }

@@ -29,11 +29,31 @@ impl RobotState {
 
     /// Yaw of the trunk (rotation of the horizontal frame about world z).
     pub fn yaw(&self) -> f64 {
-        self.orientation.euler_angles().2
+        heading(&self.orientation)
     }
 
     /// Horizontal frame from base: the trunk's roll and pitch, without its yaw.
     pub fn tilt(&self) -> UnitQuaternion<f64> {
         UnitQuaternion::from_euler_angles(0.0, 0.0, -self.yaw()) * self.orientation
+    }
+}
+
+/// The heading of an orientation: the z-y-x Euler yaw, rad, read off the quaternion
+/// (its rotation matrix's first column), without building the matrix and all three angles.
+pub fn heading(q: &UnitQuaternion<f64>) -> f64 {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_heading_is_the_euler_yaw() {
+        for (roll, pitch, yaw) in [(0.0, 0.0, 0.0), (0.1, -0.2, 3.0), (-0.5, 1.2, -2.9), (0.3, 0.0, std::f64::consts::PI), (1.0, -1.4, 0.7)] {
+            let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+            assert!((heading(&q) - q.euler_angles().2).abs() < 1e-12, "{roll} {pitch} {yaw}: {} against {}", heading(&q), q.euler_angles().2);
+        }
     }
 }

@@ -26,7 +26,7 @@ use std::sync::Arc;
 
 /// The map is refreshed every 20 physics steps (50 Hz, an elevation-mapping rate). It
 /// is in world coordinates (its origin and yaw are inputs), so between refreshes it stays
-/// right; only its window lags the trunk by a centimetre. The FMU still evaluates
+/// right; only its window lags the trunk by a centimetre or two. The FMU still evaluates
 /// templates every 4 ms.
 pub const MAP_PERIOD_STEPS: usize = 20;
 
@@ -194,6 +194,17 @@ pub fn fill_window(heights: &mut [f64], origin: Vector2<f64>, yaw: f64, height: 
     }
 }
 
+/// How far the farthest cell moves between two placements of the window (origin, yaw), m:
+/// the motion is rigid, so the farthest is a corner.
+fn window_shift(a: (Vector2<f64>, f64), b: (Vector2<f64>, f64)) -> f64 {
+    let (ra, rb) = (Rotation2::new(a.1), Rotation2::new(b.1));
+    let far = [(MAP_ROWS - 1) as f64 * MAP_RESOLUTION, (MAP_COLS - 1) as f64 * MAP_RESOLUTION];
+    [[0.0, 0.0], [far[0], 0.0], [0.0, far[1]], far]
+        .into_iter()
+        .map(|c| ((a.0 + ra * Vector2::from(c)) - (b.0 + rb * Vector2::from(c))).norm())
+        .fold(0.0, f64::max)
+}
+
 /// The FMU's map inputs, refreshed around the robot.
 #[derive(Clone)]
 pub struct Perception {
@@ -203,6 +214,8 @@ pub struct Perception {
     camera: Option<Box<CameraMapping>>,
     vrs: Vec<u32>,
     values: Vec<f64>,
+    /// Where the exact map's window was last placed (origin, yaw).
+    placed: Option<(Vector2<f64>, f64)>,
 }
 
 impl Perception {
@@ -223,7 +236,7 @@ impl Perception {
             PerceptionMode::Exact => None,
             PerceptionMode::Camera(setup) => Some(Box::new(CameraMapping::new(setup)?)),
         };
-        Ok(Self { scan, camera, values: vec![0.0; 3 + MAP_ROWS * MAP_COLS], vrs: Vec::new() })
+        Ok(Self { scan, camera, values: vec![0.0; 3 + MAP_ROWS * MAP_COLS], vrs: Vec::new(), placed: None })
     }
 
     /// The map's values in the order of [`map_names`]: origin x, y, yaw, the heights.
@@ -255,16 +268,31 @@ impl Perception {
         Ok(())
     }
 
-    /// Centre the map on the trunk, aligned with its heading, and send it.
+    /// Centre the map on the trunk, aligned with its heading, and send it if it changed.
     pub fn update(&mut self, inst: &mut Instance, s: &PlantState) -> Result<()> {
-        self.refresh(s);
-        inst.set_real(&self.vrs, &self.values)?;
+        if self.refresh(s) {
+            inst.set_real(&self.vrs, &self.values)?;
+        }
         Ok(())
     }
 
-    /// Centre the map on the trunk, aligned with its heading (into [`Perception::values`]).
-    pub fn refresh(&mut self, s: &PlantState) {
+    /// Centre the map on the trunk, aligned with its heading (into [`Perception::values`]);
+    /// false if it stayed as it was. The camera's map changes with every frame fused, so
+    /// it is filled anew every time. The exact terrain never changes, and the window is
+    /// in world coordinates: it is placed anew only once a cell of it would move by a
+    /// cell (2 cm) or more, which saves half the fills at 0.5 m/s, and until then the
+    /// window sent is still exact everywhere it reaches.
+    pub fn refresh(&mut self, s: &PlantState) -> bool {
         let (origin, yaw) = window_pose(s);
+        if self.camera.is_none() && self.placed.is_some_and(|placed| window_shift(placed, (origin, yaw)) < MAP_RESOLUTION) {
+            return false;
+        }
+        self.place(origin, yaw);
+        true
+    }
+
+    /// Fill the window placed at `origin` (its cell [1,1], world) and `yaw`.
+    pub fn place(&mut self, origin: Vector2<f64>, yaw: f64) {
         self.values[0] = origin.x;
         self.values[1] = origin.y;
         self.values[2] = yaw;
@@ -272,6 +300,13 @@ impl Perception {
             Some(c) => fill_window(&mut self.values[3..], origin, yaw, |x, y| c.height_at(x, y)),
             None => self.scan.map().resample([origin.x, origin.y], yaw, MAP_RESOLUTION, MAP_COLS, &mut self.values[3..]),
         }
+        self.placed = Some((origin, yaw));
+    }
+
+    /// Where the window was last placed (origin, yaw): with [`Perception::place`], a
+    /// restored plant continues as the original did.
+    pub fn placement(&self) -> Option<(Vector2<f64>, f64)> {
+        self.placed
     }
 }
 

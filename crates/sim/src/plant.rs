@@ -449,8 +449,7 @@ pub fn roll_pitch(q: &[f64; 4]) -> (f64, f64) {
 
 /// Heading (yaw) of a w,x,y,z quaternion, rad.
 pub fn heading(q: &[f64; 4]) -> f64 {
-    let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
-    uq.euler_angles().2
+    hyq_robot::state::heading(&nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])))
 }
 
 #[cfg(test)]
