@@ -366,7 +366,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
             let plant_fmu = Fmu::load(&args.plant_fmu.clone().unwrap_or_else(hyq_sim::paths::plant_fmu))?;
             let mut plant_inst = plant_fmu.instantiate(&format!("plant-{seed}"), false)?;
             let parameters = plant_parameters(args, seed, offset)?;
-            fmu_plant::run(fmu, &mut inst, &plant_fmu, &mut plant_inst, &parameters, &mut cfg)?
+            fmu_plant::run(fmu, &mut inst, &plant_fmu, &mut plant_inst, &args.scene, &parameters, &mut cfg)?
         }
     };
     let summary = summarize(args, seed, &trace, plant.obstacle_end_x());
@@ -425,15 +425,11 @@ fn video(args: &RunArgs, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The plant FMU's parameters for this run: the scene, the start offset, the perception.
+/// The plant FMU's numeric parameters for this run: the start offset, the perception
+/// (its `scene` is `--scene` as given: a shipped scene's name or an MJCF file).
 pub fn plant_parameters(args: &RunArgs, seed: u64, offset: [f64; 3]) -> Result<Vec<(String, f64)>> {
-    let scenes = model_description::plant::SCENES;
-    let Some(scene) = scenes.iter().position(|s| *s == args.scene) else {
-        anyhow::bail!("--plant fmu runs a shipped scene ({}), not {}", scenes.join(", "), args.scene);
-    };
     let camera = args.perception.perception == PerceptionKind::Camera;
     Ok(vec![
-        ("scene".into(), scene as f64),
         ("start.offset.x".into(), offset[0]),
         ("start.offset.y".into(), offset[1]),
         ("start.offset.yaw".into(), offset[2]),

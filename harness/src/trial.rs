@@ -31,17 +31,17 @@ pub enum Value {
     Real(f64),
     Integer(i32),
     Boolean(bool),
+    String(&'static str),
 }
 
 /// The default experiment's values: trot forward at 0.5 m/s, correction by the CNN, on
 /// the gap course.
 pub fn default_bindings() -> Vec<Binding> {
-    let scene = model_description::plant::SCENES.iter().position(|s| *s == "gap").expect("the gap course is shipped") as i32;
     vec![
         Binding { component: CONTROLLER, name: "command.velocity.x", value: Value::Real(0.5) },
         Binding { component: CONTROLLER, name: "command.trot", value: Value::Boolean(true) },
         Binding { component: CONTROLLER, name: "correction.mode", value: Value::Integer(1) },
-        Binding { component: PLANT, name: "scene", value: Value::Integer(scene) },
+        Binding { component: PLANT, name: "scene", value: Value::String(model_description::plant::DEFAULT_SCENE) },
     ]
 }
 
@@ -77,6 +77,7 @@ fn type_element(t: VarType) -> &'static str {
         VarType::Real => "ssc:Real",
         VarType::Integer => "ssc:Integer",
         VarType::Boolean => "ssc:Boolean",
+        VarType::String => "ssc:String",
     }
 }
 
@@ -122,6 +123,7 @@ pub fn ssd(controller_fmu: &str, plant_fmu: &str) -> String {
                     Value::Real(v) => format!(r#"<ssv:Real value="{v}"/>"#),
                     Value::Integer(v) => format!(r#"<ssv:Integer value="{v}"/>"#),
                     Value::Boolean(v) => format!(r#"<ssv:Boolean value="{v}"/>"#),
+                    Value::String(v) => format!(r#"<ssv:String value="{}"/>"#, escape(v)),
                 };
                 let _ = writeln!(w, r#"                  <ssv:Parameter name="{}">{value}</ssv:Parameter>"#, escape(b.name));
             }

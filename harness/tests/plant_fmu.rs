@@ -8,15 +8,15 @@ mod common;
 use fmi2::types::Fmi2Status;
 use fmi2_import::{FmiError, Instance};
 use hyq_sim::plant::{scene_path, Plant};
-use model_description::plant::{boolean, integer, real, MAP_VALUES, STATE_VALUES};
+use model_description::plant::{boolean, integer, real, string, MAP_VALUES, STATE_VALUES};
 
 const DT: f64 = 0.001;
 
-fn ready(scene: i32) -> Instance<'static> {
+fn ready(scene: &str) -> Instance<'static> {
     let mut i = common::load_plant().instantiate("plant", false).unwrap();
     i.setup_experiment(0.0, None).unwrap();
     i.enter_initialization_mode().unwrap();
-    i.set_integer(&[integer::SCENE], &[scene]).unwrap();
+    i.set_string(&[string::SCENE], &[scene]).unwrap();
     i.exit_initialization_mode().unwrap();
     i
 }
@@ -74,7 +74,7 @@ fn run(i: &mut Instance, k0: usize, n: usize) -> Vec<(Vec<f64>, Vec<bool>)> {
 
 #[test]
 fn the_outputs_are_the_built_in_plant_stepped_with_the_same_torques() {
-    let mut i = ready(2);
+    let mut i = ready("gap");
     let mut plant = Plant::load(&scene_path("gap")).unwrap();
     for k in 0..300 {
         hold(&mut i, k as f64 * DT);
@@ -98,7 +98,7 @@ fn the_outputs_are_the_built_in_plant_stepped_with_the_same_torques() {
 
 #[test]
 fn a_copied_or_serialized_state_replays_bit_for_bit() {
-    let mut i = ready(2);
+    let mut i = ready("gap");
     run(&mut i, 0, 150);
     let state = i.get_state().unwrap();
     let bytes = i.serialize_state(&state).unwrap();
@@ -106,7 +106,7 @@ fn a_copied_or_serialized_state_replays_bit_for_bit() {
     i.set_state(&state).unwrap();
     let again = run(&mut i, 150, 200);
     // Into another instance that never stepped.
-    let mut other = ready(2);
+    let mut other = ready("gap");
     let restored = other.deserialize_state(&bytes).unwrap();
     other.set_state(&restored).unwrap();
     let moved = run(&mut other, 150, 200);
@@ -118,9 +118,9 @@ fn a_copied_or_serialized_state_replays_bit_for_bit() {
 
 #[test]
 fn instances_are_independent_and_run_in_threads() {
-    let lone = run(&mut ready(2), 0, 200);
+    let lone = run(&mut ready("gap"), 0, 200);
     let runs: Vec<_> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..3).map(|_| s.spawn(|| run(&mut ready(2), 0, 200))).collect();
+        let handles: Vec<_> = (0..3).map(|_| s.spawn(|| run(&mut ready("gap"), 0, 200))).collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
     for r in runs {
@@ -130,13 +130,13 @@ fn instances_are_independent_and_run_in_threads() {
 
 #[test]
 fn nan_torques_are_refused_with_the_variables_name() {
-    let mut i = ready(0);
+    let mut i = ready("flat");
     refused(i.set_real(&[real::TORQUE + 4], &[f64::NAN]), &i, "joint.RF_HFE.torque must be finite");
 }
 
 #[test]
 fn a_step_off_the_fmu_time_or_off_the_physics_step_is_refused() {
-    let mut i = ready(0);
+    let mut i = ready("flat");
     i.do_step(0.0, DT).unwrap();
     let before = reals(&i);
     refused(i.do_step(0.5, DT), &i, "communication point 0.5 differs from the FMU time 0.001");
@@ -147,13 +147,48 @@ fn a_step_off_the_fmu_time_or_off_the_physics_step_is_refused() {
 
 #[test]
 fn an_unknown_scene_or_perception_is_refused_with_the_reason() {
-    for (vr, value, needle) in [(integer::SCENE, 7, "scene 7 is not one of 0 flat, 1 step, 2 gap"), (integer::PERCEPTION_MODE, 3, "perception.mode 3")] {
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("broken.xml");
+    std::fs::write(&broken, "<mujoco><worldbody><geom type=\"nonsense\"/></worldbody></mujoco>").unwrap();
+    let broken = broken.to_str().unwrap().to_string();
+    let cases: [(&str, i32, &str); 4] = [
+        ("moon", 0, "scene 'moon' is neither a shipped scene (flat, step, gap) nor an MJCF file"),
+        ("", 0, "scene '' is neither"),
+        (&broken, 0, "scene '"),
+        ("gap", 3, "perception.mode 3"),
+    ];
+    for (scene, perception, needle) in cases {
         let mut i = common::load_plant().instantiate("plant", false).unwrap();
         i.setup_experiment(0.0, None).unwrap();
         i.enter_initialization_mode().unwrap();
-        i.set_integer(&[vr], &[value]).unwrap();
+        i.set_string(&[string::SCENE], &[scene]).unwrap();
+        i.set_integer(&[integer::PERCEPTION_MODE], &[perception]).unwrap();
         refused(i.exit_initialization_mode(), &i, needle);
     }
+}
+
+#[test]
+fn the_scene_is_a_shipped_name_or_an_mjcf_file_and_reads_back() {
+    // A scene the FMU does not ship, by path and by file: URI: the same trial as the
+    // built-in plant's of that file.
+    let tilted = hyq_sim::paths::root().join("models/hyq/scenes/tilted.xml");
+    let uri = format!("file://{}", tilted.display());
+    for scene in [tilted.to_str().unwrap(), uri.as_str()] {
+        let mut i = ready(scene);
+        assert_eq!(i.get_string(&[string::SCENE]).unwrap(), [scene]);
+        let built_in = Plant::load(&tilted).unwrap();
+        let out = reals(&i);
+        let s = built_in.state();
+        assert!(same(&out[real::STATE as usize..real::STATE as usize + 3], &s.position), "the start pose of {scene}");
+        i.do_step(0.0, 10.0 * DT).unwrap();
+    }
+    // Two values at once, one refused: nothing is set.
+    let mut i = common::load_plant().instantiate("plant", false).unwrap();
+    i.setup_experiment(0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    assert_eq!(i.get_string(&[string::SCENE]).unwrap(), ["gap"], "the start value");
+    refused(i.set_string(&[string::SCENE, 7], &["flat", "step"]), &i, "no String variable has value reference 7");
+    assert_eq!(i.get_string(&[string::SCENE]).unwrap(), ["gap"], "a refused call changed the scene");
 }
 
 #[test]
@@ -184,7 +219,7 @@ fn missing_or_broken_scene_files_give_null_and_say_why() {
 
 #[test]
 fn a_diverging_trial_ends_in_fmi2_error_with_a_message() {
-    let mut i = ready(0);
+    let mut i = ready("flat");
     i.set_real(&[real::PUSH + 2], &[1e300]).unwrap();
     let mut t = 0.0;
     let result = loop {
@@ -201,7 +236,7 @@ fn a_diverging_trial_ends_in_fmi2_error_with_a_message() {
 #[test]
 fn the_diagnostics_report_a_fall() {
     // No torques: HyQ collapses.
-    let mut i = ready(0);
+    let mut i = ready("flat");
     for k in 0..1000 {
         i.do_step(k as f64 * DT, DT).unwrap();
     }

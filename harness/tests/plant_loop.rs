@@ -60,10 +60,20 @@ fn the_plant_fmu_trots_the_gap_course_as_the_built_in_plant_does() {
 }
 
 #[test]
-fn the_plant_fmu_refuses_a_scene_it_does_not_ship_with_the_reason() {
+fn the_plant_fmu_runs_a_scene_file_as_the_built_in_plant_does() {
     let plant = common::plant_fmu_path().to_string_lossy().into_owned();
-    let file = hyq_sim::paths::root().join("models/hyq/scenes/gap.xml").to_string_lossy().into_owned();
-    let args = Cli::parse_from(["hyq", "--scene", file.as_str(), "--plant", "fmu", "--plant-fmu", plant.as_str()]).run;
-    let e = run_one(&args, common::load(), 0, None).unwrap_err().to_string();
-    assert!(e.contains("--plant fmu runs a shipped scene (flat, step, gap)"), "{e}");
+    // A scene the FMU does not ship, by its file: the same run as the built-in plant's.
+    let file = hyq_sim::paths::root().join("models/hyq/scenes/tilted.xml").to_string_lossy().into_owned();
+    let run = |plant_args: &[&str]| {
+        let args = Cli::parse_from(["hyq", "--scene", file.as_str(), "--vx", "0.5", "--duration", "2", "--perception", "exact"].iter().chain(plant_args)).run;
+        run_one(&args, common::load(), 0, None).unwrap()
+    };
+    let (by_fmu, built_in) = (run(&["--plant", "fmu", "--plant-fmu", plant.as_str()]), run(&[]));
+    assert!(by_fmu.failure.is_none(), "{:?}", by_fmu.failure);
+    assert_eq!((by_fmu.fell, by_fmu.crossed), (built_in.fell, built_in.crossed));
+    assert!((by_fmu.speed_mean - built_in.speed_mean).abs() < 1e-3, "{by_fmu:?} against {built_in:?}");
+    // (The FMU's own refusal of an unknown scene is in tests/plant_fmu.rs; the run stops first.)
+    let args = Cli::parse_from(["hyq", "--scene", "moon.xml", "--plant", "fmu", "--plant-fmu", plant.as_str()]).run;
+    let e = format!("{:#}", run_one(&args, common::load(), 0, None).unwrap_err());
+    assert!(e.contains("no scene file moon.xml"), "{e}");
 }

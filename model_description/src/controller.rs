@@ -147,7 +147,15 @@ impl Table {
     ) {
         let next = self.next_vr(var_type);
         assert_eq!(vr, next, "layout constant out of order at {name}");
-        self.vars.push(Variable { name, var_type, vr, causality, variability, start, unit, description, accepts_nan: false });
+        self.vars.push(Variable { name, var_type, vr, causality, variability, start, start_text: None, unit, description, accepts_nan: false });
+    }
+
+    /// A fixed String parameter.
+    pub(crate) fn push_text(&mut self, vr: u32, name: &str, start: &str, description: &str) {
+        self.push(VarType::String, vr, name.into(), Causality::Parameter, Variability::Fixed, None, None, description.into());
+        if let Some(v) = self.vars.last_mut() {
+            v.start_text = Some(start.into());
+        }
     }
 
     pub(crate) fn real_input(&mut self, vr: u32, name: String, start: f64, unit: Option<&'static str>, desc: String) {

@@ -18,6 +18,8 @@ pub const ROBOT_RESOURCE: &str = "hyq.xml";
 pub const SCENES_RESOURCE: &str = "scenes";
 /// The shipped scenes, by the `scene` parameter's value (resources/scenes/NAME.xml).
 pub const SCENES: [&str; 3] = ["flat", "step", "gap"];
+/// The `scene` parameter's start value.
+pub const DEFAULT_SCENE: &str = "gap";
 
 /// Value references of Real variables.
 pub mod real {
@@ -53,13 +55,18 @@ pub mod real {
 
 /// Value references of Integer variables.
 pub mod integer {
-    /// scene: index into [`super::SCENES`].
-    pub const SCENE: u32 = 0;
     /// perception.mode: 0 the exact terrain, 1 the depth camera and the robot's own map.
-    pub const PERCEPTION_MODE: u32 = 1;
+    pub const PERCEPTION_MODE: u32 = 0;
     /// perception.seed: seed of the camera's noise and the pose drift.
-    pub const PERCEPTION_SEED: u32 = 2;
-    pub const COUNT: u32 = 3;
+    pub const PERCEPTION_SEED: u32 = 1;
+    pub const COUNT: u32 = 2;
+}
+
+/// Value references of String variables.
+pub mod string {
+    /// scene: a shipped scene's name ([`super::SCENES`]) or the path of an MJCF scene file.
+    pub const SCENE: u32 = 0;
+    pub const COUNT: u32 = 1;
 }
 
 /// Value references of Boolean variables.
@@ -118,9 +125,9 @@ pub fn variables() -> Vec<Variable> {
         }
     }
     assert_eq!(t.next_vr(VarType::Real), real::COUNT);
-    let scenes = SCENES.iter().enumerate().map(|(i, s)| format!("{i} {s}")).collect::<Vec<_>>().join(", ");
-    t.push(VarType::Integer, integer::SCENE, "scene".into(), Causality::Parameter, Variability::Fixed, Some(2.0), None,
-        format!("The shipped scene (resources/scenes/): {scenes}"));
+    t.push_text(string::SCENE, "scene", DEFAULT_SCENE,
+        &format!("The terrain: a shipped scene by name ({}, from resources/scenes/), or the path of an MJCF file \
+            that includes HyQ (as resources/scenes/*.xml include ../hyq.xml; absolute, or relative to the working directory)", SCENES.join(", ")));
     t.push(VarType::Integer, integer::PERCEPTION_MODE, "perception.mode".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,
         "The map's source: 0 the exact terrain, 1 the depth camera on the trunk and the map HyQ builds from it".into());
     t.push(VarType::Integer, integer::PERCEPTION_SEED, "perception.seed".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,
@@ -183,6 +190,7 @@ mod tests {
         assert_eq!(d.of_type(VarType::Real).len() as u32, real::COUNT);
         assert_eq!(d.of_type(VarType::Integer).len() as u32, integer::COUNT);
         assert_eq!(d.of_type(VarType::Boolean).len() as u32, boolean::COUNT);
+        assert_eq!(d.of_type(VarType::String).len() as u32, string::COUNT);
         assert_eq!(d.lookup(VarType::Real, real::TORQUE + 4).unwrap().name, "joint.RF_HFE.torque");
         assert_eq!(d.lookup(VarType::Real, real::MAP + 3).unwrap().name, "map.height[1,1]");
     }

@@ -9,7 +9,7 @@ use hyq_robot::legs::N_LEGS;
 use hyq_sim::closed_loop::{state_vector, Sample};
 use hyq_sim::perception::{exact_scan, CameraSetup, Perception, PerceptionMode, TerrainScan, MAP_PERIOD_STEPS};
 use hyq_sim::plant::{Plant, PlantState};
-use model_description::plant::{boolean, integer, real, MAP_VALUES, PHYSICS_STEP, ROBOT_RESOURCE, SCENES, SCENES_RESOURCE, STATE_VALUES};
+use model_description::plant::{boolean, integer, real, string, MAP_VALUES, PHYSICS_STEP, ROBOT_RESOURCE, SCENES, SCENES_RESOURCE, STATE_VALUES};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -22,15 +22,17 @@ type Loaded = (Plant, Arc<TerrainScan>);
 #[derive(Clone)]
 pub struct PlantModel {
     resources: PathBuf,
-    scenes: Arc<Mutex<Vec<Option<Loaded>>>>,
+    /// Loaded scenes by file.
+    scenes: Arc<Mutex<Vec<(PathBuf, Loaded)>>>,
     /// Built at the end of initialisation, from the parameters then set.
     trial: Option<Box<Trial>>,
 }
 
 /// What the parameters chose: everything a trial is rebuilt from.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Setup {
-    scene: usize,
+    /// The `scene` parameter as set: a shipped scene's name or an MJCF file.
+    scene: String,
     offset: [f64; 3],
     perception: i32,
     noise: f64,
@@ -69,9 +71,7 @@ struct Saved {
 }
 
 fn read_setup(io: &Io) -> Result<Setup, String> {
-    let scene = io.integer[integer::SCENE as usize];
-    let names = SCENES.iter().enumerate().map(|(i, s)| format!("{i} {s}")).collect::<Vec<_>>().join(", ");
-    let scene = usize::try_from(scene).ok().filter(|&s| s < SCENES.len()).ok_or_else(|| format!("scene {scene} is not one of {names}"))?;
+    let scene = io.string[string::SCENE as usize].clone();
     let perception = io.integer[integer::PERCEPTION_MODE as usize];
     if !(0..=1).contains(&perception) {
         return Err(format!("perception.mode {perception} is not 0 (exact) or 1 (camera)"));
@@ -94,27 +94,34 @@ fn read_setup(io: &Io) -> Result<Setup, String> {
 }
 
 impl PlantModel {
-    fn scene_file(&self, scene: usize) -> PathBuf {
-        self.resources.join(SCENES_RESOURCE).join(format!("{}.xml", SCENES[scene]))
+    /// The file of the `scene` parameter: a shipped scene (resources/scenes/NAME.xml), or
+    /// the MJCF file it names (a path, or a file: URI).
+    fn scene_file(&self, scene: &str) -> Result<PathBuf, String> {
+        if SCENES.contains(&scene) {
+            return Ok(self.resources.join(SCENES_RESOURCE).join(format!("{scene}.xml")));
+        }
+        let path = if scene.starts_with("file:") { fmi2_export::uri::resource_dir(scene)? } else { PathBuf::from(scene) };
+        if scene.is_empty() || !path.is_file() {
+            return Err(format!("scene '{scene}' is neither a shipped scene ({}) nor an MJCF file", SCENES.join(", ")));
+        }
+        Ok(path)
     }
 
     /// The scene at its keyframe and its terrain, loaded once per instance family.
-    fn loaded(&self, scene: usize) -> Result<Loaded, String> {
+    fn loaded(&self, scene: &str) -> Result<Loaded, String> {
+        let file = self.scene_file(scene)?;
         let mut scenes = self.scenes.lock().map_err(|_| "a thread loading a scene panicked".to_string())?;
-        if scenes.len() < SCENES.len() {
-            scenes.resize_with(SCENES.len(), || None);
+        if let Some((_, (plant, scan))) = scenes.iter().find(|(f, _)| *f == file) {
+            return Ok((plant.clone(), scan.clone()));
         }
-        if scenes[scene].is_none() {
-            let plant = Plant::load(&self.scene_file(scene)).map_err(|e| format!("scene {}: {e:#}", SCENES[scene]))?;
-            let scan = Arc::new(exact_scan(&plant));
-            scenes[scene] = Some((plant, scan));
-        }
-        let (plant, scan) = scenes[scene].as_ref().expect("loaded above");
-        Ok((plant.clone(), scan.clone()))
+        let plant = Plant::load(&file).map_err(|e| format!("scene '{scene}' ({}): {e:#}", file.display()))?;
+        let scan = Arc::new(exact_scan(&plant));
+        scenes.push((file, (plant.clone(), scan.clone())));
+        Ok((plant, scan))
     }
 
     fn build(&self, setup: Setup) -> Result<Trial, String> {
-        let (mut plant, scan) = self.loaded(setup.scene)?;
+        let (mut plant, scan) = self.loaded(&setup.scene)?;
         if setup.offset != [0.0; 3] {
             plant.perturb_start(setup.offset[0], setup.offset[1], setup.offset[2]);
         }
@@ -193,14 +200,14 @@ impl Model for PlantModel {
         let model = Self { resources: resources.to_path_buf(), scenes: Arc::new(Mutex::new(Vec::new())), trial: None };
         // Every shipped scene must be there; the default one is loaded now, so a broken
         // resource is refused at instantiation rather than at the end of initialisation.
-        for scene in 0..SCENES.len() {
-            let file = model.scene_file(scene);
+        for scene in SCENES {
+            let file = model.resources.join(SCENES_RESOURCE).join(format!("{scene}.xml"));
             if !file.is_file() {
                 return Err(format!("the scene {} is missing from the FMU's resources", file.display()));
             }
         }
         let default = Self::variables().start_io();
-        model.loaded(read_setup(&default)?.scene)?;
+        model.loaded(&read_setup(&default)?.scene)?;
         Ok(model)
     }
 
@@ -241,7 +248,7 @@ impl Model for PlantModel {
         let mut physics = Vec::new();
         trial.plant.physics_state(&mut physics);
         let window = trial.perception.placement().map(|(o, yaw)| ([o.x, o.y], yaw));
-        postcard::to_allocvec(&Some(Saved { setup: trial.setup, progress: trial.progress, physics, window })).map_err(|e| e.to_string())
+        postcard::to_allocvec(&Some(Saved { setup: trial.setup.clone(), progress: trial.progress, physics, window })).map_err(|e| e.to_string())
     }
 
     fn restore(&self, bytes: &[u8]) -> Result<Self, String> {
@@ -249,8 +256,8 @@ impl Model for PlantModel {
         let Some(saved) = saved else {
             return Ok(Self { trial: None, ..self.clone() });
         };
-        if saved.setup.scene >= SCENES.len() || saved.setup.perception != 0 {
-            return Err("the plant state names no shipped scene, or the camera".into());
+        if saved.setup.perception != 0 {
+            return Err("the plant state names the camera (perception.mode 1), which has no serialized form".into());
         }
         let mut trial = self.build(saved.setup)?;
         trial.plant.set_physics_state(&saved.physics).map_err(|e| format!("{e:#}"))?;

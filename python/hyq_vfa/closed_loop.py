@@ -85,15 +85,6 @@ class Link:
         self.write()
 
 
-def scene_index(plant: Slave, scene: str) -> int:
-    """The plant's `scene` parameter for a shipped scene's name (its description lists them)."""
-    description = next(v.description for v in plant.md.modelVariables if v.name == "scene")
-    names = {n: int(i) for i, n in (entry.split(" ") for entry in description.split(": ", 1)[1].split(", "))}
-    if scene not in names:
-        raise ValueError(f"the plant FMU runs a shipped scene ({', '.join(names)}), not {scene}")
-    return names[scene]
-
-
 def roll_pitch(q) -> tuple[float, float]:
     w, x, y, z = q
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -132,7 +123,8 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         instantiated.append(plant)
         p.setupExperiment(startTime=0.0, stopTime=duration)
         p.enterInitializationMode()
-        p.setInteger(plant.vrs(["scene"]), [scene_index(plant, scene)])
+        # A shipped scene's name or an MJCF file (the plant FMU says which it cannot load).
+        p.setString(plant.vrs(["scene"]), [scene])
         if perception not in ("exact", "camera"):
             raise ValueError(f"perception must be exact or camera, not {perception!r}")
         p.setInteger(plant.vrs(["perception.mode", "perception.seed"]), [int(perception == "camera"), seed])
@@ -207,7 +199,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--fmu", default=str(DEFAULT_FMU))
     ap.add_argument("--plant", default=str(DEFAULT_PLANT), help="the plant FMU")
-    ap.add_argument("--scene", default="flat", help="a shipped scene: flat, step, gap")
+    ap.add_argument("--scene", default="flat", help="a shipped scene (flat, step, gap) or an MJCF file that includes HyQ")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
     ap.add_argument("--vx", type=float, default=0.0, help="forward velocity command, m/s (trots)")

@@ -40,7 +40,8 @@ def run(controller_fmu: Path, plant_fmu: Path, stop_time: float) -> dict:
     by_name = {c: {v.name: v for v in md.modelVariables} for c, md in mds.items()}
     for component, name, start, _ in PARAMETERS:
         v = by_name[component][name]
-        setter = {"Real": ex.real_initial_value, "Integer": ex.integer_initial_value, "Boolean": ex.boolean_initial_value}[v.type]
+        setter = {"Real": ex.real_initial_value, "Integer": ex.integer_initial_value, "Boolean": ex.boolean_initial_value,
+                  "String": ex.string_initial_value}[v.type]
         setter(index[component], v.valueReference, start)
     obs = CosimObserver.create_last_value()
     ex.add_observer(observer=obs)

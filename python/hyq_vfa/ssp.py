@@ -33,6 +33,10 @@ def bindings(ssp: Path) -> ParameterSet:
         for binding in component.parameterBindings:
             for values in binding.parameterValues:
                 for p in values.parameters:
+                    if p.type == "String":
+                        # fmpy's master sets no String (the plant's scene): the binding
+                        # names the plant's default scene, which it keeps.
+                        continue
                     value = {"Real": float, "Integer": int}.get(p.type, lambda v: str(v).strip().lower() in ("true", "1"))(p.value)
                     out.parameters.append(Parameter(name=f"{component.name}.{p.name}", type=p.type, value=value))
     return out

@@ -45,7 +45,7 @@ PARAMETERS = [
     (CONTROLLER, "command.velocity.x", 0.5, "tunable"),
     (CONTROLLER, "command.trot", True, "tunable"),
     (CONTROLLER, "correction.mode", 1, "tunable"),
-    (PLANT, "scene", 2, "fixed"),
+    (PLANT, "scene", "gap", "fixed"),
 ]
 
 
@@ -63,9 +63,6 @@ def connections(controller, plant):
 def build(controller_fmu: Path, plant_fmu: Path, out: Path) -> Path:
     controller = read_model_description(str(controller_fmu))
     plant = read_model_description(str(plant_fmu))
-    scene = plant.modelVariables[[v.name for v in plant.modelVariables].index("scene")]
-    if "2 gap" not in (scene.description or ""):
-        raise ValueError(f"the plant's scene 2 is not the gap course: {scene.description}")
     components = {CONTROLLER: Component(name=CONTROLLER, filename=controller_fmu, modelDescription=controller),
                   PLANT: Component(name=PLANT, filename=plant_fmu, modelDescription=plant)}
     by_name = {CONTROLLER: {v.name: v for v in controller.modelVariables}, PLANT: {v.name: v for v in plant.modelVariables}}

@@ -244,14 +244,36 @@ pub unsafe fn set_boolean<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, 
     })
 }
 
-/// The FMU has no String variables: any value reference is unknown.
-pub fn strings<M: Model>(c: Fmi2Component, function: &str, n: usize) -> Fmi2Status {
-    with::<M>(c, function, |i| {
-        if n == 0 {
-            return Ok(());
+/// # Safety
+/// FMI 2.0 contract.
+pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, out: *mut Fmi2String) -> Fmi2Status {
+    with::<M>(c, "fmi2GetString", |i| match (slice(vr, n), slice_mut(out, n)) {
+        (Some(vr), Some(out)) => i.get_strings("fmi2GetString", vr, out),
+        _ => Err(null_arg(i, "fmi2GetString")),
+    })
+}
+
+/// # Safety
+/// FMI 2.0 contract.
+pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2String) -> Fmi2Status {
+    with::<M>(c, "fmi2SetString", |i| match (slice(vr, n), slice(v, n)) {
+        (Some(vr), Some(v)) => {
+            // Copied before anything is set, so a bad value changes nothing.
+            let mut values = Vec::with_capacity(n);
+            for (&r, &p) in vr.iter().zip(v) {
+                match str_arg(p) {
+                    Some(text) => values.push(text),
+                    None => {
+                        let state = i.state();
+                        i.logger.error(&format!("fmi2SetString: value reference {r} got a NULL string (state {state:?}); nothing was set"));
+                        return Err(Logged);
+                    }
+                }
+            }
+            let values: Vec<&String> = values.iter().collect();
+            i.set("fmi2SetString", VarType::String, vr, &values, |_, _| true, |io, k, x: &String| io.string[k] = x.clone())
         }
-        i.logger.error(&format!("{function}: this FMU has no String variables"));
-        Err(Logged)
+        _ => Err(null_arg(i, "fmi2SetString")),
     })
 }
 
@@ -450,7 +472,7 @@ macro_rules! export_fmi2 {
             #[no_mangle]
             pub unsafe extern "C" fn fmi2GetBoolean(c: Fmi2Component, vr: *const u32, n: usize, v: *mut Fmi2Boolean) -> Fmi2Status { x::get_boolean::<M>(c, vr, n, v) }
             #[no_mangle]
-            pub extern "C" fn fmi2GetString(c: Fmi2Component, _vr: *const u32, n: usize, _v: *mut Fmi2String) -> Fmi2Status { x::strings::<M>(c, "fmi2GetString", n) }
+            pub unsafe extern "C" fn fmi2GetString(c: Fmi2Component, vr: *const u32, n: usize, v: *mut Fmi2String) -> Fmi2Status { x::get_string::<M>(c, vr, n, v) }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SetReal(c: Fmi2Component, vr: *const u32, n: usize, v: *const f64) -> Fmi2Status { x::set_real::<M>(c, vr, n, v) }
             #[no_mangle]
@@ -458,7 +480,7 @@ macro_rules! export_fmi2 {
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SetBoolean(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2Boolean) -> Fmi2Status { x::set_boolean::<M>(c, vr, n, v) }
             #[no_mangle]
-            pub extern "C" fn fmi2SetString(c: Fmi2Component, _vr: *const u32, n: usize, _v: *const Fmi2String) -> Fmi2Status { x::strings::<M>(c, "fmi2SetString", n) }
+            pub unsafe extern "C" fn fmi2SetString(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2String) -> Fmi2Status { x::set_string::<M>(c, vr, n, v) }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, s: *mut Fmi2FmuState) -> Fmi2Status { x::get_fmu_state::<M>(c, s) }
             #[no_mangle]

@@ -29,7 +29,7 @@ pub const SETTABLE: u32 = State::Instantiated as u32 | State::InitializationMode
 pub const STATE_OPS: u32 = ANY;
 
 /// Bump when the serialized layout of the FMU state (or the model's state) changes.
-const STATE_VERSION: u32 = 2;
+const STATE_VERSION: u32 = 3;
 
 /// An error already logged; the FMI function returns fmi2Error.
 #[derive(Debug)]
@@ -67,6 +67,8 @@ pub struct Instance<M: Model> {
     io: Io,
     model: M,
     initial: M,
+    /// What fmi2GetString handed out last: valid until the next call (FMI 2.0).
+    strings_out: Vec<std::ffi::CString>,
 }
 
 impl<M: Model> Instance<M> {
@@ -79,6 +81,7 @@ impl<M: Model> Instance<M> {
             io: M::variables().start_io(),
             initial: model.clone(),
             model,
+            strings_out: Vec::new(),
         }
     }
 
@@ -176,6 +179,20 @@ impl<M: Model> Instance<M> {
         }
         for (o, &vr) in out.iter_mut().zip(vrs) {
             *o = read(&self.io, vr as usize);
+        }
+        Ok(())
+    }
+
+    /// fmi2GetString: the values stay owned by the instance until its next call.
+    pub fn get_strings(&mut self, function: &str, vrs: &[u32], out: &mut [*const std::ffi::c_char]) -> FmiResult {
+        self.check(function, GETTABLE)?;
+        for &vr in vrs {
+            self.variable(function, VarType::String, vr)?;
+        }
+        // A value came in through fmi2SetString (a C string) or is a start text: no NUL inside.
+        self.strings_out = vrs.iter().map(|&vr| std::ffi::CString::new(self.io.string[vr as usize].as_str()).unwrap_or_default()).collect();
+        for (o, s) in out.iter_mut().zip(&self.strings_out) {
+            *o = s.as_ptr();
         }
         Ok(())
     }

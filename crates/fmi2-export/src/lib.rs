@@ -19,6 +19,8 @@ pub struct Io {
     pub real: Vec<f64>,
     pub integer: Vec<i32>,
     pub boolean: Vec<bool>,
+    #[serde(default)]
+    pub string: Vec<String>,
 }
 
 /// The variable table split by type, each indexed by value reference.
@@ -27,9 +29,10 @@ pub struct Variables {
     pub real: Vec<Variable>,
     pub integer: Vec<Variable>,
     pub boolean: Vec<Variable>,
+    pub string: Vec<Variable>,
     /// What fmi2Set* checks of each variable, per type, in the same order: a few bytes
     /// each, so a call that sets the map's 5,123 inputs does not walk the full records.
-    access: [Vec<Access>; 3],
+    access: [Vec<Access>; 4],
 }
 
 /// The part of a [`Variable`] that decides whether a value may be set.
@@ -51,15 +54,16 @@ fn type_index(t: VarType) -> usize {
         VarType::Real => 0,
         VarType::Integer => 1,
         VarType::Boolean => 2,
+        VarType::String => 3,
     }
 }
 
 impl Variables {
     /// The table of `d`, split by type; for a model's [`Model::variables`], built once.
     pub fn new(d: &ModelDescription) -> Variables {
-        let (real, integer, boolean) = (d.of_type(VarType::Real), d.of_type(VarType::Integer), d.of_type(VarType::Boolean));
-        let access = [&real, &integer, &boolean].map(|vs| vs.iter().map(Access::of).collect());
-        Variables { guid: d.guid(), real, integer, boolean, access }
+        let [real, integer, boolean, string] = VarType::ALL.map(|t| d.of_type(t));
+        let access = [&real, &integer, &boolean, &string].map(|vs| vs.iter().map(Access::of).collect());
+        Variables { guid: d.guid(), real, integer, boolean, string, access }
     }
 
     /// [`Variables::of_type`]'s access checks, indexed by value reference.
@@ -72,6 +76,7 @@ impl Variables {
             VarType::Real => &self.real,
             VarType::Integer => &self.integer,
             VarType::Boolean => &self.boolean,
+            VarType::String => &self.string,
         }
     }
 
@@ -81,6 +86,7 @@ impl Variables {
             real: self.real.iter().map(|v| v.start.unwrap_or(0.0)).collect(),
             integer: self.integer.iter().map(|v| v.start.unwrap_or(0.0) as i32).collect(),
             boolean: self.boolean.iter().map(|v| v.start.unwrap_or(0.0) != 0.0).collect(),
+            string: self.string.iter().map(|v| v.start_text.clone().unwrap_or_default()).collect(),
         }
     }
 }

@@ -17,7 +17,7 @@ struct Doubler {
 }
 
 fn variable(name: &str, var_type: VarType, vr: u32, causality: Causality, variability: Variability, start: Option<f64>) -> Variable {
-    Variable { name: name.into(), var_type, vr, causality, variability, start, unit: None, description: String::new(), accepts_nan: false }
+    Variable { name: name.into(), var_type, vr, causality, variability, start, start_text: None, unit: None, description: String::new(), accepts_nan: false }
 }
 
 impl Model for Doubler {
@@ -38,6 +38,7 @@ impl Model for Doubler {
                     variable("y", VarType::Real, 2, Causality::Output, Variability::Continuous, None),
                     variable("n", VarType::Integer, 0, Causality::Input, Variability::Discrete, Some(0.0)),
                     variable("b", VarType::Boolean, 0, Causality::Input, Variability::Discrete, Some(0.0)),
+                    Variable { start_text: Some("first".into()), ..variable("s", VarType::String, 0, Causality::Parameter, Variability::Tunable, None) },
                 ],
             })
         })
@@ -303,6 +304,44 @@ fn status_queries_answer_what_they_provide_and_discard_the_rest() {
 }
 
 #[test]
+fn strings_are_set_copied_and_read_back_and_a_bad_one_changes_nothing() {
+    let f = Fixture::stepping();
+    let c = f.c;
+    let read = || unsafe {
+        let mut s: Fmi2String = null();
+        assert_eq!(fmi::fmi2GetString(c, &0, 1, &mut s), Fmi2Status::Ok);
+        CStr::from_ptr(s).to_str().unwrap().to_string()
+    };
+    assert_eq!(read(), "first", "the start value");
+    unsafe {
+        // The FMU copies the text: the caller's buffer may go away.
+        let text = CString::new("second, with spaces").unwrap();
+        assert_eq!(fmi::fmi2SetString(c, &0, 1, &text.as_ptr()), Fmi2Status::Ok);
+        drop(text);
+        assert_eq!(read(), "second, with spaces");
+        let (vrs, values) = ([0u32, 0], [c"third".as_ptr(), null()]);
+        assert_eq!(fmi::fmi2SetString(c, vrs.as_ptr(), 2, values.as_ptr()), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "fmi2SetString: value reference 0 got a NULL string");
+        assert_eq!(read(), "second, with spaces", "a refused call set a value");
+        let mut s: Fmi2String = null();
+        assert_eq!(fmi::fmi2GetString(c, &1, 1, &mut s), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "fmi2GetString: no String variable has value reference 1");
+        assert_eq!(fmi::fmi2GetString(c, &0, 1, null_mut()), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "fmi2GetString: a value or value-reference array is NULL");
+        assert_eq!(fmi::fmi2GetString(c, null(), 0, null_mut()), Fmi2Status::Ok);
+        // A copied FMU state keeps the text it had.
+        let mut state: Fmi2FmuState = null_mut();
+        assert_eq!(fmi::fmi2GetFMUstate(c, &mut state), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2SetString(c, &0, 1, &c"fourth".as_ptr()), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2SetFMUstate(c, state), Fmi2Status::Ok);
+        assert_eq!(read(), "second, with spaces");
+        assert_eq!(fmi::fmi2FreeFMUstate(c, &mut state), Fmi2Status::Ok);
+        // Not an Error state: the instance steps on.
+        assert_eq!(fmi::fmi2DoStep(c, 0.0, 0.001, 1), Fmi2Status::Ok);
+    }
+}
+
+#[test]
 fn unsupported_functions_are_errors_that_change_nothing() {
     let f = Fixture::stepping();
     let c = f.c;
@@ -316,12 +355,6 @@ fn unsupported_functions_are_errors_that_change_nothing() {
         f.said(Fmi2Status::Error, "fmi2GetRealOutputDerivatives is not supported");
         assert_eq!(fmi::fmi2CancelStep(c), Fmi2Status::Error);
         f.said(Fmi2Status::Error, "fmi2CancelStep is not supported");
-        let mut s: Fmi2String = null();
-        assert_eq!(fmi::fmi2GetString(c, &vr, 1, &mut s), Fmi2Status::Error);
-        f.said(Fmi2Status::Error, "fmi2GetString: this FMU has no String variables");
-        assert_eq!(fmi::fmi2SetString(c, &vr, 1, &s), Fmi2Status::Error);
-        f.said(Fmi2Status::Error, "fmi2SetString: this FMU has no String variables");
-        assert_eq!(fmi::fmi2GetString(c, null(), 0, null_mut()), Fmi2Status::Ok);
         assert_eq!(CStr::from_ptr(fmi::fmi2GetVersion()).to_str(), Ok("2.0"));
         assert_eq!(CStr::from_ptr(fmi::fmi2GetTypesPlatform()).to_str(), Ok("default"));
         // Not an Error state: the instance steps on.

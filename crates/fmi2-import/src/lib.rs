@@ -112,6 +112,8 @@ type GetReal = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut f64) 
 type SetReal = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const f64) -> c_int;
 type GetInt = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut i32) -> c_int;
 type SetInt = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const i32) -> c_int;
+type GetString = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *mut Fmi2String) -> c_int;
+type SetString = unsafe extern "C" fn(Fmi2Component, *const u32, usize, *const Fmi2String) -> c_int;
 type DoStep = unsafe extern "C" fn(Fmi2Component, f64, f64, Fmi2Boolean) -> c_int;
 type GetState = unsafe extern "C" fn(Fmi2Component, *mut Fmi2FmuState) -> c_int;
 type SetState = unsafe extern "C" fn(Fmi2Component, Fmi2FmuState) -> c_int;
@@ -135,6 +137,8 @@ struct Api {
     set_integer: SetInt,
     get_boolean: GetInt,
     set_boolean: SetInt,
+    get_string: GetString,
+    set_string: SetString,
     do_step: DoStep,
     get_fmu_state: GetState,
     set_fmu_state: SetState,
@@ -195,6 +199,8 @@ impl Fmu {
             set_integer: sym(&lib, "fmi2SetInteger")?,
             get_boolean: sym(&lib, "fmi2GetBoolean")?,
             set_boolean: sym(&lib, "fmi2SetBoolean")?,
+            get_string: sym(&lib, "fmi2GetString")?,
+            set_string: sym(&lib, "fmi2SetString")?,
             do_step: sym(&lib, "fmi2DoStep")?,
             get_fmu_state: sym(&lib, "fmi2GetFMUstate")?,
             set_fmu_state: sym(&lib, "fmi2SetFMUstate")?,
@@ -495,6 +501,27 @@ impl<'a> Instance<'a> {
         let raw: Vec<Fmi2Boolean> = values.iter().map(|&v| if v { FMI2_TRUE } else { FMI2_FALSE }).collect();
         let s = unsafe { (self.fmu.api.set_boolean)(self.c, vr.as_ptr(), vr.len(), raw.as_ptr()) };
         self.check("fmi2SetBoolean", s)
+    }
+
+    /// fmi2GetString, the values copied out (the FMU owns its pointers only until its next call).
+    pub fn get_string(&self, vr: &[u32]) -> Result<Vec<String>, FmiError> {
+        let mut raw: Vec<Fmi2String> = vec![std::ptr::null(); vr.len()];
+        let s = unsafe { (self.fmu.api.get_string)(self.c, vr.as_ptr(), vr.len(), raw.as_mut_ptr()) };
+        self.check("fmi2GetString", s)?;
+        // SAFETY: on fmi2OK every pointer is a C string the FMU keeps until its next call.
+        Ok(raw.iter().map(|&p| if p.is_null() { String::new() } else { unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned() }).collect())
+    }
+
+    /// fmi2SetString; a value with a NUL inside is refused before the call.
+    pub fn set_string<S: AsRef<str>>(&mut self, vr: &[u32], values: &[S]) -> Result<(), FmiError> {
+        same_len("fmi2SetString", vr.len(), values.len())?;
+        let owned: Vec<CString> = values
+            .iter()
+            .map(|v| CString::new(v.as_ref()).map_err(|_| FmiError { function: "fmi2SetString", status: Fmi2Status::Error, log: format!("{:?} holds a NUL byte (the importer did not call the FMU)", v.as_ref()) }))
+            .collect::<Result<_, _>>()?;
+        let raw: Vec<Fmi2String> = owned.iter().map(|c| c.as_ptr()).collect();
+        let s = unsafe { (self.fmu.api.set_string)(self.c, vr.as_ptr(), vr.len(), raw.as_ptr()) };
+        self.check("fmi2SetString", s)
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmiError> {

@@ -7,6 +7,12 @@ pub enum VarType {
     Real,
     Integer,
     Boolean,
+    String,
+}
+
+impl VarType {
+    /// Every type, in the order the exporter keeps its tables.
+    pub const ALL: [VarType; 4] = [VarType::Real, VarType::Integer, VarType::Boolean, VarType::String];
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,8 +37,10 @@ pub struct Variable {
     pub vr: u32,
     pub causality: Causality,
     pub variability: Variability,
-    /// Start value (Booleans as 0/1). None for calculated outputs.
+    /// Start value (Booleans as 0/1; a String's is `start_text`). None for calculated outputs.
     pub start: Option<f64>,
+    /// A String variable's start value.
+    pub start_text: Option<String>,
     pub unit: Option<&'static str>,
     pub description: String,
     /// NaN is a legal value (e.g. elevation-map cells never observed); everything else
@@ -88,7 +96,7 @@ impl ModelDescription {
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
             return Err(format!("variable {} is declared twice", w[0]));
         }
-        for t in [VarType::Real, VarType::Integer, VarType::Boolean] {
+        for t in VarType::ALL {
             for (i, v) in self.of_type(t).iter().enumerate() {
                 if v.vr as usize != i {
                     return Err(format!("{:?} value references are not dense: {} has {} at position {i}", t, v.name, v.vr));
@@ -133,6 +141,7 @@ mod tests {
             causality,
             variability: Variability::Continuous,
             start: None,
+            start_text: None,
             unit: None,
             description: String::new(),
             accepts_nan: false,

@@ -48,6 +48,7 @@ fn type_element(v: &Variable) -> String {
             "<Boolean{}/>",
             v.start.map(|x| start((if x != 0.0 { "true" } else { "false" }).into())).unwrap_or_default()
         ),
+        VarType::String => format!("<String{}/>", v.start_text.as_deref().map(|x| start(escape(x))).unwrap_or_default()),
     }
 }
 

@@ -64,15 +64,17 @@ fn sample(plant: &Instance, io: &PlantIo, s: &PlantState) -> Result<Sample> {
     Ok(Sample::new(s, height[0], std::array::from_fn(|l| [f[3 * l], f[3 * l + 1], f[3 * l + 2]])))
 }
 
-/// Set up both instances (the plant's parameters by name), run the loop and return the
+/// Set up both instances (the plant's `scene`, a shipped name or an MJCF file, and its
+/// other parameters by name), run the loop and return the
 /// trace. An FMU error ends the run with `failure` set; it is not an Err. The camera's
 /// map audit needs the exact terrain, which the plant FMU keeps to itself: it is None.
-pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance, plant_parameters: &[(String, f64)], cfg: &mut LoopConfig) -> Result<Trace> {
+pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance, scene: &str, plant_parameters: &[(String, f64)], cfg: &mut LoopConfig) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let pio = PlantIo::find(plant_fmu)?;
     let dt = plant_fmu.description.default_step.context("the plant FMU declares no step size")?;
     plant.setup_experiment(0.0, Some(cfg.duration))?;
     plant.enter_initialization_mode()?;
+    plant.set_string(&[plant_fmu.description.vr("scene", ScalarType::String)?], &[scene])?;
     for (name, value) in plant_parameters {
         plant.set_parameter(name, *value)?;
     }
