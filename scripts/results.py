@@ -678,22 +678,29 @@ def flipflop(out: pathlib.Path) -> str:
 def studybench(out: pathlib.Path) -> str:
     rows = []
     for n, label in [("bench", "exact map"), ("bench_camera", "depth camera")]:
-        s = load(out / "studies" / f"{n}.json")
-        if s is None:
+        runs = []
+        for k in (1, 2, 3):
+            s, wall = load(out / "studies" / f"{n}.run{k}.json"), out / "studies" / f"{n}.run{k}.wall"
+            if s is not None and wall.exists():
+                runs.append((float(wall.read_text().strip()), s))
+        if not runs:
             continue
-        wall = (out / "studies" / f"{n}.wall").read_text().strip() if (out / "studies" / f"{n}.wall").exists() else "-"
-        rows.append([label, s["trials"], wall, f(s["startup_s_mean"] * 1000, 1), f(s["scene_s_mean"] * 1000, 1),
-                     f(s["loop_step_us_mean"], 1), f(s["physics_step_us_mean"], 1), f(s["loop_to_physics"], 2)])
+        runs.sort(key=lambda r: r[0])
+        wall, s = runs[len(runs) // 2]
+        rows.append([label, s["trials"], f(wall, 2), ", ".join(f(w, 2) for w, _ in runs), f(s["startup_s_mean"] * 1000, 1),
+                     f(s["scene_s_mean"] * 1000, 1), f(s["loop_step_us_mean"], 1), f(s["physics_step_us_mean"], 1),
+                     f(s["loop_to_physics"], 2)])
     if not rows:
         return missing("studybench")
     return ("`hyq study studies/bench.toml` and `studies/bench_camera.toml` (`bash scripts/results.sh studybench`): "
-            "seeded 10 s trials of the paper's gap course with the CNN on 2 workers. Set-up is the wall time before "
+            "seeded 10 s trials of the paper's gap course with the CNN on 2 workers, each study run three times; the "
+            "median run is shown, with every run's wall time. Set-up is the wall time before "
             "the first step (scene generation and compilation, then the loop's: FMU reset and initialisation, the "
             "exact terrain grid); the per-step figures split the loop's wall time into MuJoCo's own step (mj_step alone, timed on "
-            "the trajectory the loop drives) and the rest (FMU step, map window, reading the plant's state, the trace). Wall-clock figures depend on the "
-            "machine's load at the time.\n\n"
-            + table(["map", "trials", "study wall (s)", "set-up (ms)", "of it scene (ms)", "loop step (us)",
-                     "MuJoCo step (us)", "loop / MuJoCo"], rows))
+            "the trajectory the loop drives) and the rest (FMU step, map window, reading the plant's state, the trace). Wall-clock "
+            "figures depend on the machine's load and this VM's speed at the time, which varies by tens of percent.\n\n"
+            + table(["map", "trials", "study wall, median (s)", "the three runs (s)", "set-up (ms)", "of it scene (ms)",
+                     "loop step (us)", "MuJoCo step (us)", "loop / MuJoCo"], rows))
 
 
 def contact(out: pathlib.Path) -> str:

@@ -157,12 +157,17 @@ studies() {
 }
 
 studybench() {
-  # Timing: wants an otherwise idle machine.
+  # Timing: wants an otherwise idle machine. Three runs of each (this VM's speed varies
+  # by tens of percent from minute to minute); the document shows every wall time and the
+  # median run's split.
   for s in bench bench_camera; do
-    say "studybench: $s (studies/$s.toml)"
     mkdir -p "$out/studies"
-    rm -rf "$out/studies/$s"
-    /usr/bin/time -f %e -o "$out/studies/$s.wall" "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$out/studies/$s" --json > "$out/studies/$s.json"
+    rm -f "$out/studies/$s".run*.json "$out/studies/$s".run*.wall
+    for k in 1 2 3; do
+      say "studybench: $s (studies/$s.toml), run $k of 3"
+      rm -rf "$out/studies/$s"
+      /usr/bin/time -f %e -o "$out/studies/$s.run$k.wall" "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$out/studies/$s" --json > "$out/studies/$s.run$k.json"
+    done
   done
 }
 

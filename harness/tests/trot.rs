@@ -79,7 +79,7 @@ fn turns_at_the_commanded_yaw_rate() {
 fn climbs_the_pallet_blind_and_crosses_it_with_correction() {
     // Blind, the trot climbs the 15 cm pallet (its reflexes find the top); stepping off its
     // far edge blind, a front foot that lands on the edge rolls off it, and the trunk
-    // falls in about 4 of 10 seeded runs (RESULTS, "The feet's contact model"), this
+    // falls in about half the seeded runs (RESULTS, "The trot, blind": 11 of 20), this
     // unperturbed start among them. With the CNN's correction it crosses.
     let (blind, end) = trot("step", [0.5, 0.0, 0.0], 3.4);
     assert!(!hyq::run::fallen(&blind));

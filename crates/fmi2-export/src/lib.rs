@@ -19,7 +19,6 @@ pub struct Io {
     pub real: Vec<f64>,
     pub integer: Vec<i32>,
     pub boolean: Vec<bool>,
-    #[serde(default)]
     pub string: Vec<String>,
 }
 

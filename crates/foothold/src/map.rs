@@ -71,7 +71,7 @@ impl<'a, T: Copy + Into<f64>> ElevationMap<'a, T> {
         self.at_local(self.to_map * (Vector2::new(x, y) - self.origin) / self.resolution)
     }
 
-    /// Fill `heights` (`rows` x `cols`, row-major) with the heights at the centres of
+    /// Fill `heights` (row-major, `cols` to a row) with the heights at the centres of
     /// another grid's cells (NaN where [`ElevationMap::height_at`] has none): cell (i, j)
     /// at `origin + R(yaw) (i resolution, j resolution)`. The points are stepped along the
     /// grid instead of transformed one by one (equal to `height_at` up to rounding).

@@ -214,7 +214,7 @@ pub struct Perception {
     camera: Option<Box<CameraMapping>>,
     vrs: Vec<u32>,
     values: Vec<f64>,
-    /// Where the exact map's window was last placed (origin, yaw).
+    /// Where the window was last placed (origin, yaw).
     placed: Option<(Vector2<f64>, f64)>,
 }
 
