@@ -502,6 +502,9 @@ fn layout(bytes: &[u8]) -> Layout {
         varint(bytes, &mut at);
     }
     at += varint(bytes, &mut at) as usize; // booleans, a byte each
+    for _ in 0..varint(bytes, &mut at) {
+        at += varint(bytes, &mut at) as usize; // strings: a length, the bytes
+    }
     Layout { version, guid, reals, real_count, model: at }
 }
 

@@ -4,7 +4,7 @@
 //! feet, and tracks swing trajectories with Cartesian PD. Allocation-free.
 
 use super::gait::{Cpg, GaitMode, GaitParams};
-use hyq_robot::kinematics::Kinematics;
+use hyq_robot::kinematics::{Kinematics, LegFrames};
 use hyq_robot::state::RobotState;
 use super::swing::{self, SwingParams, TargetFilter};
 use super::trunk::{desired_wrench, distribute, TrunkGains, TrunkMeasurement, TrunkReference};
@@ -201,9 +201,12 @@ impl Locomotion {
         let yaw_q = UnitQuaternion::from_euler_angles(0.0, 0.0, s.yaw());
         let swing_time = p.gait.period * (1.0 - p.gait.duty_factor);
         let mut out = LocomotionOutput::default();
+        // Each leg's frames once per step: the feet, the centre of mass, the Jacobians and
+        // the legs' gravity torques all start from them.
+        let frames: [LegFrames; N_LEGS] = std::array::from_fn(|leg| kin.frames(leg, &s.leg_q(leg)));
         let mut feet_b = [Vector3::zeros(); N_LEGS];
         for leg in 0..N_LEGS {
-            feet_b[leg] = kin.foot_position(leg, &s.leg_q(leg));
+            feet_b[leg] = frames[leg].foot;
             out.feet[leg] = tilt * feet_b[leg];
             out.phase[leg] = st.cpg.phase[leg];
         }
@@ -290,7 +293,7 @@ impl Locomotion {
 
         // Trunk: height over the stance feet, attitude level, velocity or support hold.
         let standing = st.cpg.mode == GaitMode::Standing;
-        let com = tilt * kin.centre_of_mass(&s.q);
+        let com = tilt * kin.centre_of_mass_in(&frames);
         let mut rel = [Vector3::zeros(); N_LEGS];
         let (mut height_sum, mut support, mut count) = (0.0, Vector3::zeros(), 0usize);
         let mut loaded = out.stance;
@@ -354,7 +357,7 @@ impl Locomotion {
         for leg in 0..N_LEGS {
             let q = s.leg_q(leg);
             let qd = s.leg_qd(leg);
-            let (_, jac) = kin.foot_jacobian(leg, &q);
+            let jac = kin.jacobian(leg, &frames[leg]);
             let l = &mut st.legs[leg];
             let tau = if loaded[leg] {
                 // The ground pushes the foot with f; the leg pushes the ground with -f.
@@ -377,7 +380,7 @@ impl Locomotion {
                 let v_des = inv * (vel_w - s.velocity) - s.angular_velocity.cross(&feet_b[leg]);
                 let v_foot = jac * qd;
                 let f = (p_des - feet_b[leg]) * p.swing_kp + (v_des - v_foot) * p.swing_kd;
-                jac.transpose() * f + kin.gravity_torque(leg, &q, &gravity_b)
+                jac.transpose() * f + kin.gravity_torque_in(leg, &frames[leg], &gravity_b)
             };
             for k in 0..3 {
                 let limit = p.torque_limit.min(kin.legs[leg].joints[k].effort);

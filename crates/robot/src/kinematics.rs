@@ -195,13 +195,18 @@ impl Kinematics {
     /// Foot centre and its Jacobian d(foot)/dq in the base frame.
     pub fn foot_jacobian(&self, leg: usize, q: &Vector3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
         let f = self.frames(leg, q);
+        (f.foot, self.jacobian(leg, &f))
+    }
+
+    /// The foot's Jacobian d(foot)/dq of `leg` in its frames `f` (from [`Kinematics::frames`]).
+    pub fn jacobian(&self, leg: usize, f: &LegFrames) -> Matrix3<f64> {
         let mut jac = Matrix3::zeros();
         for k in 0..3 {
             let axis = f.joints[k].rotation * self.legs[leg].joints[k].axis.into_inner();
             let r = f.foot - f.joints[k].translation.vector;
             jac.set_column(k, &axis.cross(&r));
         }
-        (f.foot, jac)
+        jac
     }
 
     /// Damped least-squares inverse kinematics from `guess`; allocation-free.
@@ -239,7 +244,11 @@ impl Kinematics {
 
     /// Joint torques that hold the leg's own links against gravity `g` (base frame).
     pub fn gravity_torque(&self, leg: usize, q: &Vector3<f64>, g: &Vector3<f64>) -> Vector3<f64> {
-        let f = self.frames(leg, q);
+        self.gravity_torque_in(leg, &self.frames(leg, q), g)
+    }
+
+    /// [`Kinematics::gravity_torque`] with the leg's frames `f` already computed.
+    pub fn gravity_torque_in(&self, leg: usize, f: &LegFrames, g: &Vector3<f64>) -> Vector3<f64> {
         let chain = &self.legs[leg];
         let mut tau = Vector3::zeros();
         for (k, link) in chain.links.iter().enumerate() {
@@ -255,10 +264,13 @@ impl Kinematics {
 
     /// Whole-body centre of mass in the base frame at joint angles `q` (leg-major).
     pub fn centre_of_mass(&self, q: &[f64; 12]) -> Vector3<f64> {
+        self.centre_of_mass_in(&std::array::from_fn(|leg| self.frames(leg, &Vector3::new(q[3 * leg], q[3 * leg + 1], q[3 * leg + 2]))))
+    }
+
+    /// [`Kinematics::centre_of_mass`] with every leg's frames already computed.
+    pub fn centre_of_mass_in(&self, frames: &[LegFrames; N_LEGS]) -> Vector3<f64> {
         let mut moment = self.trunk.com * self.trunk.mass;
-        for leg in 0..N_LEGS {
-            let ql = Vector3::new(q[3 * leg], q[3 * leg + 1], q[3 * leg + 2]);
-            let f = self.frames(leg, &ql);
+        for (leg, f) in frames.iter().enumerate() {
             for (k, link) in self.legs[leg].links.iter().enumerate() {
                 moment += (f.joints[k] * Point3::from(link.com)).coords * link.mass;
             }
