@@ -219,7 +219,7 @@ mod tests {
     #[test]
     fn inputs_and_parameters_have_starts_outputs_do_not() {
         for v in variables() {
-            assert_eq!(v.start.is_some(), v.causality != Causality::Output, "{}", v.name);
+            assert_eq!(v.start.is_some() || v.start_text.is_some(), v.causality != Causality::Output, "{}", v.name);
         }
     }
 }
