@@ -14,7 +14,8 @@ use hyq_foothold::fast::FastHeuristic;
 use hyq_foothold::heuristics::{Heuristic, HeuristicParams, JudgedSwing};
 use hyq_foothold::map::ElevationMap;
 use hyq_robot::legs::{N_JOINTS, N_LEGS};
-use model_description::controller::{boolean, integer, real, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
+use model_description::controller::{boolean, integer, real, string, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
+use model_description::packed;
 use serde::{Deserialize, Serialize};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
@@ -36,7 +37,40 @@ pub struct HyqModel {
     /// heuristics of mode 2 judge it too, so both modes answer the same question.
     judged_swing: JudgedSwing,
     cnn_scratch: CnnScratch,
+    packed: PackedMap,
     state: ControllerState,
+}
+
+/// The last `map.packed` decoded and its values: a master sends the String every step,
+/// the map changes every map period, so it is decoded only when its text changes (a pure
+/// function of the text: a restored state keeps the cache).
+#[derive(Clone, Debug)]
+struct PackedMap {
+    codec: packed::Codec,
+    text: String,
+    values: Vec<f64>,
+}
+
+impl PackedMap {
+    fn new() -> Self {
+        Self { codec: packed::Codec::default(), text: packed::text_buffer(), values: vec![0.0; packed::VALUES] }
+    }
+
+    /// The map inputs from `map.packed` (origin, yaw, heights), or None while it is empty
+    /// and the Real inputs carry them.
+    fn values(&mut self, io: &Io) -> Result<Option<&[f64]>, String> {
+        let text = &io.string[string::MAP_PACKED as usize];
+        if text.is_empty() {
+            return Ok(None);
+        }
+        if *text != self.text {
+            // Cleared first: a decode that fails leaves no text that would pass as decoded.
+            self.text.clear();
+            self.codec.decode(text, &mut self.values)?;
+            self.text.push_str(text);
+        }
+        Ok(Some(&self.values))
+    }
 }
 
 /// Everything dynamic, serialized with the FMU state.
@@ -131,11 +165,11 @@ fn read_command(io: &Io) -> Command {
     Command { velocity: [io.real[c], io.real[c + 1]], yaw_rate: io.real[c + 2], trot: io.boolean[boolean::TROT as usize] }
 }
 
-fn map(io: &Io) -> Result<ElevationMap<'_, f64>, String> {
+/// The map from its inputs: `packed` (decoded `map.packed`) when set, else the Reals.
+fn map<'a>(io: &'a Io, packed: Option<&'a [f64]>) -> Result<ElevationMap<'a, f64>, String> {
     let o = real::MAP_ORIGIN as usize;
-    let h = real::MAP_HEIGHT as usize;
-    ElevationMap::new([io.real[o], io.real[o + 1]], io.real[real::MAP_YAW as usize], MAP_RESOLUTION, MAP_ROWS, MAP_COLS, &io.real[h..h + MAP_ROWS * MAP_COLS])
-        .map_err(|e| e.to_string())
+    let v = packed.unwrap_or(&io.real[o..o + packed::VALUES]);
+    ElevationMap::new([v[0], v[1]], v[2], MAP_RESOLUTION, MAP_ROWS, MAP_COLS, &v[3..]).map_err(|e| e.to_string())
 }
 
 impl HyqModel {
@@ -164,11 +198,12 @@ impl HyqModel {
         let p = read_params(io)?;
         let cmd = read_command(io);
         let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
+        let packed = self.packed.values(io)?;
         let st = &mut self.state;
         st.time += dt;
         let (out, evaluation_seconds) = match (mode, self.heuristic.as_deref()) {
             (Mode::Heuristic, Some(h)) => {
-                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io)?), chooser: h, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
+                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io, packed)?), chooser: h, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
                 let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
                 (out, c.evaluation_seconds)
             }
@@ -177,7 +212,7 @@ impl HyqModel {
                     return Err(format!("correction.mode 1 (CNN): the FMU has no resources/{CNN_RESOURCE}"));
                 };
                 let chooser = CnnChooser { cnn, scratch: &mut self.cnn_scratch };
-                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io)?), chooser, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
+                let mut c = Correcting { params: CORRECTOR(self.kinematics.foot_radius), map: Some(map(io, packed)?), chooser, state: &mut st.corrector, time: st.time, evaluation_seconds: 0.0 };
                 let out = self.locomotion.update(&self.kinematics, &p, &mut st.locomotion, &s, &cmd, dt, &mut c);
                 (out, c.evaluation_seconds)
             }
@@ -275,6 +310,7 @@ impl Model for HyqModel {
             cnn,
             judged_swing,
             cnn_scratch: CnnScratch::new(),
+            packed: PackedMap::new(),
             state: ControllerState::default(),
         })
     }
@@ -303,6 +339,13 @@ impl Model for HyqModel {
 
     fn tuned(&mut self, io: &Io) -> Result<(), String> {
         self.prepare_heuristic(io)
+    }
+
+    fn check_string(vr: u32, text: &str) -> Result<(), String> {
+        match vr {
+            string::MAP_PACKED if !text.is_empty() => packed::check(text),
+            _ => Ok(()),
+        }
     }
 
     fn save(&self) -> Result<Vec<u8>, String> {

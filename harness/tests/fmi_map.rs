@@ -141,3 +141,48 @@ fn the_map_yaw_turns_the_map_not_the_terrain() {
         }
     }
 }
+
+/// `map.packed` carries the map as the Real inputs do: one instance is sent the Reals every
+/// map period, the other only the packed String, every step (as a master sends a
+/// connected input); their outputs agree bit for bit. A text that is not a packed map is
+/// refused with the reason and changes nothing.
+#[test]
+fn the_packed_map_steers_as_the_real_inputs_do() {
+    use model_description::controller::string;
+    use model_description::packed;
+    for mode in MODES {
+        let (g, mut reals) = over(drive::gap, mode);
+        let (mut codec, mut text) = (packed::Codec::default(), packed::text_buffer());
+        codec.encode(&g.map(0.0), &mut text);
+        // Its Real map inputs say nothing is known: only the String can steer it.
+        let blind = Glide::trotting(0.5, unknown);
+        let mut strings = drive::instance_with(common::load(), "packed", &blind, &[("correction.mode", mode)], |i| {
+            i.set_string(&[string::MAP_PACKED], &[text.as_str()]).unwrap();
+        });
+        let mut corrected = false;
+        for k in 0..700 {
+            let t = k as f64 * drive::DT;
+            if k % hyq_sim::perception::MAP_PERIOD_STEPS == 0 {
+                codec.encode(&g.map(t), &mut text);
+            }
+            strings.set_string(&[string::MAP_PACKED], &[text.as_str()]).unwrap();
+            strings.set_real(&drive::state_vrs(), &drive::state_vector(&g.state(t))).unwrap();
+            strings.do_step(t, drive::DT).unwrap();
+            g.step(&mut reals, k).unwrap();
+            assert_eq!(drive::outputs(&strings), drive::outputs(&reals), "mode {mode}, step {k}");
+            corrected |= drive::corrections(&reals).iter().any(|&c| c > 0.01);
+        }
+        assert!(corrected, "mode {mode}: the gap moved no foothold");
+        let mut nan_origin = g.map(0.0);
+        nan_origin[0] = f64::NAN;
+        let mut bad = packed::text_buffer();
+        codec.encode(&nan_origin, &mut bad);
+        for (value, needle) in [("1.0", "not 'hyq-map-v1:'"), (bad.as_str(), "map.origin.x is NaN")] {
+            let e = strings.set_string(&[string::MAP_PACKED], &[value]).unwrap_err();
+            assert_eq!(e.status, fmi2::types::Fmi2Status::Error);
+            let m = strings.messages();
+            assert!(m.last().is_some_and(|m| m.message.contains(needle) && m.message.contains("map.packed")), "{:?}", m.last());
+            assert_eq!(strings.get_string(&[string::MAP_PACKED]).unwrap(), [text.as_str()], "a refused text was set");
+        }
+    }
+}

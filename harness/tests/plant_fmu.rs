@@ -96,6 +96,36 @@ fn the_outputs_are_the_built_in_plant_stepped_with_the_same_torques() {
     assert!(v[real::TRUNK_HEIGHT as usize] > 0.3 && v[real::FALL_TIME as usize].is_nan());
 }
 
+/// `map.packed` decodes to the Real map outputs, bit for bit, at every step: with the exact
+/// terrain's window (re-placed as the trunk moves) and with the camera's map.
+#[test]
+fn the_packed_map_is_the_real_map_outputs() {
+    let mut codec = model_description::packed::Codec::default();
+    let mut decoded = vec![0.0; MAP_VALUES];
+    for perception in [0, 1] {
+        let mut i = common::load_plant().instantiate("plant", false).unwrap();
+        i.setup_experiment(0.0, None).unwrap();
+        i.enter_initialization_mode().unwrap();
+        i.set_integer(&[integer::PERCEPTION_MODE], &[perception]).unwrap();
+        i.exit_initialization_mode().unwrap();
+        let mut origins = Vec::new();
+        for k in 0..400 {
+            let v = reals(&i);
+            let text = i.get_string(&[string::MAP_PACKED]).unwrap().remove(0);
+            model_description::packed::check(&text).unwrap();
+            codec.decode(&text, &mut decoded).unwrap();
+            let map = &v[real::MAP as usize..real::MAP as usize + MAP_VALUES];
+            assert!(same(&decoded, map), "perception {perception}, step {k}: map.packed is not the map");
+            if !origins.contains(&[map[0], map[1]]) {
+                origins.push([map[0], map[1]]);
+            }
+            hold(&mut i, k as f64 * DT);
+            i.do_step(k as f64 * DT, DT).unwrap();
+        }
+        assert!(origins.len() > 1, "perception {perception}: the window never moved");
+    }
+}
+
 #[test]
 fn a_copied_or_serialized_state_replays_bit_for_bit() {
     let mut i = ready("gap");
@@ -151,16 +181,21 @@ fn an_unknown_scene_or_perception_is_refused_with_the_reason() {
     let broken = dir.path().join("broken.xml");
     std::fs::write(&broken, "<mujoco><worldbody><geom type=\"nonsense\"/></worldbody></mujoco>").unwrap();
     let broken = broken.to_str().unwrap().to_string();
-    let cases: [(&str, i32, &str); 4] = [
-        ("moon", 0, "scene 'moon' is neither a shipped scene (flat, step, gap) nor an MJCF file"),
-        ("", 0, "scene '' is neither"),
-        (&broken, 0, "scene '"),
-        ("gap", 3, "perception.mode 3"),
-    ];
-    for (scene, perception, needle) in cases {
+    let start = || {
         let mut i = common::load_plant().instantiate("plant", false).unwrap();
         i.setup_experiment(0.0, None).unwrap();
         i.enter_initialization_mode().unwrap();
+        i
+    };
+    // A scene that names nothing is refused when it is set, and the scene stays as it was.
+    for (scene, needle) in [("moon", "scene 'moon' is neither a shipped scene (flat, step, gap) nor an MJCF file"), ("", "scene '' is neither")] {
+        let mut i = start();
+        refused(i.set_string(&[string::SCENE], &[scene]), &i, needle);
+        assert_eq!(i.get_string(&[string::SCENE]).unwrap(), ["gap"], "a refused scene was set");
+    }
+    // One that does not parse, or a perception mode that does not exist, when the trial is built.
+    for (scene, perception, needle) in [(broken.as_str(), 0, "scene '"), ("gap", 3, "perception.mode 3")] {
+        let mut i = start();
         i.set_string(&[string::SCENE], &[scene]).unwrap();
         i.set_integer(&[integer::PERCEPTION_MODE], &[perception]).unwrap();
         refused(i.exit_initialization_mode(), &i, needle);

@@ -87,6 +87,20 @@ pub mod integer {
     pub const COUNT: u32 = CORRECTION_MODE + 1;
 }
 
+/// Value references of String variables.
+pub mod string {
+    /// map.packed: the map inputs in one String ([`crate::packed`]); empty: the Reals carry them.
+    pub const MAP_PACKED: u32 = 0;
+    pub const COUNT: u32 = MAP_PACKED + 1;
+}
+
+/// The packed map's description, the same on both FMUs.
+pub(crate) fn packed_description() -> String {
+    format!("The map inputs (map.origin.x, map.origin.y, map.yaw, then map.height[r,c] row by row) in one String: \
+        '{}' and the base64 of their {} little-endian doubles. When not empty it replaces those {} Real inputs, \
+        for masters whose cost is per connection; empty, they carry the map", crate::packed::PREFIX, crate::packed::VALUES, crate::packed::VALUES)
+}
+
 /// The elevation-map input: rows along the map's x axis, columns along its y axis.
 pub const MAP_ROWS: usize = 80;
 pub const MAP_COLS: usize = 64;
@@ -150,11 +164,11 @@ impl Table {
         self.vars.push(Variable { name, var_type, vr, causality, variability, start, start_text: None, unit, description, accepts_nan: false });
     }
 
-    /// A fixed String parameter.
-    pub(crate) fn push_text(&mut self, vr: u32, name: &str, start: &str, description: &str) {
-        self.push(VarType::String, vr, name.into(), Causality::Parameter, Variability::Fixed, None, None, description.into());
+    /// A String variable; `start` for inputs and parameters (outputs have none).
+    pub(crate) fn push_text(&mut self, vr: u32, name: &str, causality: Causality, variability: Variability, start: Option<&str>, description: &str) {
+        self.push(VarType::String, vr, name.into(), causality, variability, None, None, description.into());
         if let Some(v) = self.vars.last_mut() {
-            v.start_text = Some(start.into());
+            v.start_text = start.map(Into::into);
         }
     }
 
@@ -222,6 +236,7 @@ pub fn variables() -> Vec<Variable> {
             t.vars.last_mut().expect("just pushed").accepts_nan = true;
         }
     }
+    t.push_text(string::MAP_PACKED, "map.packed", Causality::Input, Variability::Discrete, Some(""), &packed_description());
     t.real_parameter(TRUNK_HEIGHT, "trunk_height".into(), 0.59, "m",
         "Target height of the base frame origin above the ground under the stance feet \
          (the nominal pose puts the foot centres 0.574 m below the base; feet have r = 0.02175 m)".into());
@@ -340,12 +355,13 @@ mod tests {
         assert_eq!(d.of_type(VarType::Real).len() as u32, real::COUNT);
         assert_eq!(d.of_type(VarType::Integer).len() as u32, integer::COUNT);
         assert_eq!(d.of_type(VarType::Boolean).len() as u32, boolean::COUNT);
+        assert_eq!(d.of_type(VarType::String).len() as u32, string::COUNT);
     }
 
     #[test]
     fn inputs_and_parameters_have_starts_outputs_do_not() {
         for v in variables() {
-            assert_eq!(v.start.is_some(), v.causality != Causality::Output, "{}", v.name);
+            assert_eq!(v.start.is_some() || v.start_text.is_some(), v.causality != Causality::Output, "{}", v.name);
         }
     }
 
@@ -377,7 +393,7 @@ mod tests {
         assert_eq!(guid(), d.guid());
         let vars = xml_variables(&xml);
         assert_eq!(vars.len(), variables().len());
-        for (ty, count) in [("Real", real::COUNT), ("Integer", integer::COUNT), ("Boolean", boolean::COUNT)] {
+        for (ty, count) in [("Real", real::COUNT), ("Integer", integer::COUNT), ("Boolean", boolean::COUNT), ("String", string::COUNT)] {
             let mut vrs: Vec<u32> = vars.iter().filter(|v| v.1 == ty).map(|v| v.2).collect();
             vrs.sort_unstable();
             assert_eq!(vrs, (0..count).collect::<Vec<_>>(), "{ty} value references in the XML");

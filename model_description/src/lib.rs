@@ -5,7 +5,10 @@
 //!
 //! - [`controller`]: `hyq_vfa.fmu`, the foothold-correcting controller;
 //! - [`plant`]: `hyq_plant.fmu`, MuJoCo HyQ with the terrain and the perception, whose
-//!   inputs and outputs are the controller's outputs and inputs, by name.
+//!   inputs and outputs are the controller's outputs and inputs, by name;
+//! - [`packed`]: the map's 5,123 values as one String (`map.packed`), the format both
+//!   FMUs read and write.
 
 pub mod controller;
+pub mod packed;
 pub mod plant;

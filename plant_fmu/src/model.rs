@@ -9,6 +9,7 @@ use hyq_robot::legs::N_LEGS;
 use hyq_sim::closed_loop::{state_vector, Sample};
 use hyq_sim::perception::{exact_scan, CameraSetup, Perception, PerceptionMode, TerrainScan, MAP_PERIOD_STEPS};
 use hyq_sim::plant::{Plant, PlantState};
+use model_description::packed;
 use model_description::plant::{boolean, integer, real, string, MAP_VALUES, PHYSICS_STEP, ROBOT_RESOURCE, SCENES, SCENES_RESOURCE, STATE_VALUES};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -49,6 +50,9 @@ struct Trial {
     /// The trunk's start (x, y) and the far end of the obstacles, for the diagnostics.
     start: [f64; 2],
     obstacle_end: Option<f64>,
+    /// The map window was refreshed since the outputs were last written.
+    map_changed: bool,
+    codec: packed::Codec,
 }
 
 /// The dynamic state beyond MuJoCo's.
@@ -93,18 +97,24 @@ fn read_setup(io: &Io) -> Result<Setup, String> {
     })
 }
 
+/// The MJCF file a `scene` value that is not a shipped scene's name names: a path, or a
+/// file: URI.
+fn named_scene_file(scene: &str) -> Result<PathBuf, String> {
+    let path = if scene.starts_with("file:") { fmi2_export::uri::resource_dir(scene)? } else { PathBuf::from(scene) };
+    if scene.is_empty() || !path.is_file() {
+        return Err(format!("scene '{scene}' is neither a shipped scene ({}) nor an MJCF file", SCENES.join(", ")));
+    }
+    Ok(path)
+}
+
 impl PlantModel {
     /// The file of the `scene` parameter: a shipped scene (resources/scenes/NAME.xml), or
-    /// the MJCF file it names (a path, or a file: URI).
+    /// the MJCF file it names.
     fn scene_file(&self, scene: &str) -> Result<PathBuf, String> {
         if SCENES.contains(&scene) {
             return Ok(self.resources.join(SCENES_RESOURCE).join(format!("{scene}.xml")));
         }
-        let path = if scene.starts_with("file:") { fmi2_export::uri::resource_dir(scene)? } else { PathBuf::from(scene) };
-        if scene.is_empty() || !path.is_file() {
-            return Err(format!("scene '{scene}' is neither a shipped scene ({}) nor an MJCF file", SCENES.join(", ")));
-        }
-        Ok(path)
+        named_scene_file(scene)
     }
 
     /// The scene at its keyframe and its terrain, loaded once per instance family.
@@ -132,7 +142,16 @@ impl PlantModel {
         let perception = Perception::standalone(scan, &mode).map_err(|e| format!("{e:#}"))?;
         let s = plant.state();
         let obstacle_end = plant.obstacle_end_x();
-        Ok(Trial { setup, plant, perception, progress: Progress::default(), start: [s.position[0], s.position[1]], obstacle_end })
+        Ok(Trial {
+            setup,
+            plant,
+            perception,
+            progress: Progress::default(),
+            start: [s.position[0], s.position[1]],
+            obstacle_end,
+            map_changed: false,
+            codec: packed::Codec::default(),
+        })
     }
 }
 
@@ -142,7 +161,7 @@ impl Trial {
     fn perceive(&mut self, s: &PlantState) -> Result<(), String> {
         self.perception.sense(&mut self.plant, s).map_err(|e| format!("{e:#}"))?;
         if self.progress.steps % MAP_PERIOD_STEPS as u64 == 0 {
-            self.perception.refresh(s);
+            self.map_changed |= self.perception.refresh(s);
         }
         Ok(())
     }
@@ -150,8 +169,11 @@ impl Trial {
     /// Write every output for the plant's current state `s`.
     fn write(&mut self, io: &mut Io, s: &PlantState) {
         io.real[real::STATE as usize..real::STATE as usize + STATE_VALUES].copy_from_slice(&state_vector(s));
-        if self.progress.steps % MAP_PERIOD_STEPS as u64 == 0 {
-            io.real[real::MAP as usize..real::MAP as usize + MAP_VALUES].copy_from_slice(self.perception.values());
+        if std::mem::take(&mut self.map_changed) {
+            let values = self.perception.values();
+            io.real[real::MAP as usize..real::MAP as usize + MAP_VALUES].copy_from_slice(values);
+            // The String keeps its capacity from the first encoding on.
+            self.codec.encode(values, &mut io.string[string::MAP_PACKED as usize]);
         }
         io.boolean[boolean::CONTACT as usize..boolean::CONTACT as usize + N_LEGS].copy_from_slice(&s.contact);
         let sample = Sample::of(&self.plant, s);
@@ -209,6 +231,15 @@ impl Model for PlantModel {
         let default = Self::variables().start_io();
         model.loaded(&read_setup(&default)?.scene)?;
         Ok(model)
+    }
+
+    /// A scene that names nothing is refused when it is set (one that does not parse, at
+    /// the end of initialisation, when it is loaded).
+    fn check_string(vr: u32, text: &str) -> Result<(), String> {
+        match vr {
+            string::SCENE if !SCENES.contains(&text) => named_scene_file(text).map(|_| ()),
+            _ => Ok(()),
+        }
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {

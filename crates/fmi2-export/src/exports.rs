@@ -258,20 +258,18 @@ pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, o
 pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2String) -> Fmi2Status {
     with::<M>(c, "fmi2SetString", |i| match (slice(vr, n), slice(v, n)) {
         (Some(vr), Some(v)) => {
-            // Copied before anything is set, so a bad value changes nothing.
+            // Read (borrowed where they are UTF-8) before anything is set, so a bad value changes nothing.
             let mut values = Vec::with_capacity(n);
             for (&r, &p) in vr.iter().zip(v) {
-                match str_arg(p) {
-                    Some(text) => values.push(text),
-                    None => {
-                        let state = i.state();
-                        i.logger.error(&format!("fmi2SetString: value reference {r} got a NULL string (state {state:?}); nothing was set"));
-                        return Err(Logged);
-                    }
+                if p.is_null() {
+                    let state = i.state();
+                    i.logger.error(&format!("fmi2SetString: value reference {r} got a NULL string (state {state:?}); nothing was set"));
+                    return Err(Logged);
                 }
+                values.push(CStr::from_ptr(p).to_string_lossy());
             }
-            let values: Vec<&String> = values.iter().collect();
-            i.set("fmi2SetString", VarType::String, vr, &values, |_, _| true, |io, k, x: &String| io.string[k] = x.clone())
+            let values: Vec<&str> = values.iter().map(|s| s.as_ref()).collect();
+            i.set_strings("fmi2SetString", vr, &values)
         }
         _ => Err(null_arg(i, "fmi2SetString")),
     })

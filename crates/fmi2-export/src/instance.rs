@@ -68,7 +68,7 @@ pub struct Instance<M: Model> {
     model: M,
     initial: M,
     /// What fmi2GetString handed out last: valid until the next call (FMI 2.0).
-    strings_out: Vec<std::ffi::CString>,
+    strings_out: Vec<Vec<u8>>,
 }
 
 impl<M: Model> Instance<M> {
@@ -165,6 +165,16 @@ impl<M: Model> Instance<M> {
 
     /// Check every value reference before touching any value, so a bad call changes nothing.
     pub fn get<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], out: &mut [T], read: impl Fn(&Io, usize) -> T) -> FmiResult {
+        self.readable(function, t, vrs)?;
+        for (o, &vr) in out.iter_mut().zip(vrs) {
+            *o = read(&self.io, vr as usize);
+        }
+        Ok(())
+    }
+
+    /// A get may go on: the state allows it, every value reference names a variable of
+    /// type `t`, and in initialisation mode the outputs are computed.
+    fn readable(&mut self, function: &str, t: VarType, vrs: &[u32]) -> FmiResult {
         self.check(function, GETTABLE)?;
         for &vr in vrs {
             self.variable(function, t, vr)?;
@@ -177,24 +187,45 @@ impl<M: Model> Instance<M> {
                 return Err(Logged);
             }
         }
-        for (o, &vr) in out.iter_mut().zip(vrs) {
-            *o = read(&self.io, vr as usize);
+        Ok(())
+    }
+
+    /// fmi2GetString: the values stay owned by the instance until its next call (in
+    /// buffers kept from call to call, so a string read every step allocates nothing).
+    pub fn get_strings(&mut self, function: &str, vrs: &[u32], out: &mut [*const std::ffi::c_char]) -> FmiResult {
+        self.readable(function, VarType::String, vrs)?;
+        if self.strings_out.len() < vrs.len() {
+            self.strings_out.resize_with(vrs.len(), Vec::new);
+        }
+        for ((o, buffer), &vr) in out.iter_mut().zip(&mut self.strings_out).zip(vrs) {
+            // A value came in through fmi2SetString (a C string) or is a start text: no NUL inside.
+            buffer.clear();
+            buffer.extend_from_slice(self.io.string[vr as usize].as_bytes());
+            buffer.push(0);
+            *o = buffer.as_ptr().cast();
         }
         Ok(())
     }
 
-    /// fmi2GetString: the values stay owned by the instance until its next call.
-    pub fn get_strings(&mut self, function: &str, vrs: &[u32], out: &mut [*const std::ffi::c_char]) -> FmiResult {
-        self.check(function, GETTABLE)?;
-        for &vr in vrs {
-            self.variable(function, VarType::String, vr)?;
+    /// fmi2SetString: a value equal to the one held is taken as it is (a master sends
+    /// every connected String every step); a new one must pass [`Model::check_string`],
+    /// and is copied into the held string's buffer.
+    pub fn set_strings(&mut self, function: &str, vrs: &[u32], values: &[&str]) -> FmiResult {
+        let v = M::variables();
+        for (&vr, text) in vrs.iter().zip(values) {
+            if self.io.string.get(vr as usize).is_some_and(|held| held == text) {
+                continue;
+            }
+            if let Err(e) = M::check_string(vr, text) {
+                let name = v.string.get(vr as usize).map_or("?", |x| x.name.as_str());
+                self.logger.error(&format!("{function}: {name}: {e}; nothing was set"));
+                return Err(Logged);
+            }
         }
-        // A value came in through fmi2SetString (a C string) or is a start text: no NUL inside.
-        self.strings_out = vrs.iter().map(|&vr| std::ffi::CString::new(self.io.string[vr as usize].as_str()).unwrap_or_default()).collect();
-        for (o, s) in out.iter_mut().zip(&self.strings_out) {
-            *o = s.as_ptr();
-        }
-        Ok(())
+        self.set(function, VarType::String, vrs, values, |_, _| true, |io, k, x: &str| {
+            io.string[k].clear();
+            io.string[k].push_str(x);
+        })
     }
 
     pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, bool) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {

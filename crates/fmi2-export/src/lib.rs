@@ -116,6 +116,12 @@ pub trait Model: Clone + Send + Sized + 'static {
         let _ = io;
         Ok(())
     }
+    /// Whether String variable `vr` may take `text` (an input or a parameter): checked in
+    /// fmi2SetString before anything is set; an error refuses the call with the reason.
+    fn check_string(vr: u32, text: &str) -> Result<(), String> {
+        let _ = (vr, text);
+        Ok(())
+    }
     /// The model's own dynamic state, for fmi2SerializeFMUstate (an error if this
     /// state cannot be serialized).
     fn save(&self) -> Result<Vec<u8>, String>;

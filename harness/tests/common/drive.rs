@@ -151,6 +151,11 @@ pub fn corrected(i: &Instance) -> [[f64; 2]; 4] {
 /// Instantiated, parameters set by name, initialised with the glide's inputs at t = 0
 /// and trotting.
 pub fn instance<'a>(fmu: &'a fmi2_import::Fmu, name: &str, glide: &Glide, parameters: &[(&str, f64)]) -> Instance<'a> {
+    instance_with(fmu, name, glide, parameters, |_| {})
+}
+
+/// [`instance`], with `more` set up just before initialisation ends.
+pub fn instance_with<'a>(fmu: &'a fmi2_import::Fmu, name: &str, glide: &Glide, parameters: &[(&str, f64)], more: impl FnOnce(&mut Instance)) -> Instance<'a> {
     let mut i = fmu.instantiate(name, false).unwrap();
     i.setup_experiment(0.0, None).unwrap();
     i.enter_initialization_mode().unwrap();
@@ -161,6 +166,7 @@ pub fn instance<'a>(fmu: &'a fmi2_import::Fmu, name: &str, glide: &Glide, parame
     i.set_real(&[real::COMMAND], &[glide.speed]).unwrap();
     i.set_real(&state_vrs(), &state_vector(&glide.state(0.0))).unwrap();
     i.set_real(&map_vrs(), &glide.map(0.0)).unwrap();
+    more(&mut i);
     i.exit_initialization_mode().unwrap();
     i
 }
