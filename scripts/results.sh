@@ -263,7 +263,11 @@ masters() {
   "$hyq" run --scene gap --vx 0.5 --duration 15 --perception exact --json --out "$d/builtin" > "$d/builtin.json"
   "$hyq" run --scene gap --vx 0.5 --duration 15 --plant fmu --perception exact --json --out "$d/plant_fmu" > "$d/plant_fmu.json"
   .venv/bin/python -m hyq_vfa.cosim --stop-time 15 --json > "$d/libcosim.json"
+  .venv/bin/python -m hyq_vfa.cosim --map reals --stop-time 15 --json > "$d/libcosim_reals.json"
   .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 > "$d/container.json"
+  # The container with the map as its 5,123 Reals, for the comparison (built beside the shipped one).
+  .venv/bin/python -m hyq_vfa.trial_fmu --map reals --out "$d/hyq_trial_reals.fmu" > /dev/null
+  .venv/bin/python -m hyq_vfa.trial_fmu --simulate 15 --out "$d/hyq_trial_reals.fmu" > "$d/container_reals.json"
   .venv/bin/python -m hyq_vfa.closed_loop --scene gap --vx 0.5 --duration 15 --perception exact --json > "$d/python.json"
   # fmpy's SSP master moves every value through Python one call at a time: 10 s (about 7 min).
   .venv/bin/python -m hyq_vfa.ssp --stop-time 10 --json > "$d/fmpy_ssp.json"

@@ -60,6 +60,9 @@ pub struct CnnTiming {
     /// templates: the cost without the interruptions a shared machine adds to single calls.
     pub cnn_us_best_median: f64,
     pub cnn_us_best_p99: f64,
+    /// The slowest template at its fastest pass: the evaluator's worst case without the
+    /// machine's interruptions, which a single timing of the maximum takes in.
+    pub cnn_us_best_max: f64,
     /// The same choice from the scores of all 225 cells (`Cnn::best_of_all`; the timings
     /// above are `Cnn::best`, which a pointwise network answers cell by cell).
     pub cnn_all_cells_us_median: f64,
@@ -91,6 +94,8 @@ pub struct BenchSummary {
     /// Per template the fastest of the --repeat passes (as `cnn_us_best_*`).
     pub heuristic_fast_us_best_median: f64,
     pub heuristic_fast_us_best_p99: f64,
+    /// As [`CnnTiming::cnn_us_best_max`].
+    pub heuristic_fast_us_best_max: f64,
     /// Their full verdict on every cell (`FastHeuristic::evaluate`, the labels), µs.
     pub heuristic_fast_all_cells_us_median: f64,
     pub heuristic_fast_all_cells_us_p99: f64,
@@ -154,6 +159,7 @@ struct Timings {
     /// Over the templates, each at its fastest pass.
     best_median: f64,
     best_p99: f64,
+    best_max: f64,
 }
 
 impl Timings {
@@ -163,7 +169,8 @@ impl Timings {
         us.sort_by(f64::total_cmp);
         let p99 = percentile(&us, 99.0);
         let (_, median, max) = spread(us);
-        Timings { median, p99, max, best_median: percentile(&best, 50.0), best_p99: percentile(&best, 99.0) }
+        let best_max = best.last().copied().unwrap_or(f64::NAN);
+        Timings { median, p99, max, best_median: percentile(&best, 50.0), best_p99: percentile(&best, 99.0), best_max }
     }
 }
 
@@ -229,6 +236,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             cnn_us_max: c.max,
             cnn_us_best_median: c.best_median,
             cnn_us_best_p99: c.best_p99,
+            cnn_us_best_max: c.best_max,
             cnn_all_cells_us_median: all.0,
             cnn_all_cells_us_p99: all.1,
             speedup_median: median / c.median,
@@ -249,6 +257,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         heuristic_fast_us_max: f.max,
         heuristic_fast_us_best_median: f.best_median,
         heuristic_fast_us_best_p99: f.best_p99,
+        heuristic_fast_us_best_max: f.best_max,
         heuristic_fast_all_cells_us_median: fast_all.0,
         heuristic_fast_all_cells_us_p99: fast_all.1,
         fast_speedup_median: median / f.median,
@@ -260,12 +269,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
         println!("{:<12} {:>10} {:>10} {:>10} {:>10}   (us per template)", "evaluator", "min", "median", "p99", "max");
         println!("{:<12} {:>10.1} {:>10.1} {:>10} {:>10.1}   (the reference, every cell)", "heuristic", min, median, "", max);
         println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}   (fast exact, the choice: mode 2)", "fast", "", f.median, f.p99, f.max);
-        println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "fast best", "", s.heuristic_fast_us_best_median, s.heuristic_fast_us_best_p99, args.repeat);
+        println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}   (per template the fastest of {} passes)", "fast best", "", s.heuristic_fast_us_best_median, s.heuristic_fast_us_best_p99, s.heuristic_fast_us_best_max, args.repeat);
         println!("{:<12} {:>10} {:>10.2} {:>10.2}   (fast exact, every cell: the labels)", "fast all", "", s.heuristic_fast_all_cells_us_median, s.heuristic_fast_all_cells_us_p99);
         match &cnn_timing {
             Some(c) => {
                 println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}", "cnn", "", c.cnn_us_median, c.cnn_us_p99, c.cnn_us_max);
-                println!("{:<12} {:>10} {:>10.2} {:>10.2}   (per template the fastest of {} passes)", "cnn best", "", c.cnn_us_best_median, c.cnn_us_best_p99, args.repeat);
+                println!("{:<12} {:>10} {:>10.2} {:>10.2} {:>10.1}   (per template the fastest of {} passes)", "cnn best", "", c.cnn_us_best_median, c.cnn_us_best_p99, c.cnn_us_best_max, args.repeat);
                 println!("{:<12} {:>10} {:>10.2} {:>10.2}   (the same choice from all 225 cells' scores)", "cnn all", "", c.cnn_all_cells_us_median, c.cnn_all_cells_us_p99);
                 println!(
                     "cnn {} ({} MACs, {}): {:.0}x faster than the reference at the median, {:.1}x than the fast heuristics; four legs at p99 take {:.2} % of the 4 ms command period",

@@ -56,12 +56,18 @@ pub fn run(args: PackageArgs) -> Result<()> {
     let plant = root.join(&args.plant_out);
     build_plant(&root.join(&args.plant_lib), &root, &plant)?;
     // The trial of the default FMUs (an FMU with other weights is not the trial's).
-    let ssp = root.join(crate::trial::TRIAL_SSP);
+    use crate::trial::{MapWiring, TRIAL_SSP, TRIAL_SSP_PACKED};
+    let ssps = [(root.join(TRIAL_SSP), MapWiring::Reals), (root.join(TRIAL_SSP_PACKED), MapWiring::Packed)];
     if out == root.join(DEFAULT_FMU) {
-        write_zip(&crate::trial::ssp_contents(&out, &plant)?, &ssp)?;
+        for (ssp, wiring) in &ssps {
+            write_zip(&crate::trial::ssp_contents(&out, &plant, *wiring)?, ssp)?;
+        }
     }
     if !args.quiet {
-        println!("{}\n{}\n{}", out.display(), plant.display(), ssp.display());
+        println!("{}\n{}", out.display(), plant.display());
+        for (ssp, _) in &ssps {
+            println!("{}", ssp.display());
+        }
     }
     Ok(())
 }

@@ -9,8 +9,31 @@ use fmi2::{escape, Causality, VarType, Variable};
 use std::fmt::Write;
 use std::path::Path;
 
-/// The SSP, relative to the root.
+/// The SSPs, relative to the root: the map as its 5,123 Reals (any SSP master), and as
+/// the one String `map.packed` (masters that connect Strings: libcosim).
 pub const TRIAL_SSP: &str = "target/fmu/hyq_trial.ssp";
+pub const TRIAL_SSP_PACKED: &str = "target/fmu/hyq_trial_packed.ssp";
+
+/// How the map goes from the plant to the controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapWiring {
+    /// Its origin, yaw and heights, one Real connection each (5,123).
+    Reals,
+    /// All of them in `map.packed`, one String connection.
+    Packed,
+}
+
+impl MapWiring {
+    /// Whether a connection of `v` (a controller input by name) belongs to this wiring.
+    fn carries(self, v: &Variable) -> bool {
+        let packed = v.name == "map.packed";
+        let map_real = v.var_type == VarType::Real && v.name.starts_with("map.");
+        match self {
+            MapWiring::Reals => !packed,
+            MapWiring::Packed => !map_real,
+        }
+    }
+}
 /// The components' names in the SSP (and the container FMU's).
 pub const CONTROLLER: &str = "controller";
 pub const PLANT: &str = "plant";
@@ -52,14 +75,14 @@ pub struct Connection {
 }
 
 /// Every connection of the trial: plant outputs to the controller inputs of the same
-/// name, controller outputs to the plant inputs of the same name.
-pub fn connections() -> Vec<Connection> {
+/// name, controller outputs to the plant inputs of the same name; the map as `wiring` says.
+pub fn connections(wiring: MapWiring) -> Vec<Connection> {
     let controller = model_description::controller::variables();
     let plant = model_description::plant::variables();
     let mut all = Vec::new();
     for (from_name, from, to_name, to) in [(PLANT, &plant, CONTROLLER, &controller), (CONTROLLER, &controller, PLANT, &plant)] {
         for out in from.iter().filter(|v| v.causality == Causality::Output) {
-            if let Some(inp) = to.iter().find(|v| v.causality == Causality::Input && v.name == out.name && v.var_type == out.var_type) {
+            if let Some(inp) = to.iter().find(|v| v.causality == Causality::Input && v.name == out.name && v.var_type == out.var_type && wiring.carries(v)) {
                 all.push(Connection { from: (from_name, out.clone()), to: (to_name, inp.clone()) });
             }
         }
@@ -82,8 +105,8 @@ fn type_element(t: VarType) -> &'static str {
 }
 
 /// SystemStructure.ssd.
-pub fn ssd(controller_fmu: &str, plant_fmu: &str) -> String {
-    let connections = connections();
+pub fn ssd(controller_fmu: &str, plant_fmu: &str, wiring: MapWiring) -> String {
+    let connections = connections(wiring);
     let mut x = String::new();
     let w = &mut x;
     let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
@@ -154,11 +177,11 @@ pub fn ssd(controller_fmu: &str, plant_fmu: &str) -> String {
 }
 
 /// The .ssp's files (name inside, bytes): SystemStructure.ssd and both FMUs under resources/.
-pub fn ssp_contents(controller_fmu: &Path, plant_fmu: &Path) -> Result<Vec<(String, Vec<u8>)>> {
+pub fn ssp_contents(controller_fmu: &Path, plant_fmu: &Path, wiring: MapWiring) -> Result<Vec<(String, Vec<u8>)>> {
     let name = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let (c, p) = (format!("resources/{}", name(controller_fmu)), format!("resources/{}", name(plant_fmu)));
     Ok(vec![
-        ("SystemStructure.ssd".to_string(), ssd(&c, &p).into_bytes()),
+        ("SystemStructure.ssd".to_string(), ssd(&c, &p, wiring).into_bytes()),
         (c, std::fs::read(controller_fmu)?),
         (p, std::fs::read(plant_fmu)?),
     ])
@@ -170,20 +193,28 @@ mod tests {
 
     #[test]
     fn every_plant_output_the_controller_takes_and_every_torque_is_connected() {
-        let c = connections();
-        let controller_inputs = model_description::controller::variables().into_iter().filter(|v| v.causality == Causality::Input && !v.name.starts_with("command.")).count();
-        assert_eq!(c.iter().filter(|x| x.to.0 == CONTROLLER).count(), controller_inputs);
-        assert_eq!(c.iter().filter(|x| x.to.0 == PLANT).count(), 12);
-        assert!(c.iter().all(|x| x.from.1.name == x.to.1.name && x.from.1.var_type == x.to.1.var_type));
+        let inputs: Vec<Variable> = model_description::controller::variables().into_iter().filter(|v| v.causality == Causality::Input && !v.name.starts_with("command.")).collect();
+        let map_reals = inputs.iter().filter(|v| v.var_type == VarType::Real && v.name.starts_with("map.")).count();
+        assert_eq!(map_reals, model_description::packed::VALUES);
+        // Every input but the packed map, or every input but the map's Reals.
+        for (wiring, to_controller) in [(MapWiring::Reals, inputs.len() - 1), (MapWiring::Packed, inputs.len() - map_reals)] {
+            let c = connections(wiring);
+            assert_eq!(c.iter().filter(|x| x.to.0 == CONTROLLER).count(), to_controller, "{wiring:?}");
+            assert_eq!(c.iter().filter(|x| x.to.0 == PLANT).count(), 12);
+            assert!(c.iter().all(|x| x.from.1.name == x.to.1.name && x.from.1.var_type == x.to.1.var_type));
+            assert_eq!(c.iter().any(|x| x.to.1.name == "map.packed"), wiring == MapWiring::Packed);
+        }
     }
 
     #[test]
     fn the_ssd_names_both_fmus_and_the_default_experiment() {
-        let x = ssd("resources/a.fmu", "resources/b.fmu");
+        let x = ssd("resources/a.fmu", "resources/b.fmu", MapWiring::Reals);
         assert!(x.contains(r#"source="resources/a.fmu""#) && x.contains(r#"source="resources/b.fmu""#));
         assert!(x.contains(r#"startElement="plant" startConnector="map.height[80,64]" endElement="controller" endConnector="map.height[80,64]""#));
         assert!(x.contains(r#"<ssv:Parameter name="command.velocity.x"><ssv:Real value="0.5"/>"#));
-        assert_eq!(x.matches("<ssd:Connection ").count(), connections().len());
+        assert_eq!(x.matches("<ssd:Connection ").count(), connections(MapWiring::Reals).len());
+        let packed = ssd("resources/a.fmu", "resources/b.fmu", MapWiring::Packed);
+        assert!(packed.contains(r#"startConnector="map.packed""#) && !packed.contains("map.height["));
         // The verdicts are there for a master to record.
         for name in ["trial.fell", "trial.crossed", "trial.distance"] {
             assert!(x.contains(&format!(r#"<ssd:Connector name="{name}" kind="output">"#)), "{name}");

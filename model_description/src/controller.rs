@@ -94,19 +94,8 @@ pub mod string {
     pub const COUNT: u32 = MAP_PACKED + 1;
 }
 
-/// The packed map's description, the same on both FMUs.
-pub(crate) fn packed_description() -> String {
-    format!("The map inputs (map.origin.x, map.origin.y, map.yaw, then map.height[r,c] row by row) in one String: \
-        '{}' and the base64 of their {} little-endian doubles. When not empty it replaces those {} Real inputs, \
-        for masters whose cost is per connection; empty, they carry the map", crate::packed::PREFIX, crate::packed::VALUES, crate::packed::VALUES)
-}
-
-/// The elevation-map input: rows along the map's x axis, columns along its y axis.
-pub const MAP_ROWS: usize = 80;
-pub const MAP_COLS: usize = 64;
-pub const MAP_CELLS: usize = MAP_ROWS * MAP_COLS;
-/// Cell side of the map (and of the templates), m.
-pub const MAP_RESOLUTION: f64 = 0.02;
+/// The elevation-map input's grid (`crate::map`).
+pub use crate::map::{MAP_CELLS, MAP_COLS, MAP_RESOLUTION, MAP_ROWS};
 
 /// Value references of Boolean variables.
 pub mod boolean {
@@ -236,7 +225,7 @@ pub fn variables() -> Vec<Variable> {
             t.vars.last_mut().expect("just pushed").accepts_nan = true;
         }
     }
-    t.push_text(string::MAP_PACKED, "map.packed", Causality::Input, Variability::Discrete, Some(""), &packed_description());
+    t.push_text(string::MAP_PACKED, "map.packed", Causality::Input, Variability::Discrete, Some(""), &crate::packed::description());
     t.real_parameter(TRUNK_HEIGHT, "trunk_height".into(), 0.59, "m",
         "Target height of the base frame origin above the ground under the stance feet \
          (the nominal pose puts the foot centres 0.574 m below the base; feet have r = 0.02175 m)".into());

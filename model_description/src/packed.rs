@@ -7,7 +7,7 @@
 //! as little-endian IEEE 754 doubles: exact, NaN (an unknown cell) included, so a trial
 //! wired either way takes the same steps.
 
-use crate::controller::{MAP_CELLS, MAP_COLS};
+use crate::map::{MAP_CELLS, MAP_COLS};
 use base64::engine::general_purpose::STANDARD;
 use base64::Engine;
 
@@ -18,6 +18,13 @@ pub const VALUES: usize = 3 + MAP_CELLS;
 const BYTES: usize = VALUES * 8;
 /// The packed text's length, in bytes (ASCII).
 pub const LEN: usize = PREFIX.len() + BYTES.div_ceil(3) * 4;
+
+/// The variable's description, the same on both FMUs.
+pub(crate) fn description() -> String {
+    format!("The map inputs (map.origin.x, map.origin.y, map.yaw, then map.height[r,c] row by row) in one String: \
+        '{PREFIX}' and the base64 of their {VALUES} little-endian doubles. When not empty it replaces those {VALUES} Real \
+        inputs, for masters whose cost is per connection; empty, they carry the map")
+}
 
 /// Encodes and decodes `map.packed` through a buffer of its own, allocated once, so
 /// neither allocates (the strings they write into keep their capacity; [`text_buffer`]).

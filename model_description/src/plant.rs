@@ -130,7 +130,7 @@ pub fn variables() -> Vec<Variable> {
     t.push_text(string::SCENE, "scene", Causality::Parameter, Variability::Fixed, Some(DEFAULT_SCENE),
         &format!("The terrain: a shipped scene by name ({}, from resources/scenes/), or the path of an MJCF file \
             that includes HyQ (as resources/scenes/*.xml include ../hyq.xml; absolute, or relative to the working directory)", SCENES.join(", ")));
-    t.push_text(string::MAP_PACKED, "map.packed", Causality::Output, Variability::Discrete, None, &controller::packed_description());
+    t.push_text(string::MAP_PACKED, "map.packed", Causality::Output, Variability::Discrete, None, &crate::packed::description());
     t.push(VarType::Integer, integer::PERCEPTION_MODE, "perception.mode".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,
         "The map's source: 0 the exact terrain, 1 the depth camera on the trunk and the map HyQ builds from it".into());
     t.push(VarType::Integer, integer::PERCEPTION_SEED, "perception.seed".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,

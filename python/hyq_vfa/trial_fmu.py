@@ -1,6 +1,7 @@
 """hyq_trial.fmu: the controller and the plant FMU as one FMI 2.0 container FMU (fmpy's
 container_fmu), generated from the two FMUs' variable tables: every plant output feeds the
-controller input of the same name, every controller torque the plant input of the same name.
+controller input of the same name, every controller torque the plant input of the same name;
+the map as the one String map.packed (--map reals: as its 5,123 Reals).
 
 The container exposes the trunk's path (base.position.x/y/z) and the trial's verdicts as
 outputs, and the default experiment's settings (the gap course at 0.5 m/s with the CNN) as
@@ -49,18 +50,28 @@ PARAMETERS = [
 ]
 
 
-def connections(controller, plant):
+def carries(wiring: str, v) -> bool:
+    """Whether a connection of `v` belongs to `wiring`: the map as its Reals ("reals") or as
+    the one String map.packed ("packed"), as hyq_trial.ssp and hyq_trial_packed.ssp have it."""
+    if wiring == "reals":
+        return v.name != "map.packed"
+    if wiring == "packed":
+        return not (v.type == "Real" and v.name.startswith("map."))
+    raise ValueError(f"wiring {wiring!r} is neither 'reals' nor 'packed'")
+
+
+def connections(controller, plant, wiring: str = "reals"):
     """(from component, from variable, to component, to variable) for every connection by name."""
     pairs = []
     for (src, src_md), (dst, dst_md) in [((PLANT, plant), (CONTROLLER, controller)), ((CONTROLLER, controller), (PLANT, plant))]:
-        inputs = {v.name: v for v in dst_md.modelVariables if v.causality == "input"}
+        inputs = {v.name: v for v in dst_md.modelVariables if v.causality == "input" and carries(wiring, v)}
         for v in src_md.modelVariables:
             if v.causality == "output" and v.name in inputs and inputs[v.name].type == v.type:
                 pairs.append((src, v, dst, inputs[v.name]))
     return pairs
 
 
-def build(controller_fmu: Path, plant_fmu: Path, out: Path) -> Path:
+def build(controller_fmu: Path, plant_fmu: Path, out: Path, wiring: str = "packed") -> Path:
     controller = read_model_description(str(controller_fmu))
     plant = read_model_description(str(plant_fmu))
     components = {CONTROLLER: Component(name=CONTROLLER, filename=controller_fmu, modelDescription=controller),
@@ -97,7 +108,7 @@ def build(controller_fmu: Path, plant_fmu: Path, out: Path) -> Path:
         md.initialUnknowns.append(Unknown(variable=v))
         mappings[v] = [(components[PLANT], inner)]
     links = [Connection(startElement=components[a], startConnectors=[va], endElement=components[b], endConnectors=[vb])
-             for a, va, b, vb in connections(controller, plant)]
+             for a, va, b, vb in connections(controller, plant, wiring)]
     # The GUID names the two FMUs it was made of.
     digest = hashlib.sha256((controller.guid + plant.guid).encode()).hexdigest()
     md.guid = "{%s-%s-%s-%s-%s}" % (digest[:8], digest[8:12], digest[12:16], digest[16:20], digest[20:32])
@@ -158,6 +169,7 @@ def main(argv=None):
     p.add_argument("--plant", type=Path, default=ROOT / "target/fmu/hyq_plant.fmu")
     p.add_argument("--out", type=Path, default=ROOT / "target/fmu/hyq_trial.fmu")
     p.add_argument("--simulate", type=float, metavar="STOP_TIME", help="run the container FMU (--out) instead of building it")
+    p.add_argument("--map", choices=["packed", "reals"], default="packed", help="the map as map.packed or as its 5,123 Reals")
     a = p.parse_args(argv)
     if a.simulate is not None:
         print(json.dumps(simulate(a.out, a.simulate)))
@@ -165,7 +177,7 @@ def main(argv=None):
     for f in (a.controller, a.plant):
         if not f.is_file():
             p.error(f"{f} is missing: run `hyq package` first")
-    print(build(a.controller, a.plant, a.out))
+    print(build(a.controller, a.plant, a.out, a.map))
 
 
 if __name__ == "__main__":

@@ -16,20 +16,22 @@ from fmpy.validation import validate_fmu
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 FMUS = ROOT / "target" / "fmu"
-PLANT, CONTROLLER, SSP, TRIAL = (FMUS / n for n in ("hyq_plant.fmu", "hyq_vfa.fmu", "hyq_trial.ssp", "hyq_trial.fmu"))
+PLANT, CONTROLLER, SSP, PACKED_SSP, TRIAL = (FMUS / n for n in ("hyq_plant.fmu", "hyq_vfa.fmu", "hyq_trial.ssp",
+                                                                 "hyq_trial_packed.ssp", "hyq_trial.fmu"))
 
 
 @pytest.fixture(scope="module", autouse=True)
 def packaged():
     """The packaged plant holds the library cargo built last; the SSP and the container hold
     the packaged FMUs."""
-    for f in (PLANT, CONTROLLER, SSP, TRIAL):
+    for f in (PLANT, CONTROLLER, SSP, PACKED_SSP, TRIAL):
         assert f.is_file(), f"{f} missing: scripts/setup.sh packages it (hyq package, python -m hyq_vfa.trial_fmu)"
     with zipfile.ZipFile(PLANT) as z:
         assert z.read("binaries/linux64/hyq_plant.so") == (ROOT / "target/release/libhyq_plant.so").read_bytes(), \
             "run `./target/release/hyq package`"
-    with zipfile.ZipFile(SSP) as z:
-        assert z.read("resources/hyq_plant.fmu") == PLANT.read_bytes() and z.read("resources/hyq_vfa.fmu") == CONTROLLER.read_bytes()
+    for ssp in (SSP, PACKED_SSP):
+        with zipfile.ZipFile(ssp) as z:
+            assert z.read("resources/hyq_plant.fmu") == PLANT.read_bytes() and z.read("resources/hyq_vfa.fmu") == CONTROLLER.read_bytes()
     with zipfile.ZipFile(TRIAL) as z:
         assert z.read("resources/hyq_plant/binaries/linux64/hyq_plant.so") == (ROOT / "target/release/libhyq_plant.so").read_bytes(), \
             "run `.venv/bin/python -m hyq_vfa.trial_fmu`"
@@ -62,14 +64,19 @@ def test_the_container_trots_the_gap_course_by_its_default_experiment():
     assert r["base.position.z"].min() > 0.45
 
 
-def test_fmpy_reads_every_connection_of_the_ssp():
-    ssd = read_ssd(str(SSP))
+@pytest.mark.parametrize("ssp", [SSP, PACKED_SSP], ids=["reals", "packed"])
+def test_fmpy_reads_every_connection_of_the_ssp(ssp):
+    """Every plant output the controller takes by name, and every torque: the map as its
+    Reals in hyq_trial.ssp, as the one String map.packed in hyq_trial_packed.ssp."""
+    ssd = read_ssd(str(ssp))
     add_path(ssd.system)
     components = {c.name: c for c in find_components(ssd.system)}
     assert set(components) == {"controller", "plant"}
     plant = read_model_description(str(PLANT))
     controller = read_model_description(str(CONTROLLER))
-    inputs = {v.name for v in controller.modelVariables if v.causality == "input"}
+    map_reals = {v.name for v in controller.modelVariables if v.type == "Real" and v.name.startswith("map.")}
+    carried_elsewhere = {"map.packed"} if ssp == SSP else map_reals
+    inputs = {v.name for v in controller.modelVariables if v.causality == "input"} - carried_elsewhere
     plant_to_controller = {v.name for v in plant.modelVariables if v.causality == "output" and v.name in inputs}
     torques = {v.name for v in controller.modelVariables if v.causality == "output" and v.name.endswith(".torque")}
     connections = get_connections(ssd.system)
@@ -101,11 +108,29 @@ def test_an_ssp_whose_fmu_is_missing_fails_in_the_master_with_that_reason(tmp_pa
     assert "hyq_plant.fmu" in str(e.value)
 
 
-def test_libcosim_steps_the_two_fmus_connected_by_name():
-    """OSP libcosim: the two FMUs as local slaves, every connection of the trial, the default
-    experiment's start values; HyQ trots off."""
+def test_libcosim_runs_the_packed_ssp_and_the_map_as_reals_alike():
+    """OSP libcosim: its own SSP reader on hyq_trial_packed.ssp (the map as map.packed, the
+    bindings of the default experiment), and the two FMUs as local slaves wired as
+    hyq_trial.ssp is, the map as 5,123 Reals; HyQ trots off, and both wirings take the same steps."""
     from hyq_vfa import cosim
 
-    r = cosim.run(CONTROLLER, PLANT, stop_time=1.5)
-    assert r["connections"] == len(get_connections(read_ssd(str(SSP)).system))
-    assert not r["fell"] and r["x"] > 0.3 and r["z"] > 0.45, r
+    packed = cosim.run(stop_time=1.5)
+    reals = cosim.run(CONTROLLER, PLANT, stop_time=1.5, wiring="reals")
+    assert packed["connections"] == len(get_connections(read_ssd(str(PACKED_SSP)).system))
+    assert reals["connections"] == len(get_connections(read_ssd(str(SSP)).system))
+    assert reals["connections"] - packed["connections"] == 5123 - 1
+    for r in (packed, reals):
+        assert not r["fell"] and r["x"] > 0.3 and r["z"] > 0.45, r
+    assert [packed[k] for k in "xyz"] == [reals[k] for k in "xyz"]
+
+
+def test_a_packed_ssp_whose_fmu_is_missing_fails_in_libcosim_with_that_reason(tmp_path):
+    from hyq_vfa import cosim
+
+    broken = tmp_path / "broken.ssp"
+    with zipfile.ZipFile(PACKED_SSP) as src, zipfile.ZipFile(broken, "w") as dst:
+        for info in src.infolist():
+            if info.filename != "resources/hyq_plant.fmu":
+                dst.writestr(info, src.read(info))
+    with pytest.raises(RuntimeError, match="hyq_plant.fmu"):
+        cosim.run(stop_time=0.01, ssp=broken)

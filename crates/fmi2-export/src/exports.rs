@@ -258,7 +258,7 @@ pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, o
 pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2String) -> Fmi2Status {
     with::<M>(c, "fmi2SetString", |i| match (slice(vr, n), slice(v, n)) {
         (Some(vr), Some(v)) => {
-            // Read (borrowed where they are UTF-8) before anything is set, so a bad value changes nothing.
+            // Every pointer read before anything is set, so a bad one changes nothing.
             let mut values = Vec::with_capacity(n);
             for (&r, &p) in vr.iter().zip(v) {
                 if p.is_null() {
@@ -266,9 +266,8 @@ pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v
                     i.logger.error(&format!("fmi2SetString: value reference {r} got a NULL string (state {state:?}); nothing was set"));
                     return Err(Logged);
                 }
-                values.push(CStr::from_ptr(p).to_string_lossy());
+                values.push(CStr::from_ptr(p));
             }
-            let values: Vec<&str> = values.iter().map(|s| s.as_ref()).collect();
             i.set_strings("fmi2SetString", vr, &values)
         }
         _ => Err(null_arg(i, "fmi2SetString")),

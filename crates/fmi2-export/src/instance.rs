@@ -208,23 +208,31 @@ impl<M: Model> Instance<M> {
     }
 
     /// fmi2SetString: a value equal to the one held is taken as it is (a master sends
-    /// every connected String every step); a new one must pass [`Model::check_string`],
-    /// and is copied into the held string's buffer.
-    pub fn set_strings(&mut self, function: &str, vrs: &[u32], values: &[&str]) -> FmiResult {
+    /// every connected String every step), a new one must pass [`Model::check_string`]
+    /// and is copied into the held string's buffer. Text that is not UTF-8 is taken with
+    /// its bad bytes replaced.
+    pub fn set_strings(&mut self, function: &str, vrs: &[u32], values: &[&std::ffi::CStr]) -> FmiResult {
         let v = M::variables();
-        for (&vr, text) in vrs.iter().zip(values) {
-            if self.io.string.get(vr as usize).is_some_and(|held| held == text) {
+        let mut texts = Vec::with_capacity(values.len());
+        for (&vr, c) in vrs.iter().zip(values) {
+            if self.io.string.get(vr as usize).is_some_and(|held| held.as_bytes() == c.to_bytes()) {
+                texts.push(None);
                 continue;
             }
-            if let Err(e) = M::check_string(vr, text) {
+            let text = c.to_str().map_or_else(|_| c.to_string_lossy(), std::borrow::Cow::Borrowed);
+            if let Err(e) = M::check_string(vr, &text) {
                 let name = v.string.get(vr as usize).map_or("?", |x| x.name.as_str());
                 self.logger.error(&format!("{function}: {name}: {e}; nothing was set"));
                 return Err(Logged);
             }
+            texts.push(Some(text));
         }
-        self.set(function, VarType::String, vrs, values, |_, _| true, |io, k, x: &str| {
-            io.string[k].clear();
-            io.string[k].push_str(x);
+        let texts: Vec<Option<&str>> = texts.iter().map(|t| t.as_deref()).collect();
+        self.set(function, VarType::String, vrs, &texts, |_, _| true, |io, k, x: Option<&str>| {
+            if let Some(x) = x {
+                io.string[k].clear();
+                io.string[k].push_str(x);
+            }
         })
     }
 
