@@ -97,12 +97,18 @@ def test_fmpy_ssp_runs_the_trial_with_the_ssps_bindings():
     assert r["z"] > 0.5 and r["x"] > 0.005, r  # up, and moving off
 
 
-def test_an_ssp_whose_fmu_is_missing_fails_in_the_master_with_that_reason(tmp_path):
+def without_plant(ssp, tmp_path):
+    """A copy of `ssp` that lacks the plant FMU."""
     broken = tmp_path / "broken.ssp"
-    with zipfile.ZipFile(SSP) as src, zipfile.ZipFile(broken, "w") as dst:
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(broken, "w") as dst:
         for info in src.infolist():
             if info.filename != "resources/hyq_plant.fmu":
                 dst.writestr(info, src.read(info))
+    return broken
+
+
+def test_an_ssp_whose_fmu_is_missing_fails_in_the_master_with_that_reason(tmp_path):
+    broken = without_plant(SSP, tmp_path)
     with pytest.raises(Exception) as e:
         simulate_ssp(str(broken), stop_time=0.01, step_size=0.001)
     assert "hyq_plant.fmu" in str(e.value)
@@ -127,10 +133,6 @@ def test_libcosim_runs_the_packed_ssp_and_the_map_as_reals_alike():
 def test_a_packed_ssp_whose_fmu_is_missing_fails_in_libcosim_with_that_reason(tmp_path):
     from hyq_vfa import cosim
 
-    broken = tmp_path / "broken.ssp"
-    with zipfile.ZipFile(PACKED_SSP) as src, zipfile.ZipFile(broken, "w") as dst:
-        for info in src.infolist():
-            if info.filename != "resources/hyq_plant.fmu":
-                dst.writestr(info, src.read(info))
+    broken = without_plant(PACKED_SSP, tmp_path)
     with pytest.raises(RuntimeError, match="hyq_plant.fmu"):
         cosim.run(stop_time=0.01, ssp=broken)
