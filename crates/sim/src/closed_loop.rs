@@ -178,9 +178,9 @@ pub struct Trace {
 }
 
 impl Trace {
-    /// A fall: the trunk below 0.3 m over the terrain or tilted past 45 degrees.
+    /// A fall ([`Sample::fallen`]) in any sample.
     pub fn fell(&self) -> bool {
-        self.samples.iter().any(|s| s.trunk_height < 0.3 || s.roll.abs() > 45f64.to_radians() || s.pitch.abs() > 45f64.to_radians())
+        self.samples.iter().any(Sample::fallen)
     }
 
     /// How far the feet slid in stance from time `from` on: per stance of at least
