@@ -60,14 +60,14 @@ fn hold(i: &mut Instance, t: f64) {
     i.set_real(&[real::PUSH, real::PUSH + 1, real::PUSH + 2], &push).unwrap();
 }
 
-/// `n` steps from step `k0`, the outputs after each.
-fn run(i: &mut Instance, k0: usize, n: usize) -> Vec<(Vec<f64>, Vec<bool>)> {
+/// `n` steps from step `k0`, the outputs after each (Reals, Booleans, the packed map).
+fn run(i: &mut Instance, k0: usize, n: usize) -> Vec<(Vec<f64>, Vec<bool>, String)> {
     (k0..k0 + n)
         .map(|k| {
             let t = k as f64 * DT;
             hold(i, t);
             i.do_step(t, DT).unwrap();
-            (reals(i), booleans(i))
+            (reals(i), booleans(i), i.get_string(&[string::MAP_PACKED]).unwrap().remove(0))
         })
         .collect()
 }
@@ -141,8 +141,8 @@ fn a_copied_or_serialized_state_replays_bit_for_bit() {
     other.set_state(&restored).unwrap();
     let moved = run(&mut other, 150, 200);
     for k in 0..reference.len() {
-        assert!(same(&reference[k].0, &again[k].0) && reference[k].1 == again[k].1, "copied state, step {k}");
-        assert!(same(&reference[k].0, &moved[k].0) && reference[k].1 == moved[k].1, "serialized state, step {k}");
+        assert!(same(&reference[k].0, &again[k].0) && reference[k].1 == again[k].1 && reference[k].2 == again[k].2, "copied state, step {k}");
+        assert!(same(&reference[k].0, &moved[k].0) && reference[k].1 == moved[k].1 && reference[k].2 == moved[k].2, "serialized state, step {k}");
     }
 }
 
@@ -193,6 +193,9 @@ fn an_unknown_scene_or_perception_is_refused_with_the_reason() {
         refused(i.set_string(&[string::SCENE], &[scene]), &i, needle);
         assert_eq!(i.get_string(&[string::SCENE]).unwrap(), ["gap"], "a refused scene was set");
     }
+    // After initialisation the scene is fixed: that is what a set hears first, whatever the value.
+    let mut i = ready("gap");
+    refused(i.set_string(&[string::SCENE], &["moon"]), &i, "scene (Parameter, Fixed) cannot be set in state StepComplete");
     // One that does not parse, or a perception mode that does not exist, when the trial is built.
     for (scene, perception, needle) in [(broken.as_str(), 0, "scene '"), ("gap", 3, "perception.mode 3")] {
         let mut i = start();

@@ -225,7 +225,7 @@ pub fn variables() -> Vec<Variable> {
             t.vars.last_mut().expect("just pushed").accepts_nan = true;
         }
     }
-    t.push_text(string::MAP_PACKED, "map.packed", Causality::Input, Variability::Discrete, Some(""), &crate::packed::description());
+    t.push_text(string::MAP_PACKED, "map.packed", Causality::Input, Variability::Discrete, Some(""), &crate::packed::description(false));
     t.real_parameter(TRUNK_HEIGHT, "trunk_height".into(), 0.59, "m",
         "Target height of the base frame origin above the ground under the stance feet \
          (the nominal pose puts the foot centres 0.574 m below the base; feet have r = 0.02175 m)".into());

@@ -19,11 +19,16 @@ const BYTES: usize = VALUES * 8;
 /// The packed text's length, in bytes (ASCII).
 pub const LEN: usize = PREFIX.len() + BYTES.div_ceil(3) * 4;
 
-/// The variable's description, the same on both FMUs.
-pub(crate) fn description() -> String {
-    format!("The map inputs (map.origin.x, map.origin.y, map.yaw, then map.height[r,c] row by row) in one String: \
-        '{PREFIX}' and the base64 of their {VALUES} little-endian doubles. When not empty it replaces those {VALUES} Real \
-        inputs, for masters whose cost is per connection; empty, they carry the map")
+/// The variable's description: the controller's input, or (`output`) the plant's.
+pub(crate) fn description(output: bool) -> String {
+    let layout = format!("(map.origin.x, map.origin.y, map.yaw, then map.height[r,c] row by row) in one String: '{PREFIX}' and \
+        the base64 of their {VALUES} little-endian doubles");
+    if output {
+        format!("The map outputs {layout}, written with them whenever the window is refreshed: one connection instead of {VALUES}")
+    } else {
+        format!("The map inputs {layout}. When not empty it replaces those {VALUES} Real inputs, for masters whose cost is per \
+            connection; empty, they carry the map")
+    }
 }
 
 /// Encodes and decodes `map.packed` through a buffer of its own, allocated once, so
@@ -61,7 +66,7 @@ impl Codec {
         let body = text.strip_prefix(PREFIX).ok_or_else(|| prefix_error(text))?;
         let n = STANDARD.decode_slice(body, &mut self.bytes).map_err(|e| format!("map.packed is not base64: {e}"))?;
         if n != BYTES || values.len() != VALUES {
-            return Err(format!("map.packed holds {} values, the map has {VALUES}", n / 8));
+            return Err(format!("map.packed holds {n} bytes, the map's {VALUES} values are {BYTES}"));
         }
         for (v, b) in values.iter_mut().zip(self.bytes.chunks_exact(8)) {
             let mut le = [0; 8];
@@ -88,9 +93,15 @@ pub fn check(text: &str) -> Result<(), String> {
     // Whole groups of 4 characters decode to whole groups of 3 bytes: 4096 characters to
     // 3072 bytes, which are 384 whole values.
     let mut chunk = [0u8; 3072];
-    let mut index = 0;
+    let (mut index, mut bytes) = (0, 0);
     for part in body.as_bytes().chunks(4096) {
         let n = STANDARD.decode_slice(part, &mut chunk).map_err(|e| format!("map.packed is not base64: {e}"))?;
+        // Padding belongs at the very end only: a short group inside would shift every
+        // value after it.
+        if n != chunk.len() && bytes + part.len() / 4 * 3 < BYTES {
+            return Err(format!("map.packed is padded before its end (near byte {})", bytes + n));
+        }
+        bytes += n;
         for b in chunk[..n].chunks_exact(8) {
             let mut le = [0; 8];
             le.copy_from_slice(b);
@@ -107,6 +118,9 @@ pub fn check(text: &str) -> Result<(), String> {
             }
             index += 1;
         }
+    }
+    if bytes != BYTES {
+        return Err(format!("map.packed holds {bytes} bytes, the map's {VALUES} values are {BYTES}"));
     }
     Ok(())
 }
@@ -142,6 +156,15 @@ mod tests {
         let mut bad = text.clone();
         bad.replace_range(100..101, "*");
         assert!(check(&bad).unwrap_err().contains("not base64"));
+        // The right length, but two bytes too many at the end, or padding inside: what
+        // passes the check, decode takes.
+        let mut long = text.clone();
+        long.replace_range(LEN - 2.., "AA");
+        assert!(check(&long).unwrap_err().contains("40986 bytes"), "{:?}", check(&long));
+        let mut inner = text.clone();
+        let at = PREFIX.len() + 4096;
+        inner.replace_range(at - 2..at, "==");
+        assert!(check(&inner).is_err());
         values[1] = f64::NAN;
         codec.encode(&values, &mut text);
         assert!(check(&text).unwrap_err().contains("map.origin.y is NaN"));

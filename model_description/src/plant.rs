@@ -66,7 +66,7 @@ pub mod integer {
 pub mod string {
     /// scene: a shipped scene's name ([`super::SCENES`]) or the path of an MJCF scene file.
     pub const SCENE: u32 = 0;
-    /// map.packed: the map outputs in one String ([`crate::packed`]), always written.
+    /// map.packed: the map outputs in one String ([`crate::packed`]), written with them.
     pub const MAP_PACKED: u32 = SCENE + 1;
     pub const COUNT: u32 = MAP_PACKED + 1;
 }
@@ -130,7 +130,7 @@ pub fn variables() -> Vec<Variable> {
     t.push_text(string::SCENE, "scene", Causality::Parameter, Variability::Fixed, Some(DEFAULT_SCENE),
         &format!("The terrain: a shipped scene by name ({}, from resources/scenes/), or the path of an MJCF file \
             that includes HyQ (as resources/scenes/*.xml include ../hyq.xml; absolute, or relative to the working directory)", SCENES.join(", ")));
-    t.push_text(string::MAP_PACKED, "map.packed", Causality::Output, Variability::Discrete, None, &crate::packed::description());
+    t.push_text(string::MAP_PACKED, "map.packed", Causality::Output, Variability::Discrete, None, &crate::packed::description(true));
     t.push(VarType::Integer, integer::PERCEPTION_MODE, "perception.mode".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,
         "The map's source: 0 the exact terrain, 1 the depth camera on the trunk and the map HyQ builds from it".into());
     t.push(VarType::Integer, integer::PERCEPTION_SEED, "perception.seed".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,

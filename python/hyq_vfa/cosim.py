@@ -23,6 +23,8 @@ FMUS = ROOT / "target/fmu"
 STEP_NS = 1_000_000  # 1 ms
 VERDICTS_REAL = ("base.position.x", "base.position.y", "base.position.z", "trial.distance")
 VERDICTS_BOOLEAN = ("trial.fell", "trial.crossed")
+#: The controller's word on its last template per leg: a map reached it (an unknown map has no safe cell).
+SAFE = tuple(f"leg.{leg}.safe" for leg in ("LF", "RF", "LH", "RH"))
 
 
 def _execution_from_ssp(ssp: Path):
@@ -101,8 +103,10 @@ def run(controller_fmu: Path = FMUS / "hyq_vfa.fmu", plant_fmu: Path = FMUS / "h
     p = names[PLANT]
     x, y, z, distance = obs.last_real_values(slave_index=index[PLANT], variable_references=[p[n] for n in VERDICTS_REAL])
     fell, crossed = obs.last_boolean_values(slave_index=index[PLANT], variable_references=[p[n] for n in VERDICTS_BOOLEAN])
+    safe = obs.last_boolean_values(slave_index=index[CONTROLLER], variable_references=[names[CONTROLLER][n] for n in SAFE])
     return {"master": master, "connections": wired, "stop_time": stop_time, "x": x, "y": y, "z": z, "distance": distance,
-            "fell": bool(fell), "crossed": bool(crossed), "wall_seconds": wall, "realtime_factor": stop_time / wall}
+            "fell": bool(fell), "crossed": bool(crossed), "safe": [bool(v) for v in safe], "wall_seconds": wall,
+            "realtime_factor": stop_time / wall}
 
 
 def main(argv=None):

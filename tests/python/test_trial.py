@@ -64,6 +64,18 @@ def test_the_container_trots_the_gap_course_by_its_default_experiment():
     assert r["base.position.z"].min() > 0.45
 
 
+def test_the_container_carries_the_map_as_its_reals_would(tmp_path):
+    """The shipped container moves the map as map.packed; one built with the Reals takes the
+    same steps, past the pallet's edge, where the correction needs the map."""
+    from hyq_vfa import trial_fmu
+
+    reals = trial_fmu.build(CONTROLLER, PLANT, tmp_path / "reals.fmu", "reals")
+    a, b = (simulate_fmu(str(f), stop_time=4.0, output_interval=0.01) for f in (TRIAL, reals))
+    assert a["base.position.x"][-1] > 1.5, a["base.position.x"][-1]
+    for k in ("base.position.x", "base.position.y", "base.position.z"):
+        assert (a[k] == b[k]).all(), k
+
+
 @pytest.mark.parametrize("ssp", [SSP, PACKED_SSP], ids=["reals", "packed"])
 def test_fmpy_reads_every_connection_of_the_ssp(ssp):
     """Every plant output the controller takes by name, and every torque: the map as its
@@ -116,17 +128,17 @@ def test_an_ssp_whose_fmu_is_missing_fails_in_the_master_with_that_reason(tmp_pa
 
 def test_libcosim_runs_the_packed_ssp_and_the_map_as_reals_alike():
     """OSP libcosim: its own SSP reader on hyq_trial_packed.ssp (the map as map.packed, the
-    bindings of the default experiment), and the two FMUs as local slaves wired as
-    hyq_trial.ssp is, the map as 5,123 Reals; HyQ trots off, and both wirings take the same steps."""
+    bindings of the default experiment), and the two FMUs as local slaves wired here as
+    hyq_trial.ssp is, the map as 5,123 Reals. HyQ trots off, the controller judged templates
+    on a map that reached it (with none, no cell is safe), and both wirings take the same steps."""
     from hyq_vfa import cosim
 
-    packed = cosim.run(stop_time=1.5)
-    reals = cosim.run(CONTROLLER, PLANT, stop_time=1.5, wiring="reals")
-    assert packed["connections"] == len(get_connections(read_ssd(str(PACKED_SSP)).system))
+    packed = cosim.run(stop_time=3.0)
+    reals = cosim.run(CONTROLLER, PLANT, stop_time=3.0, wiring="reals")
     assert reals["connections"] == len(get_connections(read_ssd(str(SSP)).system))
-    assert reals["connections"] - packed["connections"] == 5123 - 1
     for r in (packed, reals):
-        assert not r["fell"] and r["x"] > 0.3 and r["z"] > 0.45, r
+        assert not r["fell"] and r["x"] > 0.8 and r["z"] > 0.45, r
+        assert any(r["safe"]), r
     assert [packed[k] for k in "xyz"] == [reals[k] for k in "xyz"]
 
 

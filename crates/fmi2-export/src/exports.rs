@@ -258,17 +258,14 @@ pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, o
 pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const Fmi2String) -> Fmi2Status {
     with::<M>(c, "fmi2SetString", |i| match (slice(vr, n), slice(v, n)) {
         (Some(vr), Some(v)) => {
-            // Every pointer read before anything is set, so a bad one changes nothing.
-            let mut values = Vec::with_capacity(n);
-            for (&r, &p) in vr.iter().zip(v) {
-                if p.is_null() {
-                    let state = i.state();
-                    i.logger.error(&format!("fmi2SetString: value reference {r} got a NULL string (state {state:?}); nothing was set"));
-                    return Err(Logged);
-                }
-                values.push(CStr::from_ptr(p));
+            // Every pointer checked before anything is set, so a bad one changes nothing.
+            if let Some(k) = v.iter().position(|p| p.is_null()) {
+                let state = i.state();
+                i.logger.error(&format!("fmi2SetString: value reference {} got a NULL string (state {state:?}); nothing was set", vr[k]));
+                return Err(Logged);
             }
-            i.set_strings("fmi2SetString", vr, &values)
+            // SAFETY: non-NULL, and NUL-terminated C strings by the FMI 2.0 contract.
+            i.set_strings("fmi2SetString", vr, |k| unsafe { CStr::from_ptr(v[k]) })
         }
         _ => Err(null_arg(i, "fmi2SetString")),
     })

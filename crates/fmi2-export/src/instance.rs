@@ -173,13 +173,14 @@ impl<M: Model> Instance<M> {
     }
 
     /// A get may go on: the state allows it, every value reference names a variable of
-    /// type `t`, and in initialisation mode the outputs are computed.
+    /// type `t`, and in initialisation mode the outputs are computed when one is asked for.
     fn readable(&mut self, function: &str, t: VarType, vrs: &[u32]) -> FmiResult {
         self.check(function, GETTABLE)?;
+        let mut output = false;
         for &vr in vrs {
-            self.variable(function, t, vr)?;
+            output |= self.variable(function, t, vr)?.causality == Causality::Output;
         }
-        if self.state == State::InitializationMode {
+        if self.state == State::InitializationMode && output {
             // Outputs are initial unknowns: computed from the inputs and parameters set so
             // far, on a copy, so the model itself starts at fmi2ExitInitializationMode.
             if let Err(e) = self.model.clone().initialize(&mut self.io) {
@@ -207,40 +208,46 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    /// fmi2SetString: a value equal to the one held is taken as it is (a master sends
-    /// every connected String every step), a new one must pass [`Model::check_string`]
-    /// and is copied into the held string's buffer. Text that is not UTF-8 is taken with
-    /// its bad bytes replaced.
-    pub fn set_strings(&mut self, function: &str, vrs: &[u32], values: &[&std::ffi::CStr]) -> FmiResult {
-        let v = M::variables();
-        let mut texts = Vec::with_capacity(values.len());
-        for (&vr, c) in vrs.iter().zip(values) {
-            if self.io.string.get(vr as usize).is_some_and(|held| held.as_bytes() == c.to_bytes()) {
-                texts.push(None);
+    /// fmi2SetString with `value(k)` the k-th value. After the state and the variables'
+    /// causalities allow the call, a value equal to the one held is taken as it is (a
+    /// master sends every connected String every step); a new one must pass
+    /// [`Model::check_string`], else the call is refused with the reason, nothing is set and
+    /// the instance stays as it was (the master may set a better value). Values are copied
+    /// into the held strings' buffers, the last of a repeated reference winning; text that
+    /// is not UTF-8 is taken with its bad bytes replaced. Allocates only for a string
+    /// longer than its buffer or not UTF-8.
+    pub fn set_strings<'v>(&mut self, function: &str, vrs: &[u32], value: impl Fn(usize) -> &'v std::ffi::CStr) -> FmiResult {
+        let tuned = self.permit(function, VarType::String, vrs)?;
+        for (k, &vr) in vrs.iter().enumerate() {
+            let (c, held) = (value(k), &self.io.string[vr as usize]);
+            if held.as_bytes() == c.to_bytes() {
                 continue;
             }
-            let text = c.to_str().map_or_else(|_| c.to_string_lossy(), std::borrow::Cow::Borrowed);
-            if let Err(e) = M::check_string(vr, &text) {
-                let name = v.string.get(vr as usize).map_or("?", |x| x.name.as_str());
+            if let Err(e) = M::check_string(vr, &c.to_string_lossy()) {
+                let name = &M::variables().string[vr as usize].name;
                 self.logger.error(&format!("{function}: {name}: {e}; nothing was set"));
                 return Err(Logged);
             }
-            texts.push(Some(text));
         }
-        let texts: Vec<Option<&str>> = texts.iter().map(|t| t.as_deref()).collect();
-        self.set(function, VarType::String, vrs, &texts, |_, _| true, |io, k, x: Option<&str>| {
-            if let Some(x) = x {
-                io.string[k].clear();
-                io.string[k].push_str(x);
+        for (k, &vr) in vrs.iter().enumerate() {
+            let (c, held) = (value(k), &mut self.io.string[vr as usize]);
+            if held.as_bytes() != c.to_bytes() {
+                held.clear();
+                held.push_str(&c.to_string_lossy());
             }
-        })
+        }
+        self.tune(function, tuned)
     }
 
-    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, bool) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
+    /// The state allows setting, and every value reference names a variable of type `t`
+    /// that may be set now (else the call is refused: a variable that may never be set in
+    /// this state moves the instance to the Error state). Whether a tunable parameter is
+    /// among them.
+    fn permit(&mut self, function: &str, t: VarType, vrs: &[u32]) -> FmiResult<bool> {
         self.check(function, SETTABLE)?;
         let access = M::variables().access(t);
         let mut tuned = false;
-        for (&vr, &value) in vrs.iter().zip(values) {
+        for &vr in vrs {
             let Some(a) = access.get(vr as usize) else {
                 return Err(self.no_variable(function, t, vr));
             };
@@ -255,7 +262,25 @@ impl<M: Model> Instance<M> {
                 let (state, v) = (self.state, self.variable(function, t, vr)?);
                 return Err(self.fail(&format!("{function}: {} ({:?}, {:?}) cannot be set in state {state:?}", v.name, v.causality, v.variability)));
             }
-            if !legal(value, a.accepts_nan) {
+        }
+        Ok(tuned)
+    }
+
+    /// After a set that changed a tunable parameter (`tuned`), let the model prepare for it.
+    fn tune(&mut self, function: &str, tuned: bool) -> FmiResult {
+        if tuned {
+            if let Err(e) = self.model.tuned(&self.io) {
+                return Err(self.fail(&format!("{function}: {e}")));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn set<T: Copy>(&mut self, function: &str, t: VarType, vrs: &[u32], values: &[T], legal: impl Fn(T, bool) -> bool, write: impl Fn(&mut Io, usize, T)) -> FmiResult {
+        let tuned = self.permit(function, t, vrs)?;
+        let access = M::variables().access(t);
+        for (&vr, &value) in vrs.iter().zip(values) {
+            if !legal(value, access[vr as usize].accepts_nan) {
                 let v = self.variable(function, t, vr)?;
                 let what = if v.accepts_nan { "finite or NaN (unknown)" } else { "finite" };
                 return Err(self.fail(&format!("{function}: {} must be {what}; the value was refused", v.name)));
@@ -264,12 +289,7 @@ impl<M: Model> Instance<M> {
         for (&vr, &value) in vrs.iter().zip(values) {
             write(&mut self.io, vr as usize, value);
         }
-        if tuned {
-            if let Err(e) = self.model.tuned(&self.io) {
-                return Err(self.fail(&format!("{function}: {e}")));
-            }
-        }
-        Ok(())
+        self.tune(function, tuned)
     }
 
     /// A step from another time than the FMU's own is refused and changes nothing, as
@@ -339,9 +359,15 @@ impl<M: Model> Instance<M> {
             return Err(Logged);
         }
         let v = M::variables();
-        if wire.io.real.len() != v.real.len() || wire.io.integer.len() != v.integer.len() || wire.io.boolean.len() != v.boolean.len() {
+        if wire.io.real.len() != v.real.len() || wire.io.integer.len() != v.integer.len() || wire.io.boolean.len() != v.boolean.len() || wire.io.string.len() != v.string.len() {
             self.logger.error("fmi2DeSerializeFMUstate: state has the wrong number of variables");
             return Err(Logged);
+        }
+        for (vr, text) in wire.io.string.iter().enumerate() {
+            if let Err(e) = M::check_string(vr as u32, text) {
+                self.logger.error(&format!("fmi2DeSerializeFMUstate: {}: {e}", v.string[vr].name));
+                return Err(Logged);
+            }
         }
         match self.model.restore(&wire.model) {
             Ok(model) => Ok(Snapshot { state: wire.state, time: wire.time, io: wire.io, model }),
