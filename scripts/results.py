@@ -43,9 +43,18 @@ def machine(out: pathlib.Path) -> str:
             + ". Timings are one core's unless said otherwise.\n")
 
 
+def rate_cell(r: dict | None, counted: str) -> str:
+    """A rate of the runs that ran with its Wilson 95 % interval, where the summary has it
+    (batches from before it did show the count alone)."""
+    if not r or not r.get("n"):
+        return counted
+    return f'{r["successes"]}/{r["n"]} ({r["rate"] * 100:.0f} % [{r["low"] * 100:.0f}, {r["high"] * 100:.0f}])'
+
+
 def batch_row(label: str, s: dict) -> list:
-    crossed = "-" if s.get("crossed") is None else f'{s["crossed"]}/{s["runs"]}'
-    return [label, s["runs"], f'{s["runs"] - s["falls"] - s["failures"]}/{s["runs"]}', crossed, s["failures"], f(s["speed_mean"]),
+    crossed = "-" if s.get("crossed") is None else rate_cell(s.get("crossed_rate"), f'{s["crossed"]}/{s["runs"]}')
+    no_fall = rate_cell(s.get("no_fall_rate"), f'{s["runs"] - s["falls"] - s["failures"]}/{s["runs"]}')
+    return [label, s["runs"], no_fall, crossed, s["failures"], f(s["speed_mean"]),
             f(s["speed_error_max_pct"], 1), f(s["drift_max"]), f(s["trunk_height_dev_max"]),
             f(s["roll_max_deg"], 2), f(s["pitch_max_deg"], 2)]
 
@@ -66,7 +75,7 @@ def demo(out: pathlib.Path) -> str:
             "(15 cm pallet of 90 cm, 10 cm gap, 15 cm beam of 30 cm, across the path), trot at "
             f"{s['command'][0]} m/s for 15 s; seeds perturb the start (x, y within 2 cm, yaw within 3 deg). "
             "A fall is the trunk below 0.3 m over the terrain or tilted past 45 deg; the maxima include "
-            "fallen runs.\n\n")
+            "fallen runs. Rates are of the runs that ran, with their Wilson 95 % intervals.\n\n")
     text += table(["correction"] + BATCH_HEADER[1:], [r[0:1] + r[1:] for r in rows])
     text += "\n![runs that crossed](results/demo_crossed.png)\n"
     for m in ["off", "cnn"]:
@@ -719,7 +728,9 @@ def studybench(out: pathlib.Path) -> str:
 def contact(out: pathlib.Path) -> str:
     rows = []
     for n, label in [("contact_condim6", "condim 6, elliptic"), ("contact_condim4", "condim 4, elliptic"),
-                     ("contact_condim3", "condim 3, elliptic (shipped)"), ("contact_condim3_pyramidal", "condim 3, pyramidal")]:
+                     ("contact_condim3", "condim 3, elliptic (shipped)"), ("contact_condim3_pyramidal", "condim 3, pyramidal"),
+                     ("contact_condim3_impratio10", "condim 3, elliptic, impratio 10"),
+                     ("contact_condim3_impratio1", "condim 3, elliptic, impratio 1")]:
         s = load(out / "contact" / f"{n}.json")
         if s is None:
             continue
@@ -731,8 +742,8 @@ def contact(out: pathlib.Path) -> str:
     if not rows:
         return missing("contact")
     return ("The feet's contact model, reviewed (`bash scripts/results.sh contact`: `hyq study studies/contact_*.toml`, "
-            "the bench's 100 seeded 10 s gap trials with the CNN on 2 workers, the feet's condim and the friction cone "
-            "set by the study's `[contact]`). Slip: per stance of at least 0.1 s after the first 2 s, the horizontal "
+            "the bench's 100 seeded 10 s gap trials with the CNN on 2 workers, the feet's condim, the friction cone "
+            "and MuJoCo's impratio (the shipped model: 100) set by the study's `[contact]`). Slip: per stance of at least 0.1 s after the first 2 s, the horizontal "
             "travel of the foot's centre from the first to the last sample in contact (a rolling foot moves its centre "
             "too), averaged over the stances of a trial, then over the trials (mean), or the largest (max). Heading: the "
             "trunk's largest turn from its heading at 2 s (the command holds it). Wall-clock figures depend on the "
@@ -745,7 +756,8 @@ def contact(out: pathlib.Path) -> str:
 
 def contact_edges(out: pathlib.Path) -> str:
     rows = []
-    for n, label in [("contact_stairs_condim6", "condim 6, elliptic"), ("contact_stairs_condim3", "condim 3, elliptic (shipped)")]:
+    for n, label in [("contact_stairs_condim6", "condim 6, elliptic"), ("contact_stairs_condim3", "condim 3, elliptic (shipped)"),
+                     ("contact_stairs_impratio1", "condim 3, elliptic, impratio 1")]:
         s = load(out / "contact" / f"{n}.json")
         if s is None:
             continue
@@ -755,7 +767,7 @@ def contact_edges(out: pathlib.Path) -> str:
                          f"{100 * ok['rate']:.1f} [{100 * ok['low']:.1f}, {100 * ok['high']:.1f}]"])
     if not rows:
         return ""
-    return ("\n\nWhere feet meet edges: `studies/contact_stairs_condim{6,3}.toml`, the stairs study's first 100 samples "
+    return ("\n\nWhere feet meet edges: `studies/contact_stairs_{condim6,condim3,impratio1}.toml`, the stairs study's first 100 samples "
             "(2-4 steps of 5-12 cm up to a landing and down, 0.4-0.7 m/s), blind and with the CNN, at each model; the "
             "same samples in every row. Success with Wilson 95 % intervals.\n\n"
             + table(["contact model", "mode", "trials", "crossed", "fell", "stalled", "failed to run", "success % [95 % CI]"], rows))

@@ -110,7 +110,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     // The map's columns only when the camera made it (the exact map's table is unchanged).
     let camera = batches.iter().any(|b| b.map_rmse_m_mean.is_some());
     let mut table = String::new();
-    let _ = write!(table, "| correction | runs | crossed | falls | failed to run | mean speed (m/s) | roll max (deg) | pitch max (deg) |");
+    let _ = write!(table, "| correction | runs | crossed (of those that ran, Wilson 95 % interval) | falls | failed to run | mean speed (m/s) | roll max (deg) | pitch max (deg) |");
     let _ = writeln!(table, "{}", if camera { " map RMSE (mm) | unknown cells (%) |" } else { "" });
     let _ = writeln!(table, "|---|---|---|---|---|---|---|---|{}", if camera { "---|---|" } else { "" });
     for ((name, _), b) in modes.iter().zip(&batches) {
@@ -118,7 +118,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             table,
             "| {name} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} |",
             b.runs,
-            b.crossed.unwrap_or(0),
+            b.crossed_rate.map_or("-".into(), |r| format!("{} ({r})", r.successes)),
             b.falls,
             b.failures,
             b.speed_mean,

@@ -8,6 +8,7 @@ use hyq_sim::landing::SwingStats;
 use fmi2_import::Fmu;
 use hyq_sim::perception::{CameraSetup, PerceptionMode};
 use hyq_sim::plant::{scene_path, Plant};
+use hyq_sim::study::stats::{wilson, Rate};
 use hyq_plot as plot;
 use anyhow::Result;
 use clap::Args;
@@ -262,6 +263,11 @@ pub struct BatchSummary {
     pub falls: usize,
     pub failures: usize,
     pub crossed: Option<usize>,
+    /// The share of the runs that ran which did not fall, with its Wilson 95 % interval.
+    pub no_fall_rate: Rate,
+    /// The share of the runs that ran which crossed the course, with its interval (None
+    /// without a course).
+    pub crossed_rate: Option<Rate>,
     pub speed_mean: f64,
     /// Largest |mean speed - command| / command over the runs, % (at zero command: m/s drift x 100).
     pub speed_error_max_pct: f64,
@@ -574,6 +580,9 @@ pub fn aggregate(args: &RunArgs, r: &[RunSummary]) -> BatchSummary {
         falls: r.iter().filter(|x| x.fell).count(),
         failures: r.iter().filter(|x| x.failure.is_some()).count(),
         crossed: r.iter().any(|x| x.crossed.is_some()).then(|| r.iter().filter(|x| x.crossed == Some(true)).count()),
+        // Over the runs that ran: a run that failed to run is neither a fall nor a success.
+        no_fall_rate: wilson(ok.iter().filter(|x| !x.fell).count() as u64, ok.len() as u64),
+        crossed_rate: ok.iter().any(|x| x.crossed.is_some()).then(|| wilson(ok.iter().filter(|x| x.crossed == Some(true)).count() as u64, ok.len() as u64)),
         speed_mean: mean(&|x| x.speed_mean),
         speed_error_max_pct: max(&|x| if vx != 0.0 { (x.speed_mean - vx).abs() / vx.abs() * 100.0 } else { x.speed_mean.abs() * 100.0 }),
         drift_max: max(&|x| x.lateral_speed_mean.abs().max(if vx == 0.0 { x.speed_mean.abs() } else { 0.0 })),
@@ -635,10 +644,13 @@ fn print_batch(r: &[RunSummary], b: &BatchSummary) {
         );
     }
     println!(
-        "runs {}  falls {}  crossed {}  speed mean {:.3} m/s  speed error max {:.1} %  height dev max {:.4} m  roll max {:.2} deg  pitch max {:.2} deg",
-        b.runs, b.falls, b.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into()), b.speed_mean, b.speed_error_max_pct,
+        "runs {}  failed to run {}  falls {}  crossed {}  speed mean {:.3} m/s  speed error max {:.1} %  height dev max {:.4} m  roll max {:.2} deg  pitch max {:.2} deg",
+        b.runs, b.failures, b.falls, b.crossed.map(|c| c.to_string()).unwrap_or_else(|| "-".into()), b.speed_mean, b.speed_error_max_pct,
         b.trunk_height_dev_max, b.roll_max_deg, b.pitch_max_deg
     );
+    // The rates over the runs that ran, with Wilson 95 % intervals.
+    let crossed = b.crossed_rate.map(|r| format!("  crossed {r}")).unwrap_or_default();
+    println!("no fall {}{crossed}  (of the {} runs that ran)", b.no_fall_rate, b.no_fall_rate.n);
     let w = &b.swings;
     let switches = w.switches_per_swing_mean.zip(w.switches_per_swing_max).map_or("-".into(), |(m, x)| format!("{m:.2} / {x:.0}"));
     println!(

@@ -543,15 +543,11 @@ fn p_value(p: f64) -> String {
     }
 }
 
-fn pct(r: &Rate) -> String {
-    format!("{:.1} % [{:.1}, {:.1}]", r.rate * 100.0, r.low * 100.0, r.high * 100.0)
-}
-
 pub fn markdown(s: &Summary) -> String {
     let mut t = format!("study {} ({}), seed {}, {} trials per mode\n\n", s.study, s.file, s.seed, s.trials);
     t += "| mode | trials | crossed | fell | stalled | failed to run | success (Wilson 95 %) | mean speed (m/s) |\n|---|---|---|---|---|---|---|---|\n";
     for m in &s.modes {
-        t += &format!("| {} | {} | {} | {} | {} | {} | {} | {:.3} |\n", m.mode, m.rows, m.crossed, m.fell, m.stalled, m.failed, pct(&m.success), m.speed_mean);
+        t += &format!("| {} | {} | {} | {} | {} | {} | {} | {:.3} |\n", m.mode, m.rows, m.crossed, m.fell, m.stalled, m.failed, m.success, m.speed_mean);
     }
     if !s.comparisons.is_empty() {
         t += "\n| pair | paired trials | only first crossed | only second crossed | exact McNemar p |\n|---|---|---|---|---|\n";

@@ -40,6 +40,13 @@ fn demo_writes_its_table_json_and_plots() {
         let s = &r["summary"];
         assert_eq!((s["runs"].as_u64(), s["failures"].as_u64(), s["scene"].as_str()), (Some(1), Some(0), Some("gap")), "{mode}: {s}");
         assert!(s["speed_mean"].as_f64().unwrap() > 0.2, "{mode}: it trotted forward: {s}");
+        // Rates with their Wilson intervals, over the runs that ran.
+        for key in ["no_fall_rate", "crossed_rate"] {
+            let r = &s[key];
+            let (k, n) = (r["successes"].as_u64().unwrap(), r["n"].as_u64().unwrap());
+            let [rate, low, high] = ["rate", "low", "high"].map(|f| r[f].as_f64().unwrap());
+            assert!(n == 1 && k <= n && rate == k as f64 && low < high && (low..=high).contains(&rate), "{mode} {key}: {r}");
+        }
         assert!(table.contains(&format!("| {mode} | 1 |")), "{table}");
         assert!(text.contains(&format!("| {mode} | 1 |")), "the table is printed: {text}");
         // Seed 0 of each mode keeps its log, plots, map figure and video.
@@ -117,6 +124,8 @@ fn a_batch_turns_a_panicking_trial_into_a_failure_row() {
     let summary = json(&o.stdout);
     // Trials that failed to run are failures, never falls.
     assert_eq!((summary["runs"].as_u64(), summary["failures"].as_u64(), summary["falls"].as_u64()), (Some(2), Some(2), Some(0)), "{summary}");
+    // Nor are they in a rate: none ran, so the rate is unknown.
+    assert_eq!((summary["no_fall_rate"]["n"].as_u64(), summary["no_fall_rate"]["rate"].as_f64()), (Some(0), None), "{summary}");
     let rows: Vec<serde_json::Value> = std::fs::read_to_string(out.join("runs.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(rows.len(), 2);
     for (seed, r) in rows.iter().enumerate() {

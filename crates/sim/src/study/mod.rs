@@ -260,14 +260,17 @@ impl Default for StartSpec {
 }
 
 /// The feet's contact model where a study changes the shipped one (condim 3: sliding
-/// friction only; elliptic cones): the foot geoms' contact dimension
+/// friction only; elliptic cones; impratio 100): the foot geoms' contact dimension
 /// (3 sliding only, 4 and torsion, 6 and rolling; MuJoCo takes the larger of a contact's
-/// two geoms, and the terrain's are 3) and the friction cone.
+/// two geoms, and the terrain's are 3), the friction cone, and the ratio of the frictional
+/// to the normal constraint's impedance (MuJoCo's `impratio`: above 1 friction holds
+/// harder against slip, for more solver work; it acts with elliptic cones).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactSpec {
     pub condim: Option<i32>,
     pub cone: Option<Cone>,
+    pub impratio: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -374,6 +377,11 @@ impl Study {
         if let Some(c) = self.contact.condim {
             if ![3, 4, 6].contains(&c) {
                 bail!("contact.condim = {c}: must be 3 (sliding friction), 4 (and torsional) or 6 (and rolling)");
+            }
+        }
+        if let Some(r) = self.contact.impratio {
+            if !(r.is_finite() && (1.0..=1000.0).contains(&r)) {
+                bail!("contact.impratio = {r}: must be a number from 1 to 1000");
             }
         }
         Ok(())
@@ -617,6 +625,8 @@ payload_kg = [0, 10]
         assert!(contact("condim = 5").unwrap_err().to_string().contains("contact.condim"));
         assert!(contact("cone = \"round\"").unwrap_err().to_string().contains("round"));
         let s = contact("condim = 3\ncone = \"pyramidal\"").unwrap();
-        assert_eq!(s.sample(0).contact, ContactSpec { condim: Some(3), cone: Some(Cone::Pyramidal) });
+        assert_eq!(s.sample(0).contact, ContactSpec { condim: Some(3), cone: Some(Cone::Pyramidal), impratio: None });
+        assert!(contact("impratio = 0.5").unwrap_err().to_string().contains("contact.impratio"));
+        assert_eq!(contact("impratio = 10").unwrap().sample(0).contact.impratio, Some(10.0));
     }
 }

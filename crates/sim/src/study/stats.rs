@@ -17,6 +17,13 @@ pub struct Rate {
     pub high: f64,
 }
 
+/// As the tables show it: "88.0 % [84.9, 90.6]" (the rate and its interval, in %).
+impl std::fmt::Display for Rate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:.1} % [{:.1}, {:.1}]", self.rate * 100.0, self.low * 100.0, self.high * 100.0)
+    }
+}
+
 pub fn wilson(successes: u64, n: u64) -> Rate {
     if n == 0 {
         return Rate { successes, n, rate: f64::NAN, low: f64::NAN, high: f64::NAN };

@@ -267,6 +267,10 @@ fn edit_robot(m: &mut MjModel, sample: &Sample) -> Result<()> {
         // SAFETY: a plain option field that mj_step reads on every step.
         unsafe { m.ffi_mut().opt.cone = cone as i32 };
     }
+    if let Some(r) = sample.contact.impratio {
+        // SAFETY: as the cone, a plain option field that mj_step reads on every step.
+        unsafe { m.ffi_mut().opt.impratio = r };
+    }
     for j in 0..N_JOINTS {
         let joint = id(m, mjtObj::mjOBJ_JOINT, &joint_name(j))?;
         let dof = m.jnt_dofadr()[joint] as usize;
@@ -351,6 +355,8 @@ mod tests {
         let edited = plant(&study("[contact]\ncondim = 6\ncone = \"pyramidal\"\n").sample(0)).unwrap();
         assert_eq!(feet(&edited), [6; 4]);
         assert_eq!(edited.model().ffi().opt.cone, mujoco_rs::mujoco_c::mjtCone::mjCONE_PYRAMIDAL as i32);
+        assert_eq!(shipped.model().ffi().opt.impratio, 100.0);
+        assert_eq!(plant(&study("[contact]\nimpratio = 10\n").sample(0)).unwrap().model().ffi().opt.impratio, 10.0);
     }
 
     #[test]
