@@ -751,12 +751,32 @@ def contact(out: pathlib.Path) -> str:
             + table(["contact model", "trials", "crossed", "fell", "study wall (s)", "MuJoCo step (us)", "loop step (us)",
                      "loop / MuJoCo", "slip per stance, mean (mm)", "slip per stance, max (mm)", "heading turn, max (deg)"],
                     rows)
-            + contact_edges(out))
+            + contact_edges(out) + contact_split(out))
+
+
+def contact_split(out: pathlib.Path) -> str:
+    d = load(out / "contact" / "mujoco_split.json")
+    if d is None:
+        return ""
+    v = d["variants"]
+    rows = [[name, f(x["step_us"], 1), f(x.get("to_shipped"), 2), f(x["solver_iterations_mean"], 2), f(x["contacts_mean"], 2)]
+            for name, x in v.items()]
+    shipped = next(iter(v.values()))
+    shares = ", ".join(f"{k} {100 * x:.0f} %" for k, x in sorted(shipped["timer_shares"].items(), key=lambda kv: -kv[1]))
+    return ("\n\nWhere MuJoCo's step goes (`python scripts/mujoco_split.py`: the gap course's trial at seed 1000 with the "
+            f"CNN, logged by `hyq run` and replayed through MuJoCo {d['mujoco']}'s Python wheel, the same libmujoco, "
+            f"{d['steps']} steps, each step's state and torques set before mj_step; the fastest of {d.get('passes', 3)} passes, "
+            "the models in turn within each, which includes Python's few microseconds of setting the state; this VM's speed "
+            "drifts by tens of percent over minutes, so the ratio to the shipped model within a pass is the figure to compare). With the shipped model, MuJoCo's own timers "
+            f"give: {shares} of its step.\n\n"
+            + table(["model", "step (us, replayed, fastest pass)", "to the shipped model's (median over the passes)",
+                     "Newton iterations, mean", "contacts, mean"], rows))
 
 
 def contact_edges(out: pathlib.Path) -> str:
     rows = []
     for n, label in [("contact_stairs_condim6", "condim 6, elliptic"), ("contact_stairs_condim3", "condim 3, elliptic (shipped)"),
+                     ("contact_stairs_impratio10", "condim 3, elliptic, impratio 10"),
                      ("contact_stairs_impratio1", "condim 3, elliptic, impratio 1")]:
         s = load(out / "contact" / f"{n}.json")
         if s is None:
@@ -767,7 +787,7 @@ def contact_edges(out: pathlib.Path) -> str:
                          f"{100 * ok['rate']:.1f} [{100 * ok['low']:.1f}, {100 * ok['high']:.1f}]"])
     if not rows:
         return ""
-    return ("\n\nWhere feet meet edges: `studies/contact_stairs_{condim6,condim3,impratio1}.toml`, the stairs study's first 100 samples "
+    return ("\n\nWhere feet meet edges: `studies/contact_stairs_{condim6,condim3,impratio10,impratio1}.toml`, the stairs study's first 100 samples "
             "(2-4 steps of 5-12 cm up to a landing and down, 0.4-0.7 m/s), blind and with the CNN, at each model; the "
             "same samples in every row. Success with Wilson 95 % intervals.\n\n"
             + table(["contact model", "mode", "trials", "crossed", "fell", "stalled", "failed to run", "success % [95 % CI]"], rows))

@@ -174,14 +174,18 @@ studybench() {
 contact() {
   # The contact review: the bench's gap trials with the feet at condim 3, 4 and 6, and 3 with
   # pyramidal cones or impratio 10 and 1 (timing: wants an otherwise idle machine); stairs
-  # trials, blind and with the CNN, at condim 6 and 3 and at impratio 1 (where feet meet edges).
+  # trials, blind and with the CNN, at condim 6 and 3 and at impratio 10 and 1 (where feet meet edges).
   local d="$out/contact"; mkdir -p "$d"
   for s in contact_condim6 contact_condim4 contact_condim3 contact_condim3_pyramidal contact_condim3_impratio10 \
-      contact_condim3_impratio1 contact_stairs_condim6 contact_stairs_condim3 contact_stairs_impratio1; do
+      contact_condim3_impratio1 contact_stairs_condim6 contact_stairs_condim3 \
+      contact_stairs_impratio10 contact_stairs_impratio1; do
     say "contact: $s (studies/$s.toml)"
     rm -rf "${d:?}/$s"
     /usr/bin/time -f %e -o "$d/$s.wall" "$hyq" study "studies/$s.toml" ${TRIALS:+--trials "$TRIALS"} --out "$d/$s" --json > "$d/$s.json"
   done
+  say "contact: where MuJoCo's step goes (a logged gap trial replayed, scripts/mujoco_split.py)"
+  "$hyq" run --scene gap --vx 0.5 --duration 10 --seed 1000 --perception exact --out "$d/replay" > /dev/null
+  .venv/bin/python scripts/mujoco_split.py "$d/replay" --scene models/hyq/scenes/gap.xml > "$d/mujoco_split.json"
 }
 
 swing() {

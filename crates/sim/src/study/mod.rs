@@ -614,6 +614,21 @@ payload_kg = [0, 10]
     }
 
     #[test]
+    fn the_shipped_studies_parse_and_are_named_as_their_files() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../studies");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let study = Study::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+                assert_eq!(Some(study.name.as_str()), path.file_stem().and_then(|s| s.to_str()), "{}", path.display());
+                n += 1;
+            }
+        }
+        assert!(n >= 4, "{n} studies in {}", dir.display());
+    }
+
+    #[test]
     fn bad_study_files_are_refused_with_the_field_named() {
         let bad = |from: &str, to: &str| Study::parse(&GAP.replace(from, to)).unwrap_err().to_string();
         assert!(bad(r#"["off", "cnn"]"#, r#"["off", "blind"]"#).contains("unknown mode 'blind'"));
