@@ -211,7 +211,8 @@ def batch(out: pathlib.Path) -> str:
         return missing("batch")
     crossed = "-" if s.get("crossed") is None else s["crossed"]
     return ("`python -m hyq_vfa.batch --trials 10 --scene gap --vx 0.5 --duration 15 --correction 1 --dask local "
-            "--workers 2 --json`: seeded `hyq run` trials on a Dask LocalCluster of 2 workers.\n\n"
+            "--workers 2 --json`: seeded `hyq run` trials on a Dask LocalCluster of 2 workers, which the client ships the "
+            "runner, libmujoco, the FMU and the robot with its scenes.\n\n"
             + table(["trials", "crossed", "falls", "failed to run", "mean speed (m/s)"],
                     [[s["trials"], crossed, s["falls"], s["failures"], f(s["speed_mean"])]]))
 

@@ -94,6 +94,7 @@ dostep() {
 
 batch() {
   say "batch: seeded trials on a local Dask cluster"
+  rm -rf "${out:?}/batch"  # a batch folder resumes; this section measures afresh
   .venv/bin/python -m hyq_vfa.batch --trials 10 --scene gap --vx 0.5 --duration 15 --correction 1 \
     --dask local --workers 2 --out "$out/batch" --json > "$out/batch.json"
 }

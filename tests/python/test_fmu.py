@@ -125,6 +125,39 @@ def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
     assert [r["speed_mean"] for r in rows_cli] == [r["speed_mean"] for r in rows[1:]]
 
 
+def test_a_batch_keeps_each_row_resumes_and_keeps_to_one_batch(tmp_path, capsys):
+    from hyq_vfa import batch
+
+    out = tmp_path / "b"
+    base = ["--scene", "flat", "--duration", "1", "--perception", "exact", "--workers", "2", "--out", str(out)]
+    rows = lambda: [json.loads(l) for l in (out / "trials.jsonl").read_text().splitlines()]
+    # A batch that cannot run stops before its first trial and writes nothing.
+    assert batch.main(["--trials", "2", "--scene", "no_such_scene", "--out", str(out)]) == 2
+    assert not out.exists()
+    assert batch.main(["--trials", "2"] + base) == 0
+    first = rows()
+    assert sorted(r["seed"] for r in first) == [0, 1] and not any(r.get("failure") for r in first), first
+    record = json.loads((out / "batch.json").read_text())
+    assert (record["scene"], record["correction"], record["perception"]) == ("flat", 0, "exact"), record
+    # A row cut short by a kill is dropped and its seed runs again; rows done are not rerun.
+    with (out / "trials.jsonl").open("a") as f:
+        f.write('{"seed": 2, "fell"')
+    capsys.readouterr()
+    assert batch.main(["--trials", "3"] + base) == 0
+    assert "2 done before" in capsys.readouterr().err
+    again = rows()
+    assert again[:2] == first and [r["seed"] for r in again[2:]] == [2], again
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["trials"], summary["failures"], summary["scene"]) == (3, 0, "flat"), summary
+    # Another batch into the same folder is refused and changes nothing.
+    assert batch.main(["--trials", "3", "--vx", "0.3"] + base) == 2
+    assert "vx" in capsys.readouterr().err and rows() == again
+    # A batch whose every trial fails to run exits 1 (its rows are failures, not falls).
+    bad = tmp_path / "bad"
+    assert batch.main(["--trials", "2", "--scene", "flat", "--duration", "1e20", "--out", str(bad)]) == 1
+    assert json.loads((bad / "summary.json").read_text())["falls"] == 0
+
+
 @pytest.fixture(scope="module")
 def dask_cluster():
     from dask.distributed import LocalCluster
