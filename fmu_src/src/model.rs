@@ -175,19 +175,20 @@ fn map<'a>(io: &'a Io, packed: Option<&'a [f64]>) -> Result<ElevationMap<'a, f64
 impl HyqModel {
     /// Build the heuristics of mode 2 (about 0.6 s of tables, shared by the process's
     /// instances) once the mode asks for them: at the end of initialisation, or when
-    /// the mode is set to 2 between steps, never in a step. They assume the gait the
-    /// parameters describe (fixed after initialisation).
+    /// the mode is set to 2 between steps, never in a step. They judge the gait the
+    /// parameters describe, and are built again when one they read is tuned.
     fn prepare_heuristic(&mut self, io: &Io) -> Result<(), String> {
         let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
-        if mode != Mode::Heuristic || self.heuristic.is_some() {
-            return Ok(());
-        }
         let params = HeuristicParams {
             trunk_height: io.real[real::TRUNK_HEIGHT as usize],
             step_height: io.real[(real::GAIT + 2) as usize],
             swing: self.judged_swing,
             ..HeuristicParams::default()
         };
+        // Built again when the gait they judge was tuned since (trunk height, step height).
+        if mode != Mode::Heuristic || (self.heuristic.is_some() && self.state.heuristic == Some(params)) {
+            return Ok(());
+        }
         self.heuristic = Some(shared_heuristic(&self.urdf, &self.kinematics, params)?);
         self.state.heuristic = Some(params);
         Ok(())
@@ -338,6 +339,8 @@ impl Model for HyqModel {
     }
 
     fn tuned(&mut self, io: &Io) -> Result<(), String> {
+        // What the next step would refuse is refused now, while the call can still be undone.
+        read_params(io)?;
         self.prepare_heuristic(io)
     }
 

@@ -633,3 +633,45 @@ fn default_state_asks_for_standing_torques() {
     // Weight compensation: the knees carry load.
     assert!(tau.iter().any(|t| t.abs() > 5.0), "{tau:?}");
 }
+
+#[test]
+fn a_tuned_parameter_the_controller_cannot_run_with_is_refused_and_put_back() {
+    let fmu = common::load();
+    let mut i = ready(&fmu);
+    i.do_step(0.0, DT).unwrap();
+    for (name, bad, needle) in [
+        ("gait.duty_factor", 0.3, "gait.duty_factor in 0.55..0.9"),
+        ("gait.period", -1.0, "gait.period must be > 0"),
+        ("swing.kp", -5.0, "swing.kp must not be negative"),
+        ("correction.mode", 7.0, "correction.mode must be 0 (off), 1 (CNN) or 2 (heuristics), got 7"),
+    ] {
+        let mut j = ready(&fmu);
+        j.do_step(0.0, DT).unwrap();
+        let before = get_any(&j, name);
+        let v = j.description().variable(name).unwrap().clone();
+        let r = match v.scalar_type {
+            ScalarType::Integer => j.set_integer(&[v.vr], &[bad as i32]),
+            _ => j.set_real(&[v.vr], &[bad]),
+        };
+        refused(&j, r, needle);
+        assert!(last_error(&j).ends_with("the value was refused"), "{}", last_error(&j));
+        // Refused between steps, the value is not kept (the instance is in the Error state).
+        assert_eq!(get_any(&j, name), before, "{name}");
+    }
+    // A good one is taken, and the next step runs with it.
+    i.set_parameter("gait.step_height", 0.1).unwrap();
+    i.do_step(DT, DT).unwrap();
+}
+
+/// A Real or Integer parameter's value, as f64.
+fn get_any(i: &Instance, name: &str) -> f64 {
+    let v = i.description().variable(name).unwrap().clone();
+    match v.scalar_type {
+        ScalarType::Integer => {
+            let mut out = [0];
+            i.get_integer(&[v.vr], &mut out).unwrap();
+            out[0] as f64
+        }
+        _ => get(i, name),
+    }
+}

@@ -172,7 +172,29 @@ fn a_step_off_the_fmu_time_or_off_the_physics_step_is_refused() {
     refused(i.do_step(0.5, DT), &i, "communication point 0.5 differs from the FMU time 0.001");
     assert!(same(&reals(&i), &before), "a refused step changed the outputs");
     i.do_step(DT, 4.0 * DT).unwrap();
-    refused(i.do_step(5.0 * DT, 1.5 * DT), &i, "not a whole number of 0.001 s physics steps");
+    refused(i.do_step(5.0 * DT, 1.5 * DT), &i, "not a whole number of the plant's 0.001 s physics steps");
+    refused(i.do_step(5.0 * DT, DT * (1.0 + 1e-7)), &i, "not a whole number");
+    // Refused, not failed: the instance steps on.
+    i.do_step(5.0 * DT, DT).unwrap();
+}
+
+#[test]
+fn a_scene_stepped_at_another_timestep_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("slow.xml");
+    let flat = std::fs::read_to_string(hyq_sim::plant::scene_path("flat")).unwrap();
+    let robot = hyq_sim::paths::root().join("models/hyq");
+    // The flat scene with its includes made absolute and MuJoCo's step doubled.
+    let text = flat
+        .replace("file=\"../hyq.xml", &format!("file=\"{}/hyq.xml", robot.display()))
+        .replace("file=\"world.xml", &format!("file=\"{}/scenes/world.xml", robot.display()))
+        .replace("</mujoco>", "<option timestep=\"0.002\"/></mujoco>");
+    std::fs::write(&scene, text).unwrap();
+    let mut i = common::load_plant().instantiate("plant", false).unwrap();
+    i.setup_experiment(0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.set_string(&[string::SCENE], &[scene.to_str().unwrap()]).unwrap();
+    refused(i.exit_initialization_mode(), &i, "steps MuJoCo at 0.002 s; the plant steps it at 0.001 s");
 }
 
 #[test]
@@ -273,14 +295,22 @@ fn a_diverging_trial_ends_in_fmi2_error_with_a_message() {
 
 #[test]
 fn the_diagnostics_report_a_fall() {
-    // No torques: HyQ collapses.
-    let mut i = ready("flat");
-    for k in 0..1000 {
-        i.do_step(k as f64 * DT, DT).unwrap();
+    // No torques: HyQ collapses. The fall's time is on the FMU's clock, from the
+    // experiment's start time.
+    let (start, mut falls) = (5.0, Vec::new());
+    for t0 in [0.0, start] {
+        let mut i = common::load_plant().instantiate("plant", false).unwrap();
+        i.setup_experiment(t0, None).unwrap();
+        i.enter_initialization_mode().unwrap();
+        i.exit_initialization_mode().unwrap();
+        for k in 0..1000 {
+            i.do_step(t0 + k as f64 * DT, DT).unwrap();
+        }
+        let (v, b) = (reals(&i), booleans(&i));
+        assert!(b[boolean::FELL as usize] && !b[boolean::CROSSED as usize]);
+        assert!(v[real::TRUNK_HEIGHT as usize] < 0.3);
+        falls.push(v[real::FALL_TIME as usize]);
     }
-    let (v, b) = (reals(&i), booleans(&i));
-    assert!(b[boolean::FELL as usize] && !b[boolean::CROSSED as usize]);
-    let fall = v[real::FALL_TIME as usize];
-    assert!(fall > 0.05 && fall < 1.0, "fell at {fall}");
-    assert!(v[real::TRUNK_HEIGHT as usize] < 0.3);
+    assert!(falls[0] > 0.05 && falls[0] < 1.0, "fell at {}", falls[0]);
+    assert!((falls[1] - start - falls[0]).abs() < 1e-9, "fell at {falls:?}");
 }

@@ -132,6 +132,9 @@ impl PlantModel {
 
     fn build(&self, setup: Setup) -> Result<Trial, String> {
         let (mut plant, scan) = self.loaded(&setup.scene)?;
+        if (plant.timestep() - PHYSICS_STEP).abs() > 1e-12 {
+            return Err(format!("the scene {} steps MuJoCo at {} s; the plant steps it at {PHYSICS_STEP} s (its robot's <option timestep>)", setup.scene, plant.timestep()));
+        }
         if setup.offset != [0.0; 3] {
             plant.perturb_start(setup.offset[0], setup.offset[1], setup.offset[2]);
         }
@@ -187,8 +190,9 @@ impl Trial {
         io.boolean[boolean::CROSSED as usize] = self.progress.passed && self.progress.fall_time.is_none();
     }
 
-    /// One physics step with the torques and push of `io`.
-    fn step(&mut self, io: &Io) -> Result<PlantState, String> {
+    /// One physics step with the torques and push of `io`, ending at FMU time `time` (the
+    /// experiment's start time plus the physics' own clock).
+    fn step(&mut self, io: &Io, time: f64) -> Result<PlantState, String> {
         let tau = std::array::from_fn(|j| io.real[real::TORQUE as usize + j]);
         self.plant.set_torques(&tau);
         self.plant.set_push(std::array::from_fn(|i| io.real[real::PUSH as usize + i]));
@@ -198,7 +202,7 @@ impl Trial {
         // The trial's verdicts, judged on every physics step as the harness judges its samples.
         let sample = Sample::of(&self.plant, &s);
         if self.progress.fall_time.is_none() && sample.fallen() {
-            self.progress.fall_time = Some(s.time);
+            self.progress.fall_time = Some(time);
         }
         if self.obstacle_end.is_some_and(|end| s.position[0] > end) {
             self.progress.passed = true;
@@ -206,6 +210,16 @@ impl Trial {
         self.perceive(&s)?;
         Ok(s)
     }
+}
+
+/// The physics steps in a communication step of `h` s: a whole number of them, to a
+/// billionth (so the FMU's clock and MuJoCo's stay together), or the step is refused.
+fn physics_steps(h: f64) -> Result<u64, String> {
+    let n = h / PHYSICS_STEP;
+    if (n - n.round()).abs() > 1e-9 * n.max(1.0) || n.round() < 1.0 {
+        return Err(format!("a communication step of {h} s is not a whole number of the plant's {PHYSICS_STEP} s physics steps"));
+    }
+    Ok(n.round() as u64)
 }
 
 impl Model for PlantModel {
@@ -251,17 +265,18 @@ impl Model for PlantModel {
         Ok(())
     }
 
-    fn do_step(&mut self, io: &mut Io, _t: f64, h: f64) -> Result<Stepped, String> {
+    fn check_step(&self, h: f64) -> Result<(), String> {
+        physics_steps(h).map(|_| ())
+    }
+
+    fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<Stepped, String> {
         let Some(trial) = self.trial.as_mut() else {
             return Err("the plant was not initialised".into());
         };
-        let n = h / PHYSICS_STEP;
-        if (n - n.round()).abs() > 1e-6 * n.max(1.0) || n.round() < 1.0 {
-            return Err(format!("a communication step of {h} s is not a whole number of {PHYSICS_STEP} s physics steps"));
-        }
+        let n = physics_steps(h)?;
         let mut s = trial.plant.state();
-        for _ in 0..n.round() as u64 {
-            s = trial.step(io)?;
+        for k in 1..=n {
+            s = trial.step(io, t + k as f64 * PHYSICS_STEP)?;
         }
         trial.write(io, &s);
         Ok(Stepped::Done)

@@ -221,7 +221,7 @@ pub unsafe fn get_boolean<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, 
 /// FMI 2.0 contract.
 pub unsafe fn set_real<M: Model>(c: Fmi2Component, vr: *const u32, n: usize, v: *const f64) -> Fmi2Status {
     with::<M>(c, "fmi2SetReal", |i| match (slice(vr, n), slice(v, n)) {
-        (Some(vr), Some(v)) => i.set("fmi2SetReal", VarType::Real, vr, v, |x, accepts_nan| x.is_finite() || (accepts_nan && x.is_nan()), |io, k, x| io.real[k] = x),
+        (Some(vr), Some(v)) => i.set("fmi2SetReal", VarType::Real, vr, v, crate::real_accepted, |io, k, x| io.real[k] = x),
         _ => Err(null_arg(i, "fmi2SetReal")),
     })
 }

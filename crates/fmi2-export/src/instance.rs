@@ -229,6 +229,7 @@ impl<M: Model> Instance<M> {
                 return Err(Logged);
             }
         }
+        let before = tuned.then(|| self.io.clone());
         for (k, &vr) in vrs.iter().enumerate() {
             let (c, held) = (value(k), &mut self.io.string[vr as usize]);
             if held.as_bytes() != c.to_bytes() {
@@ -236,7 +237,7 @@ impl<M: Model> Instance<M> {
                 held.push_str(&c.to_string_lossy());
             }
         }
-        self.tune(function, tuned)
+        self.tune(function, before)
     }
 
     /// The state allows setting, and every value reference names a variable of type `t`
@@ -266,11 +267,15 @@ impl<M: Model> Instance<M> {
         Ok(tuned)
     }
 
-    /// After a set that changed a tunable parameter (`tuned`), let the model prepare for it.
-    fn tune(&mut self, function: &str, tuned: bool) -> FmiResult {
-        if tuned {
+    /// After a set that changed a tunable parameter (`before`: the values before the set),
+    /// let the model prepare for it; if the model refuses them, the values are put back, so
+    /// that a refused call changes nothing (the instance is in the Error state, and an FMU
+    /// state saved before, or one read now, holds the parameters that were accepted).
+    fn tune(&mut self, function: &str, before: Option<Io>) -> FmiResult {
+        if let Some(before) = before {
             if let Err(e) = self.model.tuned(&self.io) {
-                return Err(self.fail(&format!("{function}: {e}")));
+                self.io = before;
+                return Err(self.fail(&format!("{function}: {e}; the value was refused")));
             }
         }
         Ok(())
@@ -286,10 +291,12 @@ impl<M: Model> Instance<M> {
                 return Err(self.fail(&format!("{function}: {} must be {what}; the value was refused", v.name)));
             }
         }
+        // Only a tunable parameter set between steps (rare) pays for the copy.
+        let before = tuned.then(|| self.io.clone());
         for (&vr, &value) in vrs.iter().zip(values) {
             write(&mut self.io, vr as usize, value);
         }
-        self.tune(function, tuned)
+        self.tune(function, before)
     }
 
     /// A step from another time than the FMU's own is refused and changes nothing, as
@@ -302,6 +309,15 @@ impl<M: Model> Instance<M> {
         }
         if (t - self.time).abs() > 1e-9 * (1.0 + self.time.abs()) {
             self.logger.error(&format!("fmi2DoStep: communication point {t} differs from the FMU time {}; the step was refused", self.time));
+            return Err(Logged);
+        }
+        // FMI 2.0, fmi2SetupExperiment: with a stop time defined, no step may end past it.
+        if let Some(stop) = self.stop_time.filter(|&stop| t + h > stop + 1e-9 * (1.0 + stop.abs())) {
+            self.logger.error(&format!("fmi2DoStep: the step from {t} by {h} ends past the stop time {stop} given to fmi2SetupExperiment; the step was refused"));
+            return Err(Logged);
+        }
+        if let Err(e) = self.model.check_step(h) {
+            self.logger.error(&format!("fmi2DoStep: {e}; the step was refused"));
             return Err(Logged);
         }
         let stepped = match self.model.do_step(&mut self.io, t, h) {
@@ -343,8 +359,12 @@ impl<M: Model> Instance<M> {
 
     pub fn deserialize(&mut self, bytes: &[u8]) -> FmiResult<Snapshot<M>> {
         self.check("fmi2DeSerializeFMUstate", STATE_OPS)?;
-        let wire: Wire = match postcard::from_bytes(bytes) {
-            Ok(w) => w,
+        let wire: Wire = match postcard::take_from_bytes(bytes) {
+            Ok((w, [])) => w,
+            Ok((_, rest)) => {
+                self.logger.error(&format!("fmi2DeSerializeFMUstate: {} bytes past the end of the state; not a state this FMU serialized", rest.len()));
+                return Err(Logged);
+            }
             Err(e) => {
                 self.logger.error(&format!("fmi2DeSerializeFMUstate: not a serialized state of this FMU ({e})"));
                 return Err(Logged);
@@ -361,6 +381,16 @@ impl<M: Model> Instance<M> {
         let v = M::variables();
         if wire.io.real.len() != v.real.len() || wire.io.integer.len() != v.integer.len() || wire.io.boolean.len() != v.boolean.len() || wire.io.string.len() != v.string.len() {
             self.logger.error("fmi2DeSerializeFMUstate: state has the wrong number of variables");
+            return Err(Logged);
+        }
+        // What fmi2SetReal and fmi2DoStep would refuse, a restored state may not bring in.
+        if !wire.time.is_finite() {
+            self.logger.error(&format!("fmi2DeSerializeFMUstate: the state's time {} is not finite", wire.time));
+            return Err(Logged);
+        }
+        let access = v.access(VarType::Real);
+        if let Some(vr) = (0..v.real.len()).find(|&vr| access[vr].causality != Causality::Output && !access[vr].accepts(wire.io.real[vr])) {
+            self.logger.error(&format!("fmi2DeSerializeFMUstate: {} = {} in the state, which fmi2SetReal refuses", v.real[vr].name, wire.io.real[vr]));
             return Err(Logged);
         }
         for (vr, text) in wire.io.string.iter().enumerate() {

@@ -46,6 +46,16 @@ impl Access {
     fn of(v: &Variable) -> Self {
         Self { causality: v.causality, variability: v.variability, accepts_nan: v.accepts_nan }
     }
+
+    /// Whether a Real input or parameter may take `x` ([`real_accepted`]).
+    pub fn accepts(&self, x: f64) -> bool {
+        real_accepted(x, self.accepts_nan)
+    }
+}
+
+/// Whether a Real may take `x`: finite, or NaN (unknown) where the variable says so.
+pub fn real_accepted(x: f64, accepts_nan: bool) -> bool {
+    x.is_finite() || (accepts_nan && x.is_nan())
 }
 
 fn type_index(t: VarType) -> usize {
@@ -109,6 +119,13 @@ pub trait Model: Clone + Send + Sized + 'static {
     /// Advance from `t` by `h` seconds: read inputs from `io`, write outputs to it.
     /// Must not allocate.
     fn do_step(&mut self, io: &mut Io, t: f64, h: f64) -> Result<Stepped, String>;
+    /// Whether the model can take a communication step of `h` s (checked before the step;
+    /// an error refuses it with the reason and changes nothing, as a step from the wrong
+    /// time is refused).
+    fn check_step(&self, h: f64) -> Result<(), String> {
+        let _ = h;
+        Ok(())
+    }
     /// A tunable parameter was set between steps (its new value is in `io`): prepare
     /// what the value needs here, so fmi2DoStep does not have to. An error refuses the
     /// call and puts the instance in the Error state.

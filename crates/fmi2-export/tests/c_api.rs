@@ -39,6 +39,7 @@ impl Model for Doubler {
                     variable("n", VarType::Integer, 0, Causality::Input, Variability::Discrete, Some(0.0)),
                     variable("b", VarType::Boolean, 0, Causality::Input, Variability::Discrete, Some(0.0)),
                     Variable { start_text: Some("first".into()), ..variable("s", VarType::String, 0, Causality::Parameter, Variability::Tunable, None) },
+                    variable("gain", VarType::Real, 3, Causality::Parameter, Variability::Tunable, Some(0.5)),
                 ],
             })
         })
@@ -61,6 +62,20 @@ impl Model for Doubler {
         self.steps += 1;
         io.real[2] = io.real[0] * io.real[1];
         Ok(if io.real[0] == 7.0 { Stepped::Warning("seven") } else { Stepped::Done })
+    }
+
+    fn check_step(&self, h: f64) -> Result<(), String> {
+        if h > 0.5 {
+            return Err(format!("steps of at most 0.5 s, not {h}"));
+        }
+        Ok(())
+    }
+
+    fn tuned(&mut self, io: &Io) -> Result<(), String> {
+        if io.real[3] < 0.0 {
+            return Err("gain must not be negative".into());
+        }
+        Ok(())
     }
 
     fn save(&self) -> Result<Vec<u8>, String> {
@@ -401,4 +416,86 @@ fn a_panicking_model_is_an_error_with_its_message_and_resets() {
     let m = log.lock().unwrap().last().cloned().unwrap();
     assert_eq!((m.0, m.1.as_str()), (Fmi2Status::Error, "logStatusError"));
     assert!(m.2.contains("fmi2Instantiate: internal error (panic: no model here)"), "{}", m.2);
+}
+
+#[test]
+fn a_refused_tunable_value_is_put_back() {
+    let f = Fixture::stepping();
+    let c = f.c;
+    let gain = || {
+        let mut g = 0.0;
+        assert_eq!(unsafe { fmi::fmi2GetReal(c, &3, 1, &mut g) }, Fmi2Status::Ok);
+        g
+    };
+    unsafe {
+        assert_eq!(fmi::fmi2SetReal(c, &3, 1, &0.25), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2SetReal(c, &3, 1, &-1.0), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "fmi2SetReal: gain must not be negative; the value was refused");
+    }
+    assert_eq!(gain(), 0.25, "a refused value was kept");
+}
+
+#[test]
+fn steps_past_the_stop_time_or_that_the_model_cannot_take_are_refused_and_change_nothing() {
+    let (c, log, callbacks) = Fixture::new("file:///tmp");
+    let f = Fixture { c, log, _callbacks: callbacks };
+    unsafe {
+        assert_eq!(fmi::fmi2SetupExperiment(c, 0, 0.0, 0.0, 1, 2.002), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2EnterInitializationMode(c), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2ExitInitializationMode(c), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2DoStep(c, 0.0, 1.0, 1), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "fmi2DoStep: steps of at most 0.5 s, not 1; the step was refused");
+        for k in 0..4 {
+            assert_eq!(fmi::fmi2DoStep(c, k as f64 * 0.5, 0.5, 1), Fmi2Status::Ok);
+        }
+        assert_eq!(fmi::fmi2DoStep(c, 2.0, 0.002, 1), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2DoStep(c, 2.002, 0.001, 1), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "ends past the stop time 2.002 given to fmi2SetupExperiment");
+        // Neither refusal moved the clock or ended the instance.
+        let mut t = 0.0;
+        assert_eq!(fmi::fmi2GetRealStatus(c, FMI2_LAST_SUCCESSFUL_TIME, &mut t), Fmi2Status::Ok);
+        assert_eq!(t, 2.002);
+        assert_eq!(fmi::fmi2Terminate(c), Fmi2Status::Ok);
+    }
+}
+
+#[test]
+fn a_serialized_state_brings_in_nothing_a_set_or_a_step_would_refuse() {
+    let f = Fixture::stepping();
+    let c = f.c;
+    // The state's bytes with the first `from` (an f64's bytes) replaced by `to`'s.
+    let replaced = |bytes: &[c_char], from: f64, to: f64| {
+        let (from, to) = (from.to_le_bytes().map(|b| b as c_char), to.to_le_bytes().map(|b| b as c_char));
+        let at = bytes.windows(8).position(|w| w == from).expect("the value is in the state");
+        let mut out = bytes.to_vec();
+        out[at..at + 8].copy_from_slice(&to);
+        out
+    };
+    unsafe {
+        assert_eq!(fmi::fmi2SetReal(c, &0, 1, &1.234_567_89), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2DoStep(c, 0.0, 0.001, 1), Fmi2Status::Ok);
+        let mut s: Fmi2FmuState = null_mut();
+        assert_eq!(fmi::fmi2GetFMUstate(c, &mut s), Fmi2Status::Ok);
+        let mut size = 0usize;
+        assert_eq!(fmi::fmi2SerializedFMUstateSize(c, s, &mut size), Fmi2Status::Ok);
+        let mut bytes = vec![0 as c_char; size];
+        assert_eq!(fmi::fmi2SerializeFMUstate(c, s, bytes.as_mut_ptr(), size), Fmi2Status::Ok);
+        let mut back: Fmi2FmuState = null_mut();
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert_eq!(fmi::fmi2DeSerializeFMUstate(c, longer.as_ptr(), longer.len(), &mut back), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "1 bytes past the end of the state");
+        let nan_input = replaced(&bytes, 1.234_567_89, f64::NAN);
+        assert_eq!(fmi::fmi2DeSerializeFMUstate(c, nan_input.as_ptr(), size, &mut back), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "u = NaN in the state, which fmi2SetReal refuses");
+        let nan_time = replaced(&bytes, 0.001, f64::NAN);
+        assert_eq!(fmi::fmi2DeSerializeFMUstate(c, nan_time.as_ptr(), size, &mut back), Fmi2Status::Error);
+        f.said(Fmi2Status::Error, "the state's time NaN is not finite");
+        assert!(back.is_null());
+        assert_eq!(fmi::fmi2DeSerializeFMUstate(c, bytes.as_ptr(), size, &mut back), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2FreeFMUstate(c, &mut back), Fmi2Status::Ok);
+        assert_eq!(fmi::fmi2FreeFMUstate(c, &mut s), Fmi2Status::Ok);
+        // The instance steps on from where it was.
+        assert_eq!(fmi::fmi2DoStep(c, 0.001, 0.001, 1), Fmi2Status::Ok);
+    }
 }

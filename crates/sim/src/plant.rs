@@ -170,9 +170,23 @@ impl Plant {
     }
 
     /// One physics step; an error if the state is no longer finite.
+    /// How often MuJoCo has warned of a bad position, velocity, acceleration or control.
+    fn instability_warnings(&self) -> [i32; 4] {
+        use mujoco_rs::mujoco_c::mjtWarning::{mjWARN_BADCTRL, mjWARN_BADQACC, mjWARN_BADQPOS, mjWARN_BADQVEL};
+        let w = &self.data.ffi().warning;
+        [mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_BADCTRL].map(|k| w[k as usize].number)
+    }
+
     pub fn step(&mut self) -> Result<()> {
+        let before = self.instability_warnings();
         self.data.step();
-        if self.data.qpos().iter().chain(self.data.qvel()).any(|x| !x.is_finite()) {
+        // MuJoCo meets a bad state by warning and resetting the data to the model's
+        // reference pose, which would go on as if nothing happened; a state far beyond any
+        // the robot can reach (1 km, 1 km/s) is the divergence about to come.
+        if self.instability_warnings() != before {
+            bail!("the simulation diverged at t = {:.3} s (MuJoCo found a bad position, velocity, acceleration or control and reset the state)", self.data.time());
+        }
+        if self.data.qpos().iter().chain(self.data.qvel()).any(|x| !(x.abs() < 1e3)) {
             bail!("the simulation diverged at t = {:.3} s", self.data.time());
         }
         Ok(())
