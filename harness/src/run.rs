@@ -24,8 +24,8 @@ pub struct RunArgs {
     /// Scene: flat, step, gap, or a path to an MJCF scene file.
     #[arg(long, default_value = "flat")]
     pub scene: String,
-    /// Simulated time, s.
-    #[arg(long, default_value_t = 10.0)]
+    /// Simulated time, s (at most 3600: the trace keeps every 1 ms step).
+    #[arg(long, default_value_t = 10.0, value_parser = parse_duration)]
     pub duration: f64,
     /// Commanded forward velocity, m/s (any velocity command makes HyQ trot).
     #[arg(long, default_value_t = 0.0)]
@@ -44,7 +44,7 @@ pub struct RunArgs {
     pub push: Option<Push>,
     /// Number of seeded runs (in parallel). Seed k perturbs the start pose
     /// (x, y within 2 cm, yaw within 3 deg) and shifts the push start within one gait period.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
     /// Seed of a single run, or the first seed of a batch. A seeded run perturbs its
     /// start (see --seeds); without --seed a single run starts exactly at the keyframe.
@@ -66,7 +66,7 @@ pub struct RunArgs {
     pub no_logs: bool,
     /// Metrics ignore the first SETTLE seconds (drop, start of the gait). Default: 1 s
     /// standing, 2 s trotting.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_settle)]
     pub settle: Option<f64>,
     /// Set an FMU parameter by name before initialisation: NAME=VALUE (repeatable).
     #[arg(long = "set", value_parser = parse_parameter)]
@@ -140,6 +140,22 @@ fn parse_scale(s: &str) -> Result<f64, String> {
         Ok(_) => Err(format!("'{s}' must be a finite multiple, 0 or more")),
         Err(e) => Err(format!("'{s}': {e}")),
     }
+}
+
+fn parse_duration(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("'{s}': {e}"))?;
+    if !(v > 0.0 && v <= 3600.0) {
+        return Err(format!("{s} s: a run lasts more than 0 and at most 3600 s"));
+    }
+    Ok(v)
+}
+
+fn parse_settle(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("'{s}': {e}"))?;
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(format!("{s} s: the settle time is a finite number of seconds, 0 or more"));
+    }
+    Ok(v)
 }
 
 fn parse_parameter(s: &str) -> Result<(String, f64), String> {
@@ -295,8 +311,10 @@ pub fn fallen(trace: &Trace) -> bool {
 pub fn summarize(args: &RunArgs, seed: u64, trace: &Trace, obstacle_end: Option<f64>) -> RunSummary {
     let settle = args.settle_time();
     let settled: Vec<&Sample> = trace.samples.iter().filter(|s| s.time >= settle).collect();
-    let n = settled.len().max(1) as f64;
-    let max_of = |g: &dyn Fn(&Sample) -> f64| settled.iter().map(|s| g(s)).fold(f64::NEG_INFINITY, f64::max);
+    let n = if settled.is_empty() { f64::NAN } else { settled.len() as f64 };
+    // A run no longer than its settle time has no metrics: unknown (NaN), not infinite.
+    let none = if settled.is_empty() { f64::NAN } else { f64::NEG_INFINITY };
+    let max_of = |g: &dyn Fn(&Sample) -> f64| settled.iter().map(|s| g(s)).fold(none, f64::max);
     let simulated = trace.samples.last().map(|s| s.time).unwrap_or(0.0);
     let target = trace.trunk_height_target;
     // A run that failed (FMU error, diverged plant) is a failure, not a fall.
@@ -497,21 +515,28 @@ fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> R
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
+    let first = args.seed.unwrap_or(0);
+    let Some(last) = first.checked_add(args.seeds - 1) else {
+        anyhow::bail!("seeds {first} and the {} after it pass the largest seed, {}", args.seeds - 1, u64::MAX);
+    };
     let fmu = Fmu::load(&fmu_path(&args.fmu))?;
-    std::fs::create_dir_all(&args.out)?;
+    std::fs::create_dir_all(&args.out).map_err(|e| anyhow::anyhow!("cannot make the output folder {}: {e}", args.out.display()))?;
     if args.seeds <= 1 {
-        let s = run_one(&args, &fmu, args.seed.unwrap_or(0), Some(&args.out))?;
+        let s = run_one(&args, &fmu, first, Some(&args.out))?;
         if args.json {
             println!("{}", serde_json::to_string(&s)?);
         } else {
             print_run(&args, &s);
         }
+        // A run that failed (it did not finish) is not a result: the exit status says so.
+        if let Some(f) = &s.failure {
+            anyhow::bail!("the run failed: {f}");
+        }
         return Ok(());
     }
     // Inputs that cannot run at all stop the batch before its first trial.
     Plant::load(&scene_path(&args.scene))?;
-    let first = args.seed.unwrap_or(0);
-    let seeds: Vec<u64> = (first..first + args.seeds).collect();
+    let seeds: Vec<u64> = (first..=last).collect();
     let bar = ProgressBar::new(seeds.len() as u64);
     bar.set_style(ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs, ETA {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     bar.set_message(format!("hyq run {}", args.scene));
@@ -536,6 +561,9 @@ pub fn run(args: RunArgs) -> Result<()> {
     } else {
         print_batch(&results, &b);
         println!("rows: {}, summary: {}", args.out.join("runs.jsonl").display(), args.out.join("summary.json").display());
+    }
+    if b.failures == b.runs {
+        anyhow::bail!("no run of the batch ran; the first failure: {}", results[0].failure.as_deref().unwrap_or_default());
     }
     Ok(())
 }

@@ -44,10 +44,11 @@ pub struct StudyArgs {
     #[arg(long)]
     pub resume: bool,
     /// Worker processes [default: the cores].
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Wall-clock limit of one trial in one mode, s: past it the trial is a failed row.
-    #[arg(long, default_value_t = 600.0)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..1025))]
+    pub jobs: Option<u64>,
+    /// Wall-clock limit of one trial in one mode, s (1 or more): past it the trial is a
+    /// failed row.
+    #[arg(long, default_value_t = 600.0, value_parser = parse_timeout)]
     pub timeout: f64,
     /// The FMU to run [default: $HYQ_FMU, else target/fmu/hyq_vfa.fmu under the root].
     #[arg(long)]
@@ -153,6 +154,11 @@ pub fn run(a: StudyArgs) -> Result<()> {
     trial::plant(&study.sample(0)).context("trial 0's scene")?;
     let out = a.out.clone().unwrap_or_else(|| hyq_sim::paths::root().join("out/study").join(&study.name));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    // One study at a time in a folder: a second would run every trial again beside it.
+    let lock = std::fs::File::create(out.join(".lock")).with_context(|| format!("cannot lock {}", out.display()))?;
+    if lock.try_lock().is_err() {
+        bail!("{} is in use by another run of a study; wait for it, or use another --out", out.display());
+    }
     let record = Record {
         file: a.file.display().to_string(),
         study: Study { trials: 0, ..study.clone() },
@@ -168,7 +174,7 @@ pub fn run(a: StudyArgs) -> Result<()> {
         .filter(|j| !done.contains(j) && !a.report)
         .collect();
     let total = jobs.len();
-    let workers = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).clamp(1, total.max(1));
+    let workers = a.jobs.map(|j| j as usize).unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).clamp(1, total.max(1));
     eprintln!(
         "study {}: {} trials x {} modes, {} done before, {} to run on {} workers -> {}",
         study.name,
@@ -185,7 +191,7 @@ pub fn run(a: StudyArgs) -> Result<()> {
     bar.set_message(format!("study {}", study.name));
     let queue = Arc::new(Mutex::new(jobs));
     let (tx, rx) = mpsc::channel::<Row>();
-    let pool = Pool { file: a.file.clone(), trials: study.trials, fmu: fmu_path.clone(), timeout: Duration::from_secs_f64(a.timeout.max(1.0)) };
+    let pool = Pool { file: a.file.clone(), trials: study.trials, fmu: fmu_path.clone(), timeout: Duration::from_secs_f64(a.timeout) };
     let mut handles = Vec::new();
     for _ in 0..workers {
         let (queue, tx, pool, study) = (queue.clone(), tx.clone(), pool.clone(), study.clone());
@@ -239,6 +245,14 @@ fn versions(fmu: &Fmu, path: &Path) -> Result<Versions> {
     })
 }
 
+fn parse_timeout(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("'{s}': {e}"))?;
+    if !(v.is_finite() && v >= 1.0) {
+        return Err(format!("{s} s: a trial's time-out is a finite number of seconds, 1 or more"));
+    }
+    Ok(v)
+}
+
 /// Take the output folder for this study: record it in a fresh folder, or check that the
 /// folder holds this same study; with --resume, the rows already there (a last line cut
 /// by a kill is dropped, and the file cut back to the whole rows).
@@ -267,11 +281,17 @@ fn claim(out: &Path, record: &Record, resume: bool) -> Result<Vec<Row>> {
     }
     let mut rows = Vec::new();
     let mut kept = 0;
-    for line in text.split_inclusive('\n') {
+    let lines: Vec<&str> = text.split_inclusive('\n').collect();
+    for (n, line) in lines.iter().enumerate() {
         match (line.ends_with('\n'), serde_json::from_str::<Row>(line.trim_end())) {
             (true, Ok(r)) => {
                 rows.push(r);
                 kept += line.len();
+            }
+            // Only the last line can be cut by a kill; a bad one before it is damage that
+            // dropping would lose the rows after.
+            (_, Err(e)) if n + 1 < lines.len() => {
+                bail!("{} line {}: not a row ({e}); the rows after it are whole: mend or remove that line", rows_path.display(), n + 1);
             }
             _ => break,
         }

@@ -1,6 +1,7 @@
 //! The command line as a user runs it (target/release/hyq, on the FMU under test): `hyq
 //! demo`, `hyq templates collect` and `hyq bench`, each small, write the files and JSON
-//! they promise; a `hyq run` batch survives a trial that panics.
+//! they promise; a `hyq run` batch survives trials that fail; arguments that cannot make a
+//! run are refused before it.
 
 mod common;
 
@@ -18,6 +19,11 @@ fn hyq(args: &[&str], cwd: &Path) -> Output {
         .expect("hyq runs");
     assert!(out.status.success(), "hyq {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
     out
+}
+
+/// The command's output, whatever its exit status.
+fn hyq_status(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hyq")).args(args).env("HYQ_FMU", common::fmu_path()).current_dir(cwd).output().expect("hyq runs")
 }
 
 fn json(text: &[u8]) -> serde_json::Value {
@@ -114,13 +120,14 @@ fn bench_reports_both_evaluators_as_json() {
 }
 
 #[test]
-fn a_batch_turns_a_panicking_trial_into_a_failure_row() {
-    // A duration too long to reserve the trace for panics inside the run (capacity
-    // overflow: the one panic found reachable from the command line, a bug of its own);
-    // the batch catches it per trial and still writes its rows and summary.
+fn a_batch_whose_trials_fail_writes_failure_rows_and_exits_non_zero() {
+    // A period the controller refuses at initialisation: every trial fails to run; the
+    // batch still writes its rows and summary, and says so in its exit status.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("batch");
-    let o = hyq(&["run", "--seeds", "2", "--duration", "1e20", "--json", "--out", out.to_str().unwrap()], dir.path());
+    let o = hyq_status(&["run", "--seeds", "2", "--duration", "3", "--set", "gait.period=-1", "--json", "--out", out.to_str().unwrap()], dir.path());
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no run of the batch ran"), "{}", String::from_utf8_lossy(&o.stderr));
     let summary = json(&o.stdout);
     // Trials that failed to run are failures, never falls.
     assert_eq!((summary["runs"].as_u64(), summary["failures"].as_u64(), summary["falls"].as_u64()), (Some(2), Some(2), Some(0)), "{summary}");
@@ -129,6 +136,26 @@ fn a_batch_turns_a_panicking_trial_into_a_failure_row() {
     let rows: Vec<serde_json::Value> = std::fs::read_to_string(out.join("runs.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(rows.len(), 2);
     for (seed, r) in rows.iter().enumerate() {
-        assert_eq!((r["seed"].as_u64(), r["failure"].as_str()), (Some(seed as u64), Some("the trial panicked")), "{r}");
+        assert_eq!(r["seed"].as_u64(), Some(seed as u64), "{r}");
+        assert!(r["failure"].as_str().unwrap_or_default().contains("gait.period"), "{r}");
+    }
+}
+
+#[test]
+fn run_arguments_that_cannot_make_a_run_are_refused_before_it() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (vec!["--duration", "1e300"], "at most 3600 s"),
+        (vec!["--duration", "0"], "more than 0"),
+        (vec!["--duration", "NaN"], "more than 0"),
+        (vec!["--seeds", "0"], "0 is not in 1.."),
+        (vec!["--settle", "NaN"], "settle time"),
+        (vec!["--seeds", "3", "--seed", "18446744073709551614"], "pass the largest seed"),
+        (vec!["--duration", "2", "--set", "correction.mode=1.5"], "correction.mode is an Integer"),
+    ] {
+        let o = hyq_status(&[&["run", "--out", dir.path().join("r").to_str().unwrap()], &args[..]].concat(), dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }

@@ -65,13 +65,13 @@ fn the_plant_fmu_runs_a_scene_file_as_the_built_in_plant_does() {
     // A scene the FMU does not ship, by its file: the same run as the built-in plant's.
     let file = hyq_sim::paths::root().join("models/hyq/scenes/tilted.xml").to_string_lossy().into_owned();
     let run = |plant_args: &[&str]| {
-        let args = Cli::parse_from(["hyq", "--scene", file.as_str(), "--vx", "0.5", "--duration", "2", "--perception", "exact"].iter().chain(plant_args)).run;
+        let args = Cli::parse_from(["hyq", "--scene", file.as_str(), "--vx", "0.5", "--duration", "3", "--perception", "exact"].iter().chain(plant_args)).run;
         run_one(&args, common::load(), 0, None).unwrap()
     };
     let (by_fmu, built_in) = (run(&["--plant", "fmu", "--plant-fmu", plant.as_str()]), run(&[]));
     assert!(by_fmu.failure.is_none(), "{:?}", by_fmu.failure);
     assert_eq!((by_fmu.fell, by_fmu.crossed), (built_in.fell, built_in.crossed));
-    assert!((by_fmu.speed_mean - built_in.speed_mean).abs() < 1e-3, "{by_fmu:?} against {built_in:?}");
+    assert!((by_fmu.speed_mean - built_in.speed_mean).abs() < 1e-3 && built_in.speed_mean > 0.2, "{by_fmu:?} against {built_in:?}");
     // (The FMU's own refusal of an unknown scene is in tests/plant_fmu.rs; the run stops first.)
     let args = Cli::parse_from(["hyq", "--scene", "moon.xml", "--plant", "fmu", "--plant-fmu", plant.as_str()]).run;
     let e = format!("{:#}", run_one(&args, common::load(), 0, None).unwrap_err());

@@ -133,3 +133,27 @@ fn a_trial_past_its_time_out_is_a_failed_row_not_a_fall() {
         assert_eq!((m["failed"].as_u64(), m["fell"].as_u64()), (Some(1), Some(0)), "{m}");
     }
 }
+
+#[test]
+fn a_damaged_row_is_refused_not_dropped_and_a_folder_in_use_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("t.toml");
+    std::fs::write(&file, STUDY.replace("trials = 3", "trials = 1").replace(r#"modes = ["off", "cnn"]"#, r#"modes = ["off"]"#)).unwrap();
+    let out = dir.path().join("out");
+    let (f, o) = (file.to_str().unwrap(), out.to_str().unwrap());
+    assert!(hyq(&["study", f, "--out", o, "--jobs", "1"]).status.success());
+    let whole = std::fs::read_to_string(out.join("rows.jsonl")).unwrap();
+    // A bad line before whole rows is damage, not a kill's cut: refused, nothing dropped.
+    std::fs::write(out.join("rows.jsonl"), format!("{{\"trial\": 0, garbage\n{whole}")).unwrap();
+    let r = hyq(&["study", f, "--out", o, "--resume", "--jobs", "1"]);
+    assert!(!r.status.success() && stderr(&r).contains("line 1: not a row"), "{}", stderr(&r));
+    assert!(std::fs::read_to_string(out.join("rows.jsonl")).unwrap().ends_with(&whole), "rows were dropped");
+    std::fs::write(out.join("rows.jsonl"), &whole).unwrap();
+    // While another run holds the folder, a second is refused.
+    let held = std::fs::File::open(out.join(".lock")).unwrap();
+    held.lock().unwrap();
+    let r = hyq(&["study", f, "--out", o, "--resume", "--jobs", "1"]);
+    assert!(!r.status.success() && stderr(&r).contains("in use by another run"), "{}", stderr(&r));
+    held.unlock().unwrap();
+    assert!(hyq(&["study", f, "--out", o, "--resume", "--jobs", "1"]).status.success());
+}

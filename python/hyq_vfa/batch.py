@@ -33,6 +33,7 @@ import tempfile
 from tqdm import tqdm
 
 from hyq_vfa.study import Bundle, _die_with_parent, bundle_bytes
+from hyq_vfa.cli import positive_float, positive_int
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 HYQ = ROOT / "target" / "release" / "hyq"
@@ -96,7 +97,8 @@ def summarize(rows: list[dict]) -> dict:
         # A trial that failed to run is a failure, never a fall.
         "falls": sum(1 for r in ok if r.get("fell") is True),
         "crossed": sum(1 for r in crossed if r["crossed"]) if crossed else None,
-        "speed_mean": sum(r["speed_mean"] for r in ok) / len(ok) if ok else None,
+        # Over the runs with a speed (a run no longer than its settle time has none).
+        "speed_mean": sum(speeds) / len(speeds) if (speeds := [r["speed_mean"] for r in ok if r.get("speed_mean") is not None]) else None,
         "seeds": sorted(r["seed"] for r in rows),
     }
 
@@ -152,20 +154,20 @@ def scene_exists(scene: str) -> bool:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--trials", type=positive_int, default=10)
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--scene", default="gap")
     ap.add_argument("--vx", type=float, default=0.5)
-    ap.add_argument("--duration", type=float, default=15.0)
+    ap.add_argument("--duration", type=positive_float, default=15.0)
     ap.add_argument("--correction", type=int, default=0, help="0 off, 1 CNN, 2 heuristics")
     ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
-    ap.add_argument("--timeout", type=float, default=600.0, help="per trial, s")
+    ap.add_argument("--timeout", type=positive_float, default=600.0, help="per trial, s")
     ap.add_argument("--perception", choices=["camera", "exact"], default="camera",
                     help="the map's source: the robot's depth camera and its own map, or the exact terrain")
     ap.add_argument("--perception-noise", type=float, default=1.0, help="camera noise, x nominal")
     ap.add_argument("--drift", type=float, default=1.0, help="pose-estimate drift, x nominal")
     ap.add_argument("--dask", help="scheduler address, or 'local' for a LocalCluster; default: a local pool")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--out", default=str(ROOT / "out" / "batch"))
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)

@@ -20,6 +20,7 @@ import time
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Real, fmi2ValueReference
+from hyq_vfa.cli import positive_float
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DEFAULT_FMU = ROOT / "target" / "fmu" / "hyq_vfa.fmu"
@@ -178,7 +179,7 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
     wall = time.perf_counter() - wall
     h = np.array(heights) if heights else np.array([math.nan])
     result = {
-        "scene": scene, "duration": duration, "simulated": time_s, "fell": fell or failure is not None,
+        "scene": scene, "duration": duration, "simulated": time_s, "fell": fell and failure is None,
         "failure": failure, "crossed": crossed and failure is None,
         "trunk_height_target": target,
         "trunk_height_min": float(np.min(h)), "trunk_height_mean": float(np.mean(h)),
@@ -200,7 +201,7 @@ def main(argv=None) -> int:
     ap.add_argument("--fmu", default=str(DEFAULT_FMU))
     ap.add_argument("--plant", default=str(DEFAULT_PLANT), help="the plant FMU")
     ap.add_argument("--scene", default="flat", help="a shipped scene (flat, step, gap) or an MJCF file that includes HyQ")
-    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--duration", type=positive_float, default=10.0)
     ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
     ap.add_argument("--vx", type=float, default=0.0, help="forward velocity command, m/s (trots)")
     ap.add_argument("--trot", action="store_true", help="trot even at zero command")

@@ -17,6 +17,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from .trial_fmu import CONTROLLER, PARAMETERS, PLANT, connections, report
+from hyq_vfa.cli import positive_float
 
 ROOT = Path(__file__).resolve().parents[2]
 FMUS = ROOT / "target/fmu"
@@ -116,7 +117,7 @@ def main(argv=None):
     p.add_argument("--ssp", type=Path, default=FMUS / "hyq_trial_packed.ssp", help="with --map packed")
     p.add_argument("--map", choices=["packed", "reals"], default="packed",
                    help="the map as map.packed through libcosim's SSP reader, or as 5,123 Real connections")
-    p.add_argument("--stop-time", type=float, default=15.0)
+    p.add_argument("--stop-time", type=positive_float, default=15.0)
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     report(run(a.controller, a.plant, a.stop_time, a.map, a.ssp), a.json)

@@ -32,6 +32,7 @@ import threading
 import zipfile
 
 from distributed.diagnostics.plugin import WorkerPlugin
+from hyq_vfa.cli import positive_float, positive_int
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 HYQ = ROOT / "target" / "release" / "hyq"
@@ -251,10 +252,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("study", type=pathlib.Path)
     ap.add_argument("--dask", required=True, help="scheduler address, or 'local' for a LocalCluster")
-    ap.add_argument("--workers", type=int, default=2, help="worker processes of a local cluster")
-    ap.add_argument("--trials", type=int)
-    ap.add_argument("--chunk", type=int, default=4, help="trial runs per task")
-    ap.add_argument("--timeout", type=float, default=600.0, help="per trial run, s")
+    ap.add_argument("--workers", type=positive_int, default=2, help="worker processes of a local cluster")
+    ap.add_argument("--trials", type=positive_int)
+    ap.add_argument("--chunk", type=positive_int, default=4, help="trial runs per task")
+    ap.add_argument("--timeout", type=positive_float, default=600.0, help="per trial run, s")
     ap.add_argument("--out", type=pathlib.Path)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)

@@ -29,6 +29,7 @@ from fmpy.container_fmu import Configuration
 from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unknown
+from hyq_vfa.cli import positive_float
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -168,7 +169,7 @@ def main(argv=None):
     p.add_argument("--controller", type=Path, default=ROOT / "target/fmu/hyq_vfa.fmu")
     p.add_argument("--plant", type=Path, default=ROOT / "target/fmu/hyq_plant.fmu")
     p.add_argument("--out", type=Path, default=ROOT / "target/fmu/hyq_trial.fmu")
-    p.add_argument("--simulate", type=float, metavar="STOP_TIME", help="run the container FMU (--out) instead of building it")
+    p.add_argument("--simulate", type=positive_float, metavar="STOP_TIME", help="run the container FMU (--out) instead of building it")
     p.add_argument("--map", choices=["packed", "reals"], default="packed", help="the map as map.packed or as its 5,123 Reals")
     a = p.parse_args(argv)
     if a.simulate is not None:

@@ -22,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image, ImageDraw  # noqa: E402
+from hyq_vfa.cli import positive_float, positive_int
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 LEGS = ["LF", "RF", "LH", "RH"]
@@ -147,9 +148,9 @@ def main(argv=None) -> int:
     ap.add_argument("log", type=pathlib.Path, help="the run's log.csv")
     ap.add_argument("--scene", required=True, help="flat, step, gap or an MJCF path")
     ap.add_argument("--out", type=pathlib.Path, required=True, help=".mp4 or .gif")
-    ap.add_argument("--fps", type=float, default=20.0)
-    ap.add_argument("--width", type=int, default=800)
-    ap.add_argument("--height", type=int, default=448)
+    ap.add_argument("--fps", type=positive_float, default=20.0)
+    ap.add_argument("--width", type=positive_int, default=800)
+    ap.add_argument("--height", type=positive_int, default=448)
     ap.add_argument("--title", default="")
     a = ap.parse_args(argv)
     if not a.log.is_file():

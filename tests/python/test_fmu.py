@@ -107,7 +107,7 @@ def test_python_closed_loop_trots_onto_the_pallet_with_corrections():
 def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
     from hyq_vfa import batch
 
-    args = {"scene": "flat", "vx": 0.5, "duration": 2.0, "correction": 0, "push": None, "timeout": 300,
+    args = {"scene": "flat", "vx": 0.5, "duration": 3.0, "correction": 0, "push": None, "timeout": 300,
             "out": str(tmp_path)}
     # Seed -1 is a trial the command line refuses; the good trials around it still run.
     rows = batch.run_batch([0, -1, 1], args, dask="local", workers=2)
@@ -119,7 +119,8 @@ def test_batch_on_a_local_dask_cluster_keeps_going_past_a_bad_trial(tmp_path):
     assert (s["trials"], s["failures"], s["falls"]) == (3, 1, 0), s
     # Reproducible: a trial is the same run as that seed's row of `hyq run --seeds`.
     out = tmp_path / "seeds"
-    subprocess.run([str(batch.HYQ), "run", "--seeds", "2", "--vx", "0.5", "--duration", "2", "--out", str(out), "--json"],
+    subprocess.run([str(batch.HYQ), "run", "--seeds", "2", "--vx", "0.5", "--duration", "3", "--set", "correction.mode=0",
+                    "--out", str(out), "--json"],
                    check=True, capture_output=True, cwd=batch.ROOT)
     rows_cli = [json.loads(l) for l in (out / "runs.jsonl").read_text().splitlines()]
     assert [r["speed_mean"] for r in rows_cli] == [r["speed_mean"] for r in rows[1:]]
@@ -200,3 +201,18 @@ def test_runs_in_an_independent_master_libcosim():
     knee = obs.last_real_values(slave_index=idx, variable_references=[refs["joint.LF_KFE.torque"]])[0]
     # The default inputs stand: the front knee carries weight, within the torque limit.
     assert 5 < abs(knee) <= 150
+
+
+def test_bad_numbers_are_argument_errors_and_a_failed_loop_is_no_fall():
+    from hyq_vfa import batch, closed_loop, cosim, ssp, study, trial_fmu
+
+    for main, args in [(trial_fmu.main, ["--simulate", "nan"]), (closed_loop.main, ["--duration", "inf"]),
+                       (cosim.main, ["--stop-time", "0"]), (ssp.main, ["--step", "-1"]),
+                       (batch.main, ["--trials", "0"]), (batch.main, ["--workers", "0"]),
+                       (study.main, ["studies/bench.toml", "--dask", "local", "--chunk", "0"])]:
+        with pytest.raises(SystemExit) as e:
+            main(args)
+        assert e.value.code == 2, (main, args)
+    # A loop that could not run (no such scene) is a failure, never a fall.
+    r = closed_loop.run(scene="no_such_scene", duration=0.5)
+    assert r["failure"] and r["fell"] is False, r

@@ -478,8 +478,18 @@ impl<'a> Instance<'a> {
         let v = self.fmu.description.variable(name)?.clone();
         match v.scalar_type {
             ScalarType::Real => self.set_real(&[v.vr], &[value])?,
-            ScalarType::Integer => self.set_integer(&[v.vr], &[value.round() as i32])?,
-            ScalarType::Boolean => self.set_boolean(&[v.vr], &[value != 0.0])?,
+            ScalarType::Integer => {
+                if !(value.fract() == 0.0 && (i32::MIN as f64..=i32::MAX as f64).contains(&value)) {
+                    bail!("{name} is an Integer: {value} is not one");
+                }
+                self.set_integer(&[v.vr], &[value as i32])?
+            }
+            ScalarType::Boolean => {
+                if value != 0.0 && value != 1.0 {
+                    bail!("{name} is a Boolean: {value} is neither 0 nor 1");
+                }
+                self.set_boolean(&[v.vr], &[value != 0.0])?
+            }
             ScalarType::String => bail!("{name} is a String variable"),
         }
         Ok(())

@@ -327,6 +327,11 @@ impl Study {
     /// Every value in its range, every mode known: a study that cannot run stops here,
     /// before its first trial.
     pub fn check(&self) -> Result<()> {
+        // The name is the default output folder's (out/study/NAME): one plain component.
+        let plain = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.';
+        if !self.name.chars().all(plain) || !self.name.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+            bail!("name = {:?}: letters, digits, '_', '-' and '.', starting with a letter or digit (it names the output folder)", self.name);
+        }
         if self.modes.is_empty() {
             bail!("modes: name at least one of off, cnn, heuristic");
         }
@@ -636,6 +641,9 @@ payload_kg = [0, 10]
         assert!(bad("family = \"mixed\"", "family = \"ramp\"").contains("ramp"));
         assert!(bad("trials = 10", "trials = 10\nwind = 3").contains("wind"));
         assert!(bad("trials = 10", "trials = 0").contains("trials"));
+        for name in ["../../tmp/x", "/tmp/x", "", ".hidden"] {
+            assert!(bad("name = \"t\"", &format!("name = {name:?}")).contains("name ="), "{name}");
+        }
         let contact = |c: &str| Study::parse(&format!("{GAP}[contact]\n{c}\n"));
         assert!(contact("condim = 5").unwrap_err().to_string().contains("contact.condim"));
         assert!(contact("cone = \"round\"").unwrap_err().to_string().contains("round"));
