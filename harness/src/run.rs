@@ -515,6 +515,9 @@ fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> R
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
+    if let Some(p) = args.push.filter(|p| p.start >= args.duration) {
+        anyhow::bail!("the push starts at {} s, not before the run's end at {} s", p.start, args.duration);
+    }
     let first = args.seed.unwrap_or(0);
     let Some(last) = first.checked_add(args.seeds - 1) else {
         anyhow::bail!("seeds {first} and the {} after it pass the largest seed, {}", args.seeds - 1, u64::MAX);

@@ -152,6 +152,7 @@ fn run_arguments_that_cannot_make_a_run_are_refused_before_it() {
         (vec!["--settle", "NaN"], "settle time"),
         (vec!["--seeds", "3", "--seed", "18446744073709551614"], "pass the largest seed"),
         (vec!["--duration", "2", "--set", "correction.mode=1.5"], "correction.mode is an Integer"),
+        (vec!["--duration", "1", "--push", "5,100,0,0,0.1"], "the push starts at 5 s"),
     ] {
         let o = hyq_status(&[&["run", "--out", dir.path().join("r").to_str().unwrap()], &args[..]].concat(), dir.path());
         let err = String::from_utf8_lossy(&o.stderr);

@@ -26,3 +26,13 @@ def positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"{text} must be 1 or more")
     return v
+
+
+def existing_file(text: str):
+    """A path to a file that is there (an FMU, an SSP, a log)."""
+    import pathlib
+
+    p = pathlib.Path(text)
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"{text}: no such file")
+    return p

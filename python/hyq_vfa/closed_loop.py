@@ -20,7 +20,7 @@ import time
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Real, fmi2ValueReference
-from hyq_vfa.cli import positive_float
+from hyq_vfa.cli import existing_file, positive_float
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DEFAULT_FMU = ROOT / "target" / "fmu" / "hyq_vfa.fmu"
@@ -198,8 +198,8 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--fmu", default=str(DEFAULT_FMU))
-    ap.add_argument("--plant", default=str(DEFAULT_PLANT), help="the plant FMU")
+    ap.add_argument("--fmu", type=existing_file, default=str(DEFAULT_FMU))
+    ap.add_argument("--plant", type=existing_file, default=str(DEFAULT_PLANT), help="the plant FMU")
     ap.add_argument("--scene", default="flat", help="a shipped scene (flat, step, gap) or an MJCF file that includes HyQ")
     ap.add_argument("--duration", type=positive_float, default=10.0)
     ap.add_argument("--push", help="T,FX,FY,FZ,DURATION")
@@ -221,7 +221,8 @@ def main(argv=None) -> int:
     r = run(a.fmu, a.scene, a.duration, push, vx=a.vx, trot=a.trot, correction=a.correction, plant_path=pathlib.Path(a.plant),
             perception=a.perception, perception_noise=a.perception_noise, drift=a.drift, seed=a.seed)
     if a.json:
-        print(json.dumps(r))
+        # JSON has no NaN: what was not measured is null, as `hyq run --json` writes it.
+        print(json.dumps({k: None if isinstance(v, float) and v != v else v for k, v in r.items()}))
     else:
         for k, v in r.items():
             print(f"{k:<22} {v}")

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 import time
+import sys
 from pathlib import Path
 
 from fmpy import read_model_description
 
 from .trial_fmu import CONTROLLER, PARAMETERS, PLANT, connections, report
-from hyq_vfa.cli import positive_float
+from hyq_vfa.cli import existing_file, positive_float
 
 ROOT = Path(__file__).resolve().parents[2]
 FMUS = ROOT / "target/fmu"
@@ -112,15 +113,18 @@ def run(controller_fmu: Path = FMUS / "hyq_vfa.fmu", plant_fmu: Path = FMUS / "h
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--controller", type=Path, default=FMUS / "hyq_vfa.fmu", help="with --map reals")
-    p.add_argument("--plant", type=Path, default=FMUS / "hyq_plant.fmu", help="with --map reals")
-    p.add_argument("--ssp", type=Path, default=FMUS / "hyq_trial_packed.ssp", help="with --map packed")
+    p.add_argument("--controller", type=existing_file, default=FMUS / "hyq_vfa.fmu", help="with --map reals")
+    p.add_argument("--plant", type=existing_file, default=FMUS / "hyq_plant.fmu", help="with --map reals")
+    p.add_argument("--ssp", type=existing_file, default=FMUS / "hyq_trial_packed.ssp", help="with --map packed")
     p.add_argument("--map", choices=["packed", "reals"], default="packed",
                    help="the map as map.packed through libcosim's SSP reader, or as 5,123 Real connections")
     p.add_argument("--stop-time", type=positive_float, default=15.0)
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    report(run(a.controller, a.plant, a.stop_time, a.map, a.ssp), a.json)
+    try:
+        report(run(a.controller, a.plant, a.stop_time, a.map, a.ssp), a.json)
+    except RuntimeError as e:  # what libcosim refused, with its reason
+        sys.exit(f"cosim: {e}")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
 
 from .trial_fmu import report
-from hyq_vfa.cli import positive_float
+from hyq_vfa.cli import existing_file, positive_float
 
 ROOT = Path(__file__).resolve().parents[2]
 SSP = ROOT / "target/fmu/hyq_trial.ssp"
@@ -57,7 +57,7 @@ def run(ssp: Path, stop_time: float, step: float) -> dict:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--ssp", type=Path, default=SSP)
+    p.add_argument("--ssp", type=existing_file, default=SSP)
     p.add_argument("--stop-time", type=positive_float, default=10.0)
     p.add_argument("--step", type=positive_float, default=0.001)
     p.add_argument("--json", action="store_true")

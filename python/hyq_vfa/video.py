@@ -167,6 +167,10 @@ def main(argv=None) -> int:
     except Exception as e:  # a video that cannot be made is reported, with its reason
         print(f"video: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
+    # The writer can fail without raising (ffmpeg's exit, no frame at all): the file says.
+    if n == 0 or not a.out.is_file() or a.out.stat().st_size == 0:
+        print(f"video: {a.out} was not written ({n} frames rendered)", file=sys.stderr)
+        return 1
     print(f"video: {n} frames -> {a.out}")
     return 0
 
