@@ -134,28 +134,25 @@ impl PerceptionArgs {
     }
 }
 
-fn parse_scale(s: &str) -> Result<f64, String> {
+/// `s` as a number that passes `ok`, else the reason ("'s' must be {what}").
+pub(crate) fn number(s: &str, ok: impl Fn(f64) -> bool, what: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(k) if k.is_finite() && k >= 0.0 => Ok(k),
-        Ok(_) => Err(format!("'{s}' must be a finite multiple, 0 or more")),
+        Ok(v) if ok(v) => Ok(v),
+        Ok(_) => Err(format!("'{s}' must be {what}")),
         Err(e) => Err(format!("'{s}': {e}")),
     }
 }
 
+fn parse_scale(s: &str) -> Result<f64, String> {
+    number(s, |k| k.is_finite() && k >= 0.0, "a finite multiple, 0 or more")
+}
+
 fn parse_duration(s: &str) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|e| format!("'{s}': {e}"))?;
-    if !(v > 0.0 && v <= 3600.0) {
-        return Err(format!("{s} s: a run lasts more than 0 and at most 3600 s"));
-    }
-    Ok(v)
+    number(s, |v| v > 0.0 && v <= 3600.0, "a run's length: more than 0 and at most 3600 s")
 }
 
 fn parse_settle(s: &str) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|e| format!("'{s}': {e}"))?;
-    if !(v.is_finite() && v >= 0.0) {
-        return Err(format!("{s} s: the settle time is a finite number of seconds, 0 or more"));
-    }
-    Ok(v)
+    number(s, |v| v.is_finite() && v >= 0.0, "a settle time: a finite number of seconds, 0 or more")
 }
 
 fn parse_parameter(s: &str) -> Result<(String, f64), String> {

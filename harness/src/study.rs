@@ -44,8 +44,8 @@ pub struct StudyArgs {
     #[arg(long)]
     pub resume: bool,
     /// Worker processes [default: the cores].
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..1025))]
-    pub jobs: Option<u64>,
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..1025))]
+    pub jobs: Option<usize>,
     /// Wall-clock limit of one trial in one mode, s (1 or more): past it the trial is a
     /// failed row.
     #[arg(long, default_value_t = 600.0, value_parser = parse_timeout)]
@@ -174,7 +174,7 @@ pub fn run(a: StudyArgs) -> Result<()> {
         .filter(|j| !done.contains(j) && !a.report)
         .collect();
     let total = jobs.len();
-    let workers = a.jobs.map(|j| j as usize).unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).clamp(1, total.max(1));
+    let workers = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).clamp(1, total.max(1));
     eprintln!(
         "study {}: {} trials x {} modes, {} done before, {} to run on {} workers -> {}",
         study.name,
@@ -246,11 +246,7 @@ fn versions(fmu: &Fmu, path: &Path) -> Result<Versions> {
 }
 
 fn parse_timeout(s: &str) -> std::result::Result<f64, String> {
-    let v: f64 = s.parse().map_err(|e| format!("'{s}': {e}"))?;
-    if !(v.is_finite() && v >= 1.0) {
-        return Err(format!("{s} s: a trial's time-out is a finite number of seconds, 1 or more"));
-    }
-    Ok(v)
+    crate::run::number(s, |v| v.is_finite() && v >= 1.0, "a trial's time-out: a finite number of seconds, 1 or more")
 }
 
 /// Take the output folder for this study: record it in a fresh folder, or check that the

@@ -23,16 +23,14 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import json
-import os
 import pathlib
-import signal
 import subprocess
 import sys
 import tempfile
 
 from tqdm import tqdm
 
-from hyq_vfa.study import Bundle, _die_with_parent, bundle_bytes
+from hyq_vfa.study import Bundle, _die_with_parent, bundle_bytes, bundle_env, kill_group
 from hyq_vfa.cli import positive_float, positive_int
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -61,15 +59,13 @@ def trial(seed: int, args: dict, bundle: str | None = None) -> dict:
         env = None
         if bundle:
             cmd += ["--root", str(root), "--fmu", str(root / "hyq_vfa.fmu")]
-            env = {k: v for k, v in os.environ.items() if k not in ("HYQ_ROOT", "HYQ_FMU")}
-            env["LD_LIBRARY_PATH"] = str(root / "lib") + os.pathsep + env.get("LD_LIBRARY_PATH", "")
+            env = bundle_env(root)
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                                 cwd=tempfile.gettempdir() if bundle else ROOT, preexec_fn=_die_with_parent)
         try:
             out, err = proc.communicate(timeout=args["timeout"])
         except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
+            kill_group(proc)
             return {"seed": seed, "failure": f"timed out after {args['timeout']:.0f} s"}
         if proc.returncode != 0:
             return {"seed": seed, "failure": (err.strip() or f"exit code {proc.returncode}")[-500:]}

@@ -77,6 +77,22 @@ class Bundle(WorkerPlugin):
         pass
 
 
+def bundle_env(bundle: pathlib.Path) -> dict:
+    """The environment for the bundle's `hyq`: its libmujoco first, no checkout's paths."""
+    env = {k: v for k, v in os.environ.items() if k not in ("HYQ_ROOT", "HYQ_FMU")}
+    env["LD_LIBRARY_PATH"] = str(bundle / "lib") + os.pathsep + env.get("LD_LIBRARY_PATH", "")
+    return env
+
+
+def kill_group(proc) -> None:
+    """Kill a child started with `_die_with_parent` and everything it started, and reap it."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+
+
 def _die_with_parent():
     """In the child before exec: a process group of its own, SIGKILL when the parent dies."""
     os.setpgrp()
@@ -92,11 +108,7 @@ class Runner:
     def __init__(self, bundle: pathlib.Path, study_file: pathlib.Path, trials: int):
         self.cmd = [str(bundle / "bin" / "hyq"), "--root", str(bundle), "study", str(study_file), "--worker",
                     "--trials", str(trials), "--fmu", str(bundle / "hyq_vfa.fmu")]
-        env = dict(os.environ)
-        env["LD_LIBRARY_PATH"] = str(bundle / "lib") + os.pathsep + env.get("LD_LIBRARY_PATH", "")
-        env.pop("HYQ_ROOT", None)
-        env.pop("HYQ_FMU", None)
-        self.env = env
+        self.env = bundle_env(bundle)
         self.proc = None
 
     def _start(self):
@@ -111,11 +123,7 @@ class Runner:
 
     def kill(self):
         if self.proc is not None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            self.proc.wait()
+            kill_group(self.proc)
             self.proc = None
 
     def run(self, k: int, mode: str, timeout: float) -> str | None:

@@ -389,7 +389,7 @@ impl<M: Model> Instance<M> {
             return Err(Logged);
         }
         let access = v.access(VarType::Real);
-        if let Some(vr) = (0..v.real.len()).find(|&vr| access[vr].causality != Causality::Output && !access[vr].accepts(wire.io.real[vr])) {
+        if let Some(vr) = (0..v.real.len()).find(|&vr| access[vr].causality != Causality::Output && !crate::real_accepted(wire.io.real[vr], access[vr].accepts_nan)) {
             self.logger.error(&format!("fmi2DeSerializeFMUstate: {} = {} in the state, which fmi2SetReal refuses", v.real[vr].name, wire.io.real[vr]));
             return Err(Logged);
         }

@@ -46,11 +46,6 @@ impl Access {
     fn of(v: &Variable) -> Self {
         Self { causality: v.causality, variability: v.variability, accepts_nan: v.accepts_nan }
     }
-
-    /// Whether a Real input or parameter may take `x` ([`real_accepted`]).
-    pub fn accepts(&self, x: f64) -> bool {
-        real_accepted(x, self.accepts_nan)
-    }
 }
 
 /// Whether a Real may take `x`: finite, or NaN (unknown) where the variable says so.

@@ -169,7 +169,6 @@ impl Plant {
         f[3..].fill(0.0);
     }
 
-    /// One physics step; an error if the state is no longer finite.
     /// How often MuJoCo has warned of a bad position, velocity, acceleration or control.
     fn instability_warnings(&self) -> [i32; 4] {
         use mujoco_rs::mujoco_c::mjtWarning::{mjWARN_BADCTRL, mjWARN_BADQACC, mjWARN_BADQPOS, mjWARN_BADQVEL};
@@ -177,6 +176,7 @@ impl Plant {
         [mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_BADCTRL].map(|k| w[k as usize].number)
     }
 
+    /// One physics step; an error if MuJoCo found the state bad or it ran away.
     pub fn step(&mut self) -> Result<()> {
         let before = self.instability_warnings();
         self.data.step();
