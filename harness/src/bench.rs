@@ -28,8 +28,8 @@ use std::time::Instant;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// Templates to time (generated with the default mix).
-    #[arg(long, default_value_t = 2000)]
+    /// Templates to time (generated with the default mix; 1 to 10 million).
+    #[arg(long, default_value_t = 2000, value_parser = hyq_training::args::templates::<u64>)]
     pub count: u64,
     /// Seed of the generated templates (printed).
     #[arg(long, default_value_t = 1)]
@@ -43,8 +43,9 @@ pub struct BenchArgs {
     /// CNN weights to time [default: models/cnn/cnn.safetensors, skipped when absent].
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Passes over the templates for the CNN timings (its per-call time is short).
-    #[arg(long, default_value_t = 5)]
+    /// Passes over the templates for the fast heuristics' and the CNN's timings (their
+    /// per-call time is short; 1 to 1000).
+    #[arg(long, default_value_t = 5, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1000))]
     pub repeat: usize,
 }
 

@@ -14,15 +14,16 @@ pub struct CameraArgs {
     /// Scene: flat, step, gap, or a path to an MJCF scene file.
     #[arg(long, default_value = "gap")]
     pub scene: String,
-    /// Move the robot this far forward from its start pose first, m (negative: back).
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    /// Move the robot this far forward from its start pose first, m (negative: back; within
+    /// 1 km, where the plant counts a position as diverged).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = parse_x)]
     pub x: f64,
     /// Sensor noise as a multiple of the nominal model (0: a perfect sensor).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = crate::run::parse_scale)]
     pub noise: f64,
     /// One ray per SUBSAMPLE x SUBSAMPLE pixels (1: the sensor's full 640 x 480; the
-    /// closed loop uses 12).
-    #[arg(long, default_value_t = 1)]
+    /// closed loop uses 12; at most 480, one row of rays).
+    #[arg(long, default_value_t = 1, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=480))]
     pub subsample: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -34,7 +35,13 @@ pub struct CameraArgs {
     pub json: bool,
 }
 
+fn parse_x(s: &str) -> Result<f64, String> {
+    crate::run::number(s, |x| x.is_finite() && x.abs() <= 1000.0, "a finite distance within 1000 m")
+}
+
 pub fn run(a: CameraArgs) -> Result<()> {
+    let path = a.out.join("depth.png");
+    hyq_training::output::writable(&path)?;
     let mut plant = Plant::load(&scene_path(&a.scene))?;
     plant.perturb_start(a.x, 0.0, 0.0);
     let params = CameraParams { subsample: a.subsample, ..CameraParams::default() };
@@ -46,8 +53,6 @@ pub fn run(a: CameraArgs) -> Result<()> {
     let kinds: Vec<Return> = camera.returns().map(|r| r.0).collect();
     let count = |k: Return| kinds.iter().filter(|x| **x == k).count();
     let robot: Vec<bool> = kinds.iter().map(|k| *k == Return::Robot).collect();
-    std::fs::create_dir_all(&a.out)?;
-    let path = a.out.join("depth.png");
     let scale = (1280 / cols.max(1)).clamp(1, 16) as u32;
     // The ramp spans the depths seen (within the sensor's range), for contrast.
     let seen = camera.depth().iter().copied().filter(|d| d.is_finite());

@@ -28,13 +28,13 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 10.0, value_parser = parse_duration)]
     pub duration: f64,
     /// Commanded forward velocity, m/s (any velocity command makes HyQ trot).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = finite)]
     pub vx: f64,
     /// Commanded lateral velocity, m/s.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = finite)]
     pub vy: f64,
     /// Commanded yaw rate, rad/s.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = finite)]
     pub yaw_rate: f64,
     /// Trot even at zero velocity command.
     #[arg(long)]
@@ -134,21 +134,13 @@ impl PerceptionArgs {
     }
 }
 
-/// `s` as a number that passes `ok`, else the reason ("'s' must be {what}").
-pub(crate) fn number(s: &str, ok: impl Fn(f64) -> bool, what: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if ok(v) => Ok(v),
-        Ok(_) => Err(format!("'{s}' must be {what}")),
-        Err(e) => Err(format!("'{s}': {e}")),
-    }
-}
+/// The command lines' one number parser (the study's time-out is one too).
+pub(crate) use hyq_training::args::number;
+use hyq_training::args::{duration as parse_duration, finite};
 
-fn parse_scale(s: &str) -> Result<f64, String> {
+/// A multiple of a nominal model (the camera's noise, the pose estimate's drift).
+pub(crate) fn parse_scale(s: &str) -> Result<f64, String> {
     number(s, |k| k.is_finite() && k >= 0.0, "a finite multiple, 0 or more")
-}
-
-fn parse_duration(s: &str) -> Result<f64, String> {
-    number(s, |v| v > 0.0 && v <= 3600.0, "a run's length: more than 0 and at most 3600 s")
 }
 
 fn parse_settle(s: &str) -> Result<f64, String> {
@@ -482,6 +474,8 @@ const BLUE: RGBColor = RGBColor(31, 119, 180);
 const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
 
 fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> Result<()> {
+    // A folder it cannot write in: the reason, not the drawing library's debug text.
+    hyq_training::output::writable(&out.join("trunk_height.png"))?;
     let pts = |f: &dyn Fn(&Sample) -> (f64, f64)| trace.samples.iter().step_by(5).map(f).collect::<Vec<_>>();
     plot::lines(
         &out.join("trunk_height.png"),

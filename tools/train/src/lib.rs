@@ -2,6 +2,7 @@
 //! heuristics) and the CNN's dataset, training (candle) and evaluation. No product crate
 //! depends on this one; the FMU only reads the weights file it writes.
 
+pub mod args;
 pub mod cnn;
 pub mod heuristic;
 pub mod output;

@@ -44,8 +44,8 @@ fn or_root(p: &Option<PathBuf>, default: &str) -> PathBuf {
 
 #[derive(Args, Debug, Clone)]
 pub struct DatasetArgs {
-    /// Artificial templates to generate (the generator's default mix).
-    #[arg(long, default_value_t = DEFAULT_ARTIFICIAL)]
+    /// Artificial templates to generate (the generator's default mix; 0 to 10 million).
+    #[arg(long, default_value_t = DEFAULT_ARTIFICIAL, value_parser = crate::args::templates_or_none)]
     pub artificial: u64,
     /// Template files to merge in (e.g. from `hyq templates collect`); labelled with the heuristics.
     #[arg(long, num_args = 1..)]
@@ -82,8 +82,8 @@ pub struct TrainArgs {
     /// Built from --artificial/--collected/--seed when missing or when either is given.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Build the dataset with this many artificial templates first [default when missing: 40000].
-    #[arg(long)]
+    /// Build the dataset with this many artificial templates first (0 to 10 million) [default when missing: 40000].
+    #[arg(long, value_parser = crate::args::templates_or_none)]
     pub artificial: Option<u64>,
     /// Build the dataset with these template files merged in first.
     #[arg(long, num_args = 1..)]
@@ -98,22 +98,26 @@ pub struct TrainArgs {
     /// The network: comma list of 1 x 1 layers Ck1, `g` (clearance planes in), `c` (criteria head); see hyq_foothold::cnn.
     #[arg(long, default_value = DEFAULT_ARCH)]
     pub arch: String,
-    #[arg(long, default_value_t = DEFAULT_EPOCHS)]
+    /// Passes over the training half (1 or more).
+    #[arg(long, default_value_t = DEFAULT_EPOCHS, value_parser = crate::args::one_or_more::<usize>)]
     pub epochs: usize,
-    #[arg(long, default_value_t = 128)]
+    /// Templates per optimiser step (1 or more).
+    #[arg(long, default_value_t = 128, value_parser = crate::args::one_or_more::<usize>)]
     pub batch: usize,
-    #[arg(long, default_value_t = 5e-3)]
+    /// Learning rate (a finite number above 0).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 5e-3, value_parser = crate::args::positive)]
     pub lr: f64,
     /// Logit above which the FMU counts a cell as safe [default: chosen on the training half,
     /// maximising 2 x safe % + optimal %: for a criteria head one offset per criterion,
-    /// folded into the head's biases (threshold 0); otherwise the grid -1..4 step 0.25].
-    #[arg(long)]
+    /// folded into the head's biases (threshold 0); otherwise the grid -1..4 step 0.25]; finite.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::args::finite_f32)]
     pub threshold: Option<f32>,
-    /// Loss weight of unsafe cells near enough the centre to steal the choice (safe ones weigh 1).
-    #[arg(long, default_value_t = 3.0)]
+    /// Loss weight of unsafe cells near enough the centre to steal the choice (safe ones
+    /// weigh 1); finite, 0 or more.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 3.0, value_parser = crate::args::weight)]
     pub unsafe_weight: f32,
-    /// Train on the first N training templates only (quick runs).
-    #[arg(long)]
+    /// Train on the first N training templates only (quick runs; 1 or more).
+    #[arg(long, value_parser = crate::args::one_or_more::<usize>)]
     pub limit: Option<usize>,
     /// Weights file to write [default: models/cnn/cnn.safetensors].
     #[arg(long)]
@@ -172,6 +176,13 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     if a.epochs == 0 || a.batch == 0 {
         anyhow::bail!("--epochs and --batch must be at least 1");
     }
+    let out = or_root(&a.out, WEIGHTS);
+    let plot = a.plot.clone().unwrap_or_else(|| out.with_file_name(format!("{}_training.png", stem(&out))));
+    let loss_png = plot.with_file_name(format!("{}_loss.png", stem(&plot)));
+    // What it writes, checked before the dataset and the training rather than after them.
+    for path in [&out, &plot, &loss_png] {
+        crate::output::writable(path)?;
+    }
     let dir = or_root(&a.data, DATA_DIR);
     let swing = a.judged_swing.unwrap_or_default();
     let recipe = (a.artificial.is_some() || !a.collected.is_empty())
@@ -189,8 +200,6 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
     if let Some(n) = a.limit {
         train_set.truncate(n);
     }
-    let out = or_root(&a.out, WEIGHTS);
-    let plot = a.plot.clone().unwrap_or_else(|| out.with_file_name(format!("{}_training.png", stem(&out))));
     let config = train::TrainConfig {
         arch: arch.clone(),
         seed: a.seed,
@@ -265,7 +274,6 @@ pub fn train_run(a: &TrainArgs) -> Result<TrainSummary> {
         color,
     };
     use plotters::style::colors::{BLUE, GREEN, RED};
-    let loss_png = plot.with_file_name(format!("{}_loss.png", stem(&plot)));
     hyq_plot::lines(&loss_png, "CNN training loss (weighted BCE)", "epoch", "loss", &[series("train loss", |e| e.loss, BLUE)], None)?;
     hyq_plot::lines(
         &plot,
@@ -314,8 +322,8 @@ pub struct EvaluateArgs {
     /// Evaluate these template files instead (labelled with the heuristics when they are not).
     #[arg(long, num_args = 1..)]
     pub templates: Vec<PathBuf>,
-    /// Override the weights' safety threshold (logit), to explore the trade-off.
-    #[arg(long)]
+    /// Override the weights' safety threshold (logit, finite), to explore the trade-off.
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::args::finite_f32)]
     pub threshold: Option<f32>,
     /// Print one JSON object instead of tables.
     #[arg(long)]
@@ -427,7 +435,7 @@ pub fn evaluate_run(a: &EvaluateArgs) -> Result<Evaluation> {
         let same = matches!((&stored, &recorded), (Some(s), Some(r)) if s.same_data(r));
         if stored.is_none() || (recorded.is_some() && !same) {
             let r = recorded.ok_or_else(|| anyhow!("{} records no dataset recipe; pass --templates", weights.display()))?;
-            eprintln!("the held-out half of {} is not in {}: rebuilding it from its recipe {r:?}", weights.display(), dir.display());
+            eprintln!("the held-out half of {} is not in {}: rebuilding it from its recipe {}", weights.display(), dir.display(), serde_json::to_string(&r)?);
             data::build(&r, &dir)?;
         }
         let set = TemplateSet::read(&test_path)?;

@@ -1,7 +1,7 @@
 //! The network in candle (training and the reference forward pass), its seeded
 //! initialisation, and its export to the FMU's weights format (`hyq_foothold::cnn`).
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use hyq_foothold::clearance::{ClearanceTable, CLEARANCE_PLANES};
 use hyq_foothold::cnn::{self, Arch, Cnn, NamedTensor};
@@ -196,12 +196,10 @@ impl Net {
         meta.insert("threshold".into(), threshold.to_string());
         meta.insert("margin_cells".into(), self.margin.to_string());
         meta.insert(cnn::JUDGED_SWING.into(), self.judged_swing.name().into());
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-        let tmp = path.with_extension("safetensors.partial");
-        safetensors::serialize_to_file(views, &Some(meta), &tmp).map_err(|e| anyhow!("cannot write {}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
+        crate::output::create_parent(path)?;
+        crate::output::write_whole(path, |tmp| {
+            safetensors::serialize_to_file(views, &Some(meta), tmp).map_err(|e| anyhow!("cannot write {}: {e}", tmp.display()))
+        })
     }
 
     /// The candle twin of a loaded FMU network (same tensors), for the comparison of the two forward passes.

@@ -21,8 +21,9 @@ use std::time::Instant;
 pub struct CheckArgs {
     /// Template sets to check besides the generated ones (e.g. collected in simulation).
     pub files: Vec<PathBuf>,
-    /// Generated templates of each terrain kind alone, and as many of the default mix.
-    #[arg(long, default_value_t = 14_000)]
+    /// Generated templates of each terrain kind alone, and as many of the default mix (0:
+    /// the files only; at most 10 million).
+    #[arg(long, default_value_t = 14_000, value_parser = crate::args::templates_or_none)]
     pub per_kind: u64,
     /// Seed of the generated templates.
     #[arg(long, default_value_t = 1)]

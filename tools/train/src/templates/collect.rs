@@ -4,7 +4,7 @@
 
 use super::dataset::TemplateSet;
 use super::generate::Terrain;
-use crate::output::{create_parent, progress_bar};
+use crate::output::{progress_bar, writable};
 use hyq_sim::closed_loop::{self, Diagnostics, LoopConfig};
 use hyq_sim::course;
 use fmi2_import::Fmu;
@@ -34,24 +34,24 @@ pub struct CollectArgs {
 /// missing file can be collected again.
 #[derive(Args, Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Collection {
-    /// Templates to collect (runs continue until there are at least this many).
-    #[arg(long)]
+    /// Templates to collect (runs continue until there are at least this many; 1 to 10 million).
+    #[arg(long, value_parser = crate::args::templates::<usize>)]
     pub count: usize,
     /// Seed: course k of this collection is random course seed * 1000 + k (printed).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Simulated time per course, s.
-    #[arg(long, default_value_t = DEFAULT_DURATION)]
+    /// Simulated time per course, s (more than 0, at most 3600).
+    #[arg(long, default_value_t = DEFAULT_DURATION, value_parser = crate::args::duration)]
     pub duration: f64,
-    /// Forward velocity, m/s.
-    #[arg(long, default_value_t = DEFAULT_VX)]
+    /// Forward velocity, m/s (finite).
+    #[arg(long, allow_negative_numbers = true, default_value_t = DEFAULT_VX, value_parser = crate::args::finite)]
     pub vx: f64,
     /// Foothold correction while collecting (0 off, 1 CNN, 2 heuristics): corrected
     /// runs get further over the obstacles.
-    #[arg(long, default_value_t = DEFAULT_CORRECTION)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = DEFAULT_CORRECTION, value_parser = clap::value_parser!(i32).range(0..=2))]
     pub correction: i32,
-    /// Sampling interval during a swing, s.
-    #[arg(long, default_value_t = DEFAULT_EVERY)]
+    /// Sampling interval during a swing, s (above 0).
+    #[arg(long, allow_negative_numbers = true, default_value_t = DEFAULT_EVERY, value_parser = crate::args::positive)]
     pub every: f64,
 }
 
@@ -145,6 +145,8 @@ pub fn collect_cmd(args: &CollectArgs) -> Result<TemplateSet> {
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
+    // Refused before the simulation: a folder, or a place it cannot write.
+    writable(&args.out)?;
     let fmu = Fmu::load(&args.fmu).with_context(|| format!("collecting needs the packaged FMU {} (`hyq package`)", args.fmu.display()))?;
     let dir = tempfile::tempdir()?;
     eprintln!("collecting {} templates in simulation, seed {} (courses {}000..)", a.count, a.seed, a.seed);
@@ -183,7 +185,6 @@ pub fn collect_cmd(args: &CollectArgs) -> Result<TemplateSet> {
         ("source".to_string(), format!("hyq templates collect (MuJoCo trot at {} m/s, correction mode {})", a.vx, a.correction)),
     ]);
     let set = TemplateSet::new(templates, Some(terrain), metadata);
-    create_parent(&args.out)?;
     set.write(&args.out)?;
     eprintln!("wrote {} templates from {k} courses to {}", set.len(), args.out.display());
     Ok(set)

@@ -201,9 +201,9 @@ impl TemplateSet {
         metadata.insert("legs".into(), Leg::ALL.map(Leg::name).join(","));
         metadata
             .insert("criteria".into(), Criterion::ALL.iter().map(|c| format!("{}={}", c.name(), c.bit())).collect::<Vec<_>>().join(","));
-        let tmp = path.with_extension("safetensors.partial");
-        safetensors::serialize_to_file(views, &Some(metadata), &tmp).map_err(|e| anyhow!("cannot write {}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
+        crate::output::write_whole(path, |tmp| {
+            safetensors::serialize_to_file(views, &Some(metadata), tmp).map_err(|e| anyhow!("cannot write {}: {e}", tmp.display()))
+        })
     }
 }
 

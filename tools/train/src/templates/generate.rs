@@ -135,8 +135,9 @@ impl Default for GeneratorConfig {
 
 impl GeneratorConfig {
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.max_height.is_finite() && self.max_height >= 0.05) {
-            return Err(format!("max height must be at least 0.05 m, got {}", self.max_height));
+        // Past a metre every obstacle is taller than the leg: the labels would not change.
+        if !(0.05..=1.0).contains(&self.max_height) {
+            return Err(format!("max height must be within 0.05 .. 1 m, got {}", self.max_height));
         }
         if !(self.noise.is_finite() && (0.0..=0.05).contains(&self.noise)) {
             return Err(format!("noise must be within 0 .. 0.05 m, got {}", self.noise));

@@ -14,7 +14,7 @@ pub mod label;
 pub mod show;
 
 use crate::heuristic;
-use crate::output::{create_parent, progress_bar};
+use crate::output::{progress_bar, writable};
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use dataset::TemplateSet;
@@ -39,8 +39,8 @@ pub enum TemplatesCmd {
 
 #[derive(Args, Debug)]
 pub struct GenerateArgs {
-    /// Number of templates.
-    #[arg(long)]
+    /// Number of templates (1 to 10 million).
+    #[arg(long, value_parser = crate::args::templates::<u64>)]
     pub count: u64,
     /// Seed of the random generator (printed; the same seed gives the same file).
     #[arg(long, default_value_t = 1)]
@@ -51,7 +51,7 @@ pub struct GenerateArgs {
     /// Relative weights of the terrain kinds: flat, rough, bar, gap, block, stairs.
     #[arg(long, default_value_t = Mix::default())]
     pub mix: Mix,
-    /// Tallest bar, block or riser, m.
+    /// Tallest bar, block or riser, m (0.05 to 1).
     #[arg(long, default_value_t = GeneratorConfig::default().max_height)]
     pub max_height: f64,
     /// Half-width of the uniform height noise of the simulated map, m.
@@ -104,6 +104,8 @@ pub fn generate_cmd(a: &GenerateArgs) -> Result<TemplateSet> {
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
+    // Refused before the templates are made: a folder, or a place it cannot write.
+    writable(&a.out)?;
     let config = GeneratorConfig { mix: a.mix.clone(), max_height: a.max_height, noise: a.noise, ..Default::default() };
     let generator = Generator::new(a.seed, config.clone()).map_err(|e| anyhow::anyhow!("{e}"))?;
     println!("generating {} templates, seed {}, mix {}", a.count, a.seed, config.mix);
@@ -127,7 +129,6 @@ pub fn generate_cmd(a: &GenerateArgs) -> Result<TemplateSet> {
         ("source".to_string(), "hyq templates generate".to_string()),
     ]);
     let set = TemplateSet::new(templates, Some(terrain), metadata);
-    create_parent(&a.out)?;
     set.write(&a.out)?;
     println!("wrote {}", a.out.display());
     Ok(set)
@@ -141,7 +142,7 @@ fn label_cmd(a: &LabelArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     label::attach(&mut set, heuristic.reference(), &evaluations)?;
     let out = a.out.as_ref().unwrap_or(&a.file);
-    create_parent(out)?;
+    writable(out)?;
     set.write(out)?;
     let summary = label::LabelSummary { seconds, ..label::LabelSummary::of(&set, &evaluations) };
     if a.json {
@@ -160,7 +161,7 @@ fn show_cmd(a: &ShowArgs) -> Result<()> {
     };
     let terrain = set.terrain_name(a.index).map(|t| format!(", terrain {t}")).unwrap_or_default();
     let title = format!("{} #{}: leg {}{}", a.file.display(), a.index, template.leg.name(), terrain);
-    create_parent(&a.out)?;
+    writable(&a.out)?;
     let evaluation = show::draw(&a.out, &title, template, &heuristic::judging(a.judged_swing)?)?;
     match evaluation.optimal {
         Some(c) => println!("optimal cell (row {}, col {}); image {}", c.row, c.col, a.out.display()),
@@ -241,6 +242,8 @@ mod tests {
         let err = show_cmd(&ShowArgs { file: corrupt, index: 0, out: dir.path().join("x.png"), judged_swing: JudgedSwing::Arc }).unwrap_err();
         assert!(format!("{err:#}").contains("not a valid template set"), "{err:#}");
         assert!(generate_cmd(&GenerateArgs { count: 0, ..generate_args(dir.path(), 1) }).is_err());
-        assert!(generate_cmd(&GenerateArgs { max_height: -1.0, ..generate_args(dir.path(), 1) }).is_err());
+        for max_height in [-1.0, f64::NAN, 1e300] {
+            assert!(generate_cmd(&GenerateArgs { max_height, ..generate_args(dir.path(), 1) }).is_err(), "{max_height}");
+        }
     }
 }
