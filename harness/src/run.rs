@@ -505,7 +505,14 @@ fn plots(args: &RunArgs, trace: &Trace, terrain: &[(f64, f64)], out: &Path) -> R
     Ok(())
 }
 
+/// The records of the other commands' output folders (`hyq study`'s, see study.rs, and
+/// `python -m hyq_vfa.batch`'s), whose summary.json a run would write over.
+const FOREIGN_RECORDS: [(&str, &str); 2] = [("study.json", "hyq study"), ("batch.json", "python -m hyq_vfa.batch")];
+
 pub fn run(args: RunArgs) -> Result<()> {
+    if let Some((record, what)) = FOREIGN_RECORDS.iter().find(|(record, _)| args.out.join(record).exists()) {
+        anyhow::bail!("{} holds the output of {what} (its {record}): a run would write over its summary; use another --out", args.out.display());
+    }
     if let Some(p) = args.push.filter(|p| p.start >= args.duration) {
         anyhow::bail!("the push starts at {} s, not before the run's end at {} s", p.start, args.duration);
     }

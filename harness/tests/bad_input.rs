@@ -1,5 +1,6 @@
 //! Bad input on the command lines (target/release/hyq as a user runs it): numbers that
-//! cannot make a run, an output that is a folder and paths it cannot write are each refused with one plain line (no debug
+//! cannot make a run, an output that is a folder, a run into another command's output
+//! folder, and paths it cannot write are each refused with one plain line (no debug
 //! text, no panic) and a non-zero exit, before anything runs, and lose nothing.
 
 mod common;
@@ -103,6 +104,31 @@ fn numbers_that_cannot_make_a_run_are_refused_before_it() {
     // A negative threshold is a logit like any other, no longer taken for an option.
     let o = hyq(&["train", "--data", d, "--threshold", "-0.5", "--epochs", "0"], dir.path());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--epochs"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_run_into_a_study_or_batch_folder_is_refused_and_its_summary_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("t.toml");
+    std::fs::write(&file, "name = \"t\"\nseed = 1\ntrials = 1\nmodes = [\"off\"]\nduration = 2.5\n[course]\nfamily = \"mixed\"\n").unwrap();
+    let study = dir.path().join("study");
+    // --report records the study in the folder and writes its summary, running no trial.
+    let o = hyq(&["study", file.to_str().unwrap(), "--out", study.to_str().unwrap(), "--report", "--json"], dir.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = std::fs::read(study.join("summary.json")).unwrap();
+    let files = listing(&study);
+    for args in [vec!["--seeds", "2"], vec![]] {
+        refused(&[&["run", "--duration", "1", "--out", study.to_str().unwrap()], &args[..]].concat(), dir.path(), "holds the output of hyq study");
+    }
+    assert_eq!(std::fs::read(study.join("summary.json")).unwrap(), summary, "the study's summary is kept");
+    assert_eq!(listing(&study), files);
+    // The Python batch's folder (its record, batch.json) likewise.
+    let batch = dir.path().join("batch");
+    std::fs::create_dir(&batch).unwrap();
+    std::fs::write(batch.join("batch.json"), "{}").unwrap();
+    std::fs::write(batch.join("summary.json"), "the batch's").unwrap();
+    refused(&["run", "--seeds", "2", "--duration", "1", "--out", batch.to_str().unwrap()], dir.path(), "holds the output of python -m hyq_vfa.batch");
+    assert_eq!(std::fs::read_to_string(batch.join("summary.json")).unwrap(), "the batch's");
 }
 
 #[test]
