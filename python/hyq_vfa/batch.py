@@ -15,14 +15,19 @@ process group of its own that dies with its worker and is killed past `--timeout
 Writes OUT/batch.json (what the batch runs: scene, command, correction, perception; a folder
 refuses another batch), OUT/trials.jsonl (one row per trial, appended as each ends: a batch
 killed half-way keeps what it finished, and a rerun into the same folder runs only the seeds
-that have no row yet) and OUT/summary.json. Exits 2 before the first trial on a scene that
-does not exist or a folder of another batch, 1 when no trial ran.
+that have no row yet; a damaged row before whole ones is refused, a last one cut short
+dropped) and OUT/summary.json: counts, and the no-fall and crossed rates over the trials
+that ran with their Wilson 95 % intervals, as `hyq run --seeds` gives them. Exits 2 before
+the first trial on a scene that does not exist, a folder of another batch or with a damaged
+row, or a Dask scheduler it cannot reach; 1 when no trial ran.
 """
 from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import contextlib
 import json
+import math
 import pathlib
 import subprocess
 import sys
@@ -30,8 +35,8 @@ import tempfile
 
 from tqdm import tqdm
 
-from hyq_vfa.study import Bundle, _die_with_parent, bundle_bytes, bundle_env, kill_group
-from hyq_vfa.cli import positive_float, positive_int
+from hyq_vfa.study import Bundle, _die_with_parent, bundle_bytes, bundle_env, dask_client, kill_group
+from hyq_vfa.cli import Refused, positive_float, positive_int
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 HYQ = ROOT / "target" / "release" / "hyq"
@@ -84,23 +89,56 @@ def shipped_trial(seed: int, args: dict, digest: str) -> dict:
     return trial(seed, args, str(bundle))
 
 
+# z of a two-sided 95 % interval (hyq_sim::study::stats::Z95).
+Z95 = 1.959963984540054
+
+
+def wilson(successes: int, n: int) -> dict:
+    """A success rate with its Wilson score 95 % interval, the fields of the Rust side's
+    `Rate` (hyq_sim::study::stats::wilson); over no trial the rate is unknown (None, as
+    the Rust JSON writes it)."""
+    if n == 0:
+        return {"successes": successes, "n": 0, "rate": None, "low": None, "high": None}
+    p, z2 = successes / n, Z95 * Z95
+    denom = 1 + z2 / n
+    centre = (p + z2 / (2 * n)) / denom
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
+    return {"successes": successes, "n": n, "rate": p, "low": max(centre - half, 0.0), "high": min(centre + half, 1.0)}
+
+
+def rate_text(r: dict) -> str:
+    """A rate as the Rust tables show it: "88.0 % [84.9, 90.6]" (the interval in %)."""
+    if r["rate"] is None:
+        return f"- (none of {r['n']} trials ran)"
+    return f"{100 * r['rate']:.1f} % [{100 * r['low']:.1f}, {100 * r['high']:.1f}] ({r['successes']} of {r['n']})"
+
+
 def summarize(rows: list[dict]) -> dict:
     ok = [r for r in rows if not r.get("failure")]
     crossed = [r for r in ok if r.get("crossed") is not None]
+    # A trial that failed to run is a failure, never a fall.
+    falls = sum(1 for r in ok if r.get("fell") is True)
     return {
         "trials": len(rows),
         "failures": len(rows) - len(ok),
-        # A trial that failed to run is a failure, never a fall.
-        "falls": sum(1 for r in ok if r.get("fell") is True),
+        "falls": falls,
         "crossed": sum(1 for r in crossed if r["crossed"]) if crossed else None,
+        # The rates over the trials that ran, as `hyq run --seeds` gives them (no crossed
+        # rate without a course).
+        "no_fall_rate": wilson(len(ok) - falls, len(ok)),
+        "crossed_rate": wilson(sum(1 for r in crossed if r["crossed"]), len(ok)) if crossed else None,
         # Over the runs with a speed (a run no longer than its settle time has none).
         "speed_mean": sum(speeds) / len(speeds) if (speeds := [r["speed_mean"] for r in ok if r.get("speed_mean") is not None]) else None,
         "seeds": sorted(r["seed"] for r in rows),
     }
 
 
-def run_batch(seeds, args: dict, dask: str | None = None, workers: int = 2, on_row=None) -> list[dict]:
-    """The rows of the seeds' trials, sorted by seed; `on_row(row)` as each ends."""
+def run_batch(seeds, args: dict, dask: str | None = None, workers: int = 2, on_row=None, client=None) -> list[dict]:
+    """The rows of the seeds' trials, sorted by seed; `on_row(row)` as each ends. On Dask
+    with `client`, else on a client of `dask` (a scheduler it cannot reach is Refused)."""
+    if dask and client is None:
+        with dask_client(dask, workers) as client:
+            return run_batch(seeds, args, dask, workers, on_row, client)
     rows = []
 
     def done(row):
@@ -108,31 +146,24 @@ def run_batch(seeds, args: dict, dask: str | None = None, workers: int = 2, on_r
         if on_row:
             on_row(row)
 
-    if dask:
+    if client is not None:
         import cloudpickle
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import as_completed
 
         import hyq_vfa.batch as me
         import hyq_vfa.study as study
 
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True) if dask == "local" else None
-        client = Client(cluster if cluster else dask)
-        try:
-            # Workers need not have this package: its functions travel by value.
-            cloudpickle.register_pickle_by_value(me)
-            cloudpickle.register_pickle_by_value(study)
-            bundle = Bundle(bundle_bytes())
-            client.register_plugin(bundle)
-            futures = {client.submit(shipped_trial, s, args, bundle.digest, pure=False, retries=1): s for s in seeds}
-            for f in tqdm(as_completed(futures), total=len(futures), desc="trials", file=sys.stderr):
-                try:
-                    done(f.result())
-                except Exception as e:  # the trial's worker was lost twice
-                    done({"seed": futures[f], "failure": f"{type(e).__name__}: {e}"})
-        finally:
-            client.close()
-            if cluster:
-                cluster.close()
+        # Workers need not have this package: its functions travel by value.
+        cloudpickle.register_pickle_by_value(me)
+        cloudpickle.register_pickle_by_value(study)
+        bundle = Bundle(bundle_bytes())
+        client.register_plugin(bundle)
+        futures = {client.submit(shipped_trial, s, args, bundle.digest, pure=False, retries=1): s for s in seeds}
+        for f in tqdm(as_completed(futures), total=len(futures), desc="trials", file=sys.stderr):
+            try:
+                done(f.result())
+            except Exception as e:  # the trial's worker was lost twice
+                done({"seed": futures[f], "failure": f"{type(e).__name__}: {e}"})
     else:
         with cf.ThreadPoolExecutor(max_workers=workers) as pool:  # each trial is its own process
             futures = {pool.submit(trial, s, args): s for s in seeds}
@@ -167,51 +198,84 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "out" / "batch"))
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
+    try:
+        return run(a, list(sys.argv[1:] if argv is None else argv))
+    except Refused as e:
+        print(f"batch: {e}", file=sys.stderr)
+        return 2
+
+
+def read_rows(journal: pathlib.Path) -> tuple[list[dict], int]:
+    """The rows of an earlier run into the folder and how many bytes of the journal they
+    fill. Only the last line can be cut by a kill: it is left out (its seed runs again); a
+    bad line before whole rows is damage, which dropping would lose, so it is Refused."""
+    text = journal.read_bytes() if journal.exists() else b""
+    lines = [line + b"\n" for line in text.split(b"\n")]
+    lines[-1] = lines[-1][:-1]  # what follows the last newline: b"" when the file ends whole
+    if not lines[-1]:
+        lines.pop()
+    rows, kept = [], 0
+    for n, line in enumerate(lines, 1):
+        try:
+            row = json.loads(line)
+            why = None if isinstance(row, dict) and isinstance(row.get("seed"), int) else "no seed"
+        except ValueError as e:  # not JSON, or not UTF-8
+            why = str(e)
+        if why is None and line.endswith(b"\n"):
+            rows.append(row)
+            kept += len(line)
+        elif n < len(lines):
+            raise Refused(f"{journal} line {n}: not a row ({why or 'no newline'}); the rows after it are whole: "
+                          "mend or remove that line")
+    return rows, kept
+
+
+def run(a, argv: list) -> int:
+    """The batch of the parsed arguments `a` (`argv` as given, for the record)."""
     out = pathlib.Path(a.out)
     args = {k: getattr(a, k) for k in ("scene", "vx", "duration", "correction", "push", "timeout", "perception",
                                        "perception_noise", "drift")}
     args["out"] = str(out)
-    # A batch that cannot run stops before its first trial.
+    # A batch that cannot run stops before its first trial, and before it writes anything.
     if not scene_exists(a.scene):
         shipped = sorted(p.stem for p in (ROOT / "models" / "hyq" / "scenes").glob("*.xml") if p.stem != "world")
-        print(f"batch: no scene {a.scene!r} (a shipped scene, {', '.join(shipped)}, or an MJCF file)", file=sys.stderr)
-        return 2
+        raise Refused(f"no scene {a.scene!r} (a shipped scene, {', '.join(shipped)}, or an MJCF file)")
     record = {k: args[k] for k in IDENTITY}
-    out.mkdir(parents=True, exist_ok=True)
     recorded = out / "batch.json"
     if recorded.exists():
-        before = json.loads(recorded.read_text())
+        try:
+            before = json.loads(recorded.read_text())
+        except ValueError as e:
+            raise Refused(f"{recorded} is not a batch's record ({e}); choose another --out")
         if {k: before.get(k) for k in IDENTITY} != record:
             differs = ", ".join(f"{k} {before.get(k)!r} there, {record[k]!r} here" for k in IDENTITY if before.get(k) != record[k])
-            print(f"batch: {out} holds another batch ({differs}); choose another --out", file=sys.stderr)
-            return 2
-    else:
-        recorded.write_text(json.dumps({**record, "argv": list(sys.argv[1:] if argv is None else argv)}, indent=2))
-    # The rows of an earlier run into this folder (a line cut short by a kill is dropped, and
-    # its seed runs again).
+            raise Refused(f"{out} holds another batch ({differs}); choose another --out")
     journal = out / "trials.jsonl"
-    previous = []
-    for line in journal.read_text().splitlines() if journal.exists() else []:
-        try:
-            previous.append(json.loads(line))
-        except json.JSONDecodeError:
-            pass
-    journal.write_text("".join(json.dumps(r) + "\n" for r in previous))
+    previous, kept = read_rows(journal)
     wanted = range(a.seed, a.seed + a.trials)
     have = {r["seed"] for r in previous}
     seeds = [k for k in wanted if k not in have]
-    print(f"{a.trials} trials from seed {a.seed}, {a.trials - len(seeds)} done before "
-          f"({'dask ' + a.dask if a.dask else 'local pool'})", file=sys.stderr)
-    with journal.open("a") as j:
-        def keep(row):
-            j.write(json.dumps(row) + "\n")
-            j.flush()
+    with dask_client(a.dask, a.workers) if a.dask else contextlib.nullcontext() as client:
+        out.mkdir(parents=True, exist_ok=True)
+        if not recorded.exists():
+            recorded.write_text(json.dumps({**record, "argv": argv}, indent=2))
+        if journal.exists() and journal.stat().st_size > kept:
+            print(f"{journal}: dropping a cut last row ({journal.stat().st_size - kept} bytes)", file=sys.stderr)
+            with journal.open("r+b") as j:  # the whole rows, as they were
+                j.truncate(kept)
+        print(f"{a.trials} trials from seed {a.seed}, {a.trials - len(seeds)} done before "
+              f"({'dask ' + a.dask if a.dask else 'local pool'})", file=sys.stderr)
+        with journal.open("a") as j:
+            def keep(row):
+                j.write(json.dumps(row) + "\n")
+                j.flush()
 
-        rows = run_batch(seeds, args, a.dask, a.workers, on_row=keep)
+            rows = run_batch(seeds, args, a.dask, a.workers, on_row=keep, client=client)
     rows = sorted([r for r in previous if r["seed"] in wanted] + rows, key=lambda r: r["seed"])
     s = {**record, **summarize(rows)}
     (out / "summary.json").write_text(json.dumps(s, indent=2))
-    print(json.dumps(s) if a.json else "\n".join(f"{k:<16} {v}" for k, v in s.items()))
+    shown = {k: rate_text(v) if k.endswith("_rate") and v else v for k, v in s.items()}
+    print(json.dumps(s) if a.json else "\n".join(f"{k:<16} {v}" for k, v in shown.items()))
     if rows and all(r.get("failure") for r in rows):
         print(f"batch: no trial ran; the first failure: {rows[0]['failure']}", file=sys.stderr)
         return 1

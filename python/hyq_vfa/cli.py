@@ -36,3 +36,12 @@ def existing_file(text: str):
     if not p.is_file():
         raise argparse.ArgumentTypeError(f"{text}: no such file")
     return p
+
+
+class Refused(Exception):
+    """What a front end refuses before it runs anything (a scheduler it cannot reach, an
+    output folder it must not write in): its main prints the one-line reason and exits 2,
+    as argparse does for a bad argument."""
+
+    def __init__(self, reason: str):
+        super().__init__(" ".join(str(reason).split()))

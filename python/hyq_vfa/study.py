@@ -18,6 +18,7 @@ chunk ends, and a rerun goes on where the last one stopped (rows done are not re
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import hashlib
 import io
@@ -32,7 +33,7 @@ import threading
 import zipfile
 
 from distributed.diagnostics.plugin import WorkerPlugin
-from hyq_vfa.cli import positive_float, positive_int
+from hyq_vfa.cli import Refused, positive_float, positive_int
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 HYQ = ROOT / "target" / "release" / "hyq"
@@ -82,6 +83,29 @@ def bundle_env(bundle: pathlib.Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("HYQ_ROOT", "HYQ_FMU")}
     env["LD_LIBRARY_PATH"] = str(bundle / "lib") + os.pathsep + env.get("LD_LIBRARY_PATH", "")
     return env
+
+
+@contextlib.contextmanager
+def dask_client(dask: str, workers: int = 2, cluster_kwargs: dict | None = None):
+    """A client of the Dask scheduler at address `dask`, or of a LocalCluster of `workers`
+    processes ('local'), closed on leaving. A scheduler it cannot reach within dask's
+    connect time-out (distributed.comm.timeouts.connect, 30 s) is Refused."""
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, **(cluster_kwargs or {})) \
+        if dask == "local" else None
+    try:
+        try:
+            client = Client(cluster if cluster else dask)
+        except (OSError, ValueError, TypeError) as e:  # unreachable, or not an address
+            raise Refused(f"--dask {dask}: {e}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        if cluster:
+            cluster.close()
 
 
 def kill_group(proc) -> None:
@@ -196,7 +220,7 @@ def report(study: pathlib.Path, out: pathlib.Path, trials: int | None) -> dict:
 
 def run_study(study: pathlib.Path, out: pathlib.Path, dask: str, workers: int = 2, trials: int | None = None,
               chunk: int = 4, timeout: float = 600.0, cluster_kwargs: dict | None = None) -> dict:
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
     out.mkdir(parents=True, exist_ok=True)
     first = report(study, out, trials)  # stops here on a study that cannot run
@@ -210,10 +234,7 @@ def run_study(study: pathlib.Path, out: pathlib.Path, dask: str, workers: int = 
     jobs = [(k, m) for k in range(n) for m in modes if (k, m) not in done]
     chunks = [jobs[i:i + chunk] for i in range(0, len(jobs), chunk)]
     print(f"study {first['study']}: {len(jobs)} trial runs to do in {len(chunks)} tasks on dask {dask}", file=sys.stderr)
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, **(cluster_kwargs or {})) \
-        if dask == "local" else None
-    client = Client(cluster if cluster else dask)
-    try:
+    with dask_client(dask, workers, cluster_kwargs) as client:
         import cloudpickle
         import hyq_vfa.study as me
 
@@ -238,10 +259,6 @@ def run_study(study: pathlib.Path, out: pathlib.Path, dask: str, workers: int = 
                 for line in [r for r in got if isinstance(r, str)] + lost:
                     journal.write(line + "\n")
                 journal.flush()
-    finally:
-        client.close()
-        if cluster:
-            cluster.close()
     return {**report(study, out, trials), "bundles": sorted(bundles)}
 
 
@@ -269,7 +286,11 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     name = a.study.stem
     out = a.out or ROOT / "out" / "study" / name
-    s = run_study(a.study, out, a.dask, a.workers, a.trials, a.chunk, a.timeout)
+    try:
+        s = run_study(a.study, out, a.dask, a.workers, a.trials, a.chunk, a.timeout)
+    except Refused as e:
+        print(f"study: {e}", file=sys.stderr)
+        return 2
     if a.json:
         print(json.dumps(s))
     else:
