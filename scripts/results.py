@@ -621,6 +621,10 @@ def flipflop_runs(d: pathlib.Path, group: str, mode: int) -> tuple[list[dict], l
     return runs, commands
 
 
+FLIPFLOP_HEADER = ["", "runs", "falls", "crossed", "roll >= 10 deg", "roll max (deg)", "switches / swing", "switches max",
+                   "jumps / swing", "jumps max", "landing error mean (mm)", "landing error max (mm)"]
+
+
 def flipflop_row(label: str, runs: list[dict]) -> list:
     ok = [r for r in runs if r.get("failure") is None]
     standing = [r for r in ok if not r["fell"] and r.get("swings")]
@@ -637,8 +641,8 @@ def flipflop_row(label: str, runs: list[dict]) -> list:
             f((pooled("landing_error_mean_m") or 0) * 1000, 1) if swings else "-", f((top("landing_error_max_m") or 0) * 1000, 1) if swings else "-"]
 
 
-def flipflop_plot(rows: list[list], path: pathlib.Path) -> bool:
-    """Jumps per swing and runs tilted past 10 deg, before against after, per row of the table."""
+def flipflop_plot(rows: list[list], path: pathlib.Path, tags=(("before", "#d62728"), ("after", "#1f77b4"))) -> bool:
+    """Jumps per swing and runs tilted past 10 deg, one bar per tag (before against after), per row of the table."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -650,7 +654,7 @@ def flipflop_plot(rows: list[list], path: pathlib.Path) -> bool:
     fig, axes = plt.subplots(1, 2, figsize=(12, 0.5 * len(labels) + 1.8))
     for ax, col, title in [(axes[0], 8, "jumps of the correction > 4 cm per swing"), (axes[1], 4, "runs with roll >= 10 deg")]:
         y = range(len(labels))
-        for k, (tag, colour) in enumerate([("before", "#d62728"), ("after", "#1f77b4")]):
+        for k, (tag, colour) in enumerate(tags):
             ax.barh([i + 0.4 * k - 0.2 for i in y], [value(l, tag, col) for l in labels], height=0.4, color=colour, label=tag)
         ax.set_yticks(list(y), labels, fontsize=8)
         ax.invert_yaxis()
@@ -681,8 +685,7 @@ def flipflop(out: pathlib.Path) -> str:
             "from the outputs of either FMU; landing error: horizontal distance from the foot at touchdown to the "
             "target its swing last had. Switches, jumps and landing errors are pooled over the swings of the runs "
             "that did not fall (a fallen robot's feet land anywhere).\n\n")
-    header = ["", "runs", "falls", "crossed", "roll >= 10 deg", "roll max (deg)", "switches / swing", "switches max",
-              "jumps / swing", "jumps max", "landing error mean (mm)", "landing error max (mm)"]
+    header = FLIPFLOP_HEADER
     rows, commands = [], []
     for group, label in FLIPFLOP_ROWS:
         for mode, evaluator in [(1, "CNN"), (2, "heuristics")]:
@@ -697,6 +700,40 @@ def flipflop(out: pathlib.Path) -> str:
         text += "\n![switches and tilts before and after](results/flipflop.png)\n"
     text += "\nCommands (with `HYQ_FMU` set to the before or after FMU):\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
     return text
+
+def camera_start(out: pathlib.Path) -> str:
+    d = out / "camera_start"
+    if not (d / "index.txt").exists():
+        return missing("camera_start")
+    text = ("The front camera meets the ground only about 0.9 m ahead of the trunk, so on a cold start the hind feet "
+            "walk their first metre on cells the map never holds, and their templates have nothing safe to choose "
+            "(the corrector falls back to the nominal foothold, blind). By default the camera's map assumes the "
+            "ground the robot starts on, flat at its feet, from 15 cm behind the hind feet to where the camera's "
+            "view meets the ground and 15 cm beyond the feet either side (README, \"Perception\"); `--cold-start` "
+            "leaves it unknown. Each row: `hyq run ... --no-logs --json` over the gap course's seeds 1000-1099 at "
+            "0.5 m/s for 10 s, the same seeds (start poses, camera noise and drift) in every row; columns as in "
+            "\"Continuous correction without flip-flopping\" (metrics after the first 2 s).\n\n")
+    header = FLIPFLOP_HEADER
+    rows, commands = [], []
+    for line in (d / "index.txt").read_text().splitlines():
+        name, args = line.split("|", 1)
+        start, noise, mode = name.split("_")
+        p = d / name / "runs.jsonl"
+        if not p.exists():
+            continue
+        runs = [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+        label = (f"camera at noise x{noise[1:]}, {'CNN' if mode == 'm1' else 'heuristics'}, "
+                 f"{'ground assumed' if start == 'assumed' else 'cold start'}")
+        rows.append(flipflop_row(label, runs))
+        commands.append(args)
+    order = lambda r: (r[0].rsplit(", ", 1)[0], r[0].endswith("assumed"))
+    rows.sort(key=order)
+    text += table(header, rows)
+    if flipflop_plot(rows, pathlib.Path("docs/results") / "camera_start.png", (("cold start", "#d62728"), ("ground assumed", "#1f77b4"))):
+        text += "\n![switches and tilts, cold start against the ground assumed](results/camera_start.png)\n"
+    text += "\nCommands:\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
+    return text
+
 
 def studybench(out: pathlib.Path) -> str:
     rows = []
@@ -802,6 +839,7 @@ SECTIONS = [
     ("Speed with the camera", camera_speed, "camera_speed"),
     ("Depth by rays or by rendering", depth_source, "depth_source"),
     ("Continuous correction without flip-flopping", flipflop, "flipflop"),
+    ("The ground the robot starts on", camera_start, "camera_start"),
     ("The trot, blind", trot, "trot"),
     ("Standing and speed", stand, "stand"),
     ("Templates and heuristics", templates, "templates"),

@@ -7,7 +7,7 @@
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
 # Default sections: machine demo trot stand templates evaluate bench dostep batch masters
-# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), swing (about 30 min,
+# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), camera_start (about 15 min), swing (about 30 min,
 # trains a network), heuristics (about 20 min), flipflop (about 45 min per FMU), studies
 # (Monte-Carlo studies of studies/*.toml, 500 trials x 2 modes each: hours on 2 cores;
 # TRIALS=N for fewer), studybench (the study speed target: 100 gap trials with the CNN,
@@ -262,6 +262,23 @@ flipflop() {
   [ -n "${FLIPFLOP_SKIP_AFTER:-}" ] || ff_all after "${FLIPFLOP_AFTER_FMU:-$root/target/fmu/hyq_vfa.fmu}"
 }
 
+camera_start() {
+  say "camera_start: the camera's map with the ground the robot starts on assumed and with a cold start, gap 100 seeds, CNN and heuristics, noise x1 and x2 (about 15 min)"
+  local d="$out/camera_start"; mkdir -p "$d"; : > "$d/index.txt"
+  local start n m
+  for start in assumed cold; do
+    local extra=()
+    [ "$start" = cold ] && extra=(--cold-start)
+    for n in 1 2; do
+      for m in 1 2; do
+        local name="${start}_n${n}_m${m}" args=(--scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --perception camera --perception-noise "$n" "${extra[@]}")
+        "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
+        echo "$name|${args[*]}" >> "$d/index.txt"
+      done
+    done
+  done
+}
+
 masters() {
   say "masters: the gap course at 0.5 m/s with the CNN, the plant FMU and the controller FMU in FMI masters"
   local d="$out/masters"; mkdir -p "$d"
@@ -315,7 +332,7 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|heuristics|studies|studybench|contact)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|camera_start|heuristics|studies|studybench|contact)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;

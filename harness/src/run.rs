@@ -122,6 +122,11 @@ pub struct PerceptionArgs {
     /// --perception camera. Seeded by the run's seed.
     #[arg(long, default_value_t = 1.0, value_parser = parse_scale)]
     pub drift: f64,
+    /// Start the camera's map empty: the ground under and just ahead of the robot, which
+    /// the camera cannot see from where the robot starts, stays unknown until seen (by
+    /// default it is assumed flat at the feet); with --perception camera.
+    #[arg(long)]
+    pub cold_start: bool,
 }
 
 impl PerceptionArgs {
@@ -129,7 +134,7 @@ impl PerceptionArgs {
     pub fn mode(&self, seed: u64) -> PerceptionMode {
         match self.perception {
             PerceptionKind::Exact => PerceptionMode::Exact,
-            PerceptionKind::Camera => PerceptionMode::Camera(CameraSetup::nominal(self.perception_noise, self.drift, seed)),
+            PerceptionKind::Camera => PerceptionMode::Camera(CameraSetup { assume_start: !self.cold_start, ..CameraSetup::nominal(self.perception_noise, self.drift, seed) }),
         }
     }
 }
@@ -442,6 +447,9 @@ fn video(args: &RunArgs, out: &Path) -> Result<()> {
 /// (its `scene` is `--scene` as given: a shipped scene's name or an MJCF file).
 pub fn plant_parameters(args: &RunArgs, seed: u64, offset: [f64; 3]) -> Result<Vec<(String, f64)>> {
     let camera = args.perception.perception == PerceptionKind::Camera;
+    if camera && args.perception.cold_start {
+        anyhow::bail!("--cold-start is not a parameter of the plant FMU: its camera map always assumes the ground it starts on");
+    }
     Ok(vec![
         ("start.offset.x".into(), offset[0]),
         ("start.offset.y".into(), offset[1]),

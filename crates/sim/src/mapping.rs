@@ -205,6 +205,16 @@ impl ElevationGrid {
         self.store(i, (v * z + var * h) / (v + var), (v * var / (v + var)).clamp(min, max));
     }
 
+    /// Assume height `z` with variance `var` (m^2) at odometry point (x, y) if the cell
+    /// holds nothing yet: a prior the first return there replaces (fused by the variances).
+    pub fn assume(&mut self, x: f64, y: f64, z: f64, var: f64) {
+        let Some(i) = self.index(x, y) else { return };
+        if self.height[i].is_nan() && z.is_finite() && var.is_finite() {
+            let [min, max] = self.params.variance;
+            self.store(i, z, var.clamp(min, max));
+        }
+    }
+
     fn store(&mut self, i: usize, z: f64, var: f64) {
         self.height[i] = z;
         self.variance[i] = var;

@@ -76,13 +76,16 @@ pub struct CameraSetup {
     pub noise: DepthNoise,
     pub drift: DriftParams,
     pub mapping: MappingParams,
+    /// Assume the ground the robot starts on where the camera cannot see it
+    /// ([`CameraMapping::assume_start_ground`]); false: the map starts empty.
+    pub assume_start: bool,
     pub seed: u64,
 }
 
 impl CameraSetup {
     /// The default camera and map, with the nominal noise and drift scaled (0 allowed).
     pub fn nominal(noise: f64, drift: f64, seed: u64) -> Self {
-        Self { camera: CameraParams::default(), noise: DepthNoise::scaled(noise), drift: DriftParams::scaled(drift), mapping: MappingParams::default(), seed }
+        Self { camera: CameraParams::default(), noise: DepthNoise::scaled(noise), drift: DriftParams::scaled(drift), mapping: MappingParams::default(), assume_start: true, seed }
     }
 }
 
@@ -94,9 +97,15 @@ pub struct CameraMapping {
     estimator: PoseEstimator,
     grid: ElevationGrid,
     rng: ChaCha8Rng,
+    /// The ground at the start has been assumed ([`CameraMapping::assume_start_ground`]).
+    started: bool,
     /// Wall time in the camera (rays, noise) and in the mapping (estimate, fusion), s.
     seconds: (f64, f64),
 }
+
+/// How far beyond the feet the ground the robot starts on is assumed, m: 15 cm, half a
+/// template, so that a template around a foot near the assumed ground's edge is whole.
+const START_MARGIN: f64 = 0.15;
 
 impl CameraMapping {
     pub fn new(setup: &CameraSetup) -> Result<Self> {
@@ -105,6 +114,7 @@ impl CameraMapping {
             estimator: PoseEstimator::new(setup.drift.clone(), setup.seed)?,
             grid: ElevationGrid::new(setup.mapping.clone())?,
             rng: seeded(setup.seed, Stream::Camera),
+            started: !setup.assume_start,
             seconds: (0.0, 0.0),
         })
     }
@@ -131,6 +141,10 @@ impl CameraMapping {
         self.seconds.0 += (taken - start).as_secs_f64();
         let (trunk, _) = self.estimator.estimate(s);
         self.grid.begin_frame([trunk[0], trunk[1]]);
+        if !self.started && s.contact.iter().filter(|c| **c).count() >= 2 {
+            self.started = true;
+            self.assume_start_ground(plant, s);
+        }
         let origin = self.estimator.to_odometry(self.camera.origin());
         for (i, (kind, p, _)) in self.camera.returns().enumerate() {
             if kind != Return::Missing && self.grid.clears(i) {
@@ -144,6 +158,48 @@ impl CameraMapping {
         }
         self.seconds.1 += taken.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// The ground the robot stands on, assumed where the camera cannot see it from the
+    /// start. The front camera meets the ground only about 0.9 m ahead of the trunk, so
+    /// without it the hind feet would walk their first metre on cells never seen, where
+    /// the corrector has nothing to choose from (elevation_mapping initialises its map
+    /// the same way: a plane at the feet over the robot's footprint). The plane lies at
+    /// the feet in contact, from [`START_MARGIN`] behind the rearmost foot to where the
+    /// camera's view meets it (the trunk taken as level), [`START_MARGIN`] beyond the
+    /// feet either side, with the grid's loosest variance: a return fused there replaces it.
+    fn assume_start_ground(&mut self, plant: &Plant, s: &PlantState) {
+        let (feet, r) = (plant.feet(), plant.foot_radius());
+        let (mut sum, mut n) = (0.0, 0.0);
+        for (f, _) in feet.iter().zip(s.contact).filter(|(_, c)| *c) {
+            sum += f[2] - r;
+            n += 1.0;
+        }
+        let ground = sum / n;
+        let rot = Rotation2::new(heading(&s.orientation));
+        let trunk = Vector2::new(s.position[0], s.position[1]);
+        let local = feet.map(|f| rot.inverse() * (Vector2::new(f[0], f[1]) - trunk));
+        let extent = |k: usize| local.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[k]), hi.max(p[k])));
+        let ((x0, x1), (y0, y1)) = (extent(0), extent(1));
+        let c = self.camera.params();
+        let lens_height = s.position[2] + c.position[2] - ground;
+        let near = c.position[0] + lens_height / (c.pitch + c.fov[1] / 2.0).tan();
+        let (x0, x1, y0, y1) = (x0 - START_MARGIN, near.max(x1 + START_MARGIN), y0 - START_MARGIN, y1 + START_MARGIN);
+        let (step, var) = (self.grid.params().resolution / 2.0, self.grid.params().variance[1]);
+        if !(ground.is_finite() && x1 - x0 < 10.0 && y1 - y0 < 10.0) {
+            return;
+        }
+        let mut x = x0;
+        while x <= x1 {
+            let mut y = y0;
+            while y <= y1 {
+                let w = trunk + rot * Vector2::new(x, y);
+                let q = self.estimator.to_odometry([w.x, w.y, ground]);
+                self.grid.assume(q[0], q[1], q[2], var);
+                y += step;
+            }
+            x += step;
+        }
     }
 
     /// Wall time so far in the camera (rays, noise) and in the mapping (estimate,

@@ -342,6 +342,11 @@ impl Plant {
         })
     }
 
+    /// The feet's sphere radius, m (the model's foot geoms).
+    pub fn foot_radius(&self) -> f64 {
+        self.model.geom_size()[self.foot_geoms[0] as usize][0]
+    }
+
     /// Foot centres, world frame.
     pub fn feet(&self) -> [[f64; 3]; N_LEGS] {
         let xpos = self.data.site_xpos();

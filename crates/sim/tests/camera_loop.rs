@@ -28,6 +28,8 @@ fn a_camera_that_sees_nothing_leaves_the_nominal_footholds() {
     let fmu = fmu();
     let mut sky = CameraSetup::nominal(1.0, 1.0, 3);
     sky.camera = CameraParams { pitch: -60f64.to_radians(), ..CameraParams::default() };
+    // Nothing but the camera: the ground assumed at the start is no return of it.
+    sky.assume_start = false;
     let names: Vec<String> = LEGS.iter().flat_map(|l| ["x", "y"].map(|a| format!("leg.{l}.correction.{a}"))).collect();
     let mut steps = 0;
     let mut check = |s: &PlantState, d: &Diagnostics| {

@@ -75,6 +75,34 @@ fn a_flat_floor_maps_flat_within_the_noise() {
 }
 
 #[test]
+fn the_ground_the_robot_starts_on_is_assumed_where_the_camera_cannot_see() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut plant = scene(&dir, &[]);
+    plant.set_base_position([0.0, 0.0, 0.65]);
+    // Standing: every foot on the ground, whatever the carried pose's contacts.
+    let s = PlantState { contact: [true; 4], ..plant.state() };
+    let ground = plant.feet().iter().map(|f| f[2]).sum::<f64>() / 4.0 - plant.foot_radius();
+    for assume in [true, false] {
+        let mut mapping = CameraMapping::new(&CameraSetup { assume_start: assume, ..setup(0.0, 0.0) }).unwrap();
+        mapping.sense(&mut plant, &s).unwrap();
+        // Behind the hind feet, between them, and ahead of the front feet short of where
+        // the camera's view meets the ground (0.93 m ahead of the trunk): assumed; beside
+        // the robot beyond the margin, and a metre behind it: not.
+        for (x, y) in [(-0.45, 0.0), (0.0, 0.3), (0.6, -0.2), (0.85, 0.0)] {
+            let h = mapping.height_at(x, y);
+            if assume {
+                assert!((h - ground).abs() < 1e-9, "({x}, {y}): {h}, the feet's ground {ground}");
+            } else {
+                assert!(h.is_nan(), "({x}, {y}) known on a cold start: {h}");
+            }
+        }
+        for (x, y) in [(0.0, 0.8), (-1.0, 0.0)] {
+            assert!(mapping.height_at(x, y).is_nan(), "({x}, {y}) assumed");
+        }
+    }
+}
+
+#[test]
 fn the_map_follows_the_robot_far_from_the_origin() {
     // Eight metres: the grid re-centres on the way, and the ground plane, whose centre is
     // the world origin, stays visible to the rays.
@@ -125,7 +153,9 @@ fn a_box_appears_at_its_place_and_height() {
 #[test]
 fn without_noise_and_drift_the_camera_map_is_the_exact_map_where_seen() {
     let mut plant = Plant::load(&scene_path("gap")).unwrap();
-    let mut mapping = CameraMapping::new(&setup(0.0, 0.0)).unwrap();
+    // The camera's returns alone: the ground assumed at the start is no measurement (and
+    // the carried robot does not stand on it).
+    let mut mapping = CameraMapping::new(&CameraSetup { assume_start: false, ..setup(0.0, 0.0) }).unwrap();
     let scan = exact_scan(&plant);
     let exact = scan.map();
     let mut seen = 0;
