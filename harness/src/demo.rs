@@ -59,7 +59,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let mut modes = modes(&fmu);
     if !a.modes.is_empty() {
         if let Some(bad) = a.modes.iter().find(|m| !modes.iter().any(|(n, _)| n == m)) {
-            anyhow::bail!("--modes: this FMU has no mode '{bad}' (it has {:?})", modes.iter().map(|m| m.0).collect::<Vec<_>>());
+            anyhow::bail!("--modes: this FMU has no mode '{bad}' (it has {})", modes.iter().map(|m| m.0).collect::<Vec<_>>().join(", "));
         }
         modes.retain(|(n, _)| a.modes.iter().any(|m| m == n));
     }

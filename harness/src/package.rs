@@ -142,21 +142,22 @@ fn fmu_contents(description: &fmi2::ModelDescription, so: Vec<u8>, files: Vec<En
     all
 }
 
-/// Zip `files` into the .fmu `out`.
+/// Zip `files` into the archive `out` (an .fmu or an .ssp).
 pub fn write_zip(files: &[Entry], out: &Path) -> Result<()> {
-    if let Some(dir) = out.parent() {
-        std::fs::create_dir_all(dir)?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot make the folder {}", dir.display()))?;
     }
-    let tmp = out.with_extension("fmu.partial");
-    let file = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
-    let mut zip = zip::ZipWriter::new(file);
-    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-    for (name, data) in files {
-        zip.start_file(name.as_str(), opts)?;
-        zip.write_all(data)?;
-    }
-    zip.finish()?;
-    // Rename last: an interrupted packaging never leaves a broken .fmu behind.
-    std::fs::rename(&tmp, out)?;
-    Ok(())
+    // Written beside it and moved over it last: an interrupted or failed packaging leaves
+    // no broken archive, and no partial file, behind.
+    hyq_training::output::write_whole(out, |tmp| {
+        let file = std::fs::File::create(tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let mut zip = zip::ZipWriter::new(file);
+        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        for (name, data) in files {
+            zip.start_file(name.as_str(), opts)?;
+            zip.write_all(data)?;
+        }
+        zip.finish()?;
+        Ok(())
+    })
 }

@@ -52,6 +52,8 @@ fn an_output_that_is_a_folder_is_refused_and_nothing_is_left_behind() {
     let data = dir.path().join("data");
     refused(&["train", "--data", data.to_str().unwrap(), "--out", o], dir.path(), "is a folder");
     assert!(!data.exists(), "no dataset was built");
+    // Packaging writes the FMU beside its name and moves it there last.
+    refused(&["package", "--out", o], dir.path(), "is a folder");
     assert_eq!(listing(dir.path()), before_set, "no partial file beside the folder");
     assert_eq!(listing(&out), inside, "nothing in the folder");
     assert_eq!(std::fs::read_to_string(out.join("keep")).unwrap(), "kept");
