@@ -307,8 +307,9 @@ heuristics() {
   "$hyq" templates check --per-kind 14000 --seed 1 "$collected" --json > "$d/check.json" || say "the check found differences: $d/check.json"
   rm -f "$d/bench.jsonl"
   for _ in 1 2 3; do "$hyq" bench --json >> "$d/bench.jsonl"; done
-  # The 42,593-template dataset labelled by the fast heuristics (both halves).
-  [ -f target/cnn/dataset/train.safetensors ] || "$hyq" evaluate --json > /dev/null
+  # The CNN's dataset labelled by the fast heuristics (both halves).
+  # evaluate rebuilds the CNN's dataset from the recipe its weights record when the folder holds another.
+  "$hyq" evaluate --json > /dev/null
   for half in train test; do
     "$hyq" templates label "target/cnn/dataset/$half.safetensors" --out "$d/label_$half.safetensors" --json > "$d/label_$half.json"
   done
