@@ -209,12 +209,14 @@ def batch(out: pathlib.Path) -> str:
     s = load(out / "batch.json")
     if s is None:
         return missing("batch")
-    crossed = "-" if s.get("crossed") is None else s["crossed"]
+    crossed = "-" if s.get("crossed") is None else rate_cell(s.get("crossed_rate"), str(s["crossed"]))
+    no_fall = rate_cell(s.get("no_fall_rate"), "-")
     return ("`python -m hyq_vfa.batch --trials 10 --scene gap --vx 0.5 --duration 15 --correction 1 --dask local "
             "--workers 2 --json`: seeded `hyq run` trials on a Dask LocalCluster of 2 workers, which the client ships the "
-            "runner, libmujoco, the FMU and the robot with its scenes.\n\n"
-            + table(["trials", "crossed", "falls", "failed to run", "mean speed (m/s)"],
-                    [[s["trials"], crossed, s["falls"], s["failures"], f(s["speed_mean"])]]))
+            "runner, libmujoco, the FMU and the robot with its scenes. Rates are of the trials that ran, with their "
+            "Wilson 95 % intervals.\n\n"
+            + table(["trials", "crossed", "no fall", "falls", "failed to run", "mean speed (m/s)"],
+                    [[s["trials"], crossed, no_fall, s["falls"], s["failures"], f(s["speed_mean"])]]))
 
 
 def swing(out: pathlib.Path) -> str:
