@@ -712,8 +712,9 @@ def camera_start(out: pathlib.Path) -> str:
             "(the corrector falls back to the nominal foothold, blind). By default the camera's map assumes the "
             "ground the robot starts on, flat at its feet, from 15 cm behind the hind feet to where the camera's "
             "view meets the ground and 15 cm beyond the feet either side (README, \"Perception\"); `--cold-start` "
-            "leaves it unknown. Each row: `hyq run ... --no-logs --json` over the gap course's seeds 1000-1099 at "
-            "0.5 m/s for 10 s, the same seeds (start poses, camera noise and drift) in every row; columns as in "
+            "leaves it unknown. Each row: `hyq run ... --no-logs --json` on the gap course at 0.5 m/s, over seeds "
+            "1000-1099 for 10 s or seeds 0-99 for 15 s (the demo's length), the same seeds (start poses, camera noise "
+            "and drift) for both starts; columns as in "
             "\"Continuous correction without flip-flopping\" (metrics after the first 2 s).\n\n")
     header = FLIPFLOP_HEADER
     rows, commands = [], []
@@ -724,8 +725,8 @@ def camera_start(out: pathlib.Path) -> str:
         if not p.exists():
             continue
         runs = [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
-        label = (f"camera at noise x{noise[1:]}, {'CNN' if mode == 'm1' else 'heuristics'}, "
-                 f"{'ground assumed' if start == 'assumed' else 'cold start'}")
+        course = "15 s, seeds 0-99, camera at noise x1" if noise == "long" else f"10 s, seeds 1000-1099, camera at noise x{noise[1:]}"
+        label = f"{course}, {'CNN' if mode == 'm1' else 'heuristics'}, {'ground assumed' if start == 'assumed' else 'cold start'}"
         rows.append(flipflop_row(label, runs))
         commands.append(args)
     order = lambda r: (r[0].rsplit(", ", 1)[0], r[0].endswith("assumed"))

@@ -276,6 +276,12 @@ camera_start() {
         echo "$name|${args[*]}" >> "$d/index.txt"
       done
     done
+    # The demo's length (15 s) over other seeds, at the nominal camera.
+    for m in 1 2; do
+      local name="${start}_long_m${m}" args=(--scene gap --vx 0.5 --duration 15 --seeds 100 --seed 0 --set "correction.mode=$m" --perception camera "${extra[@]}")
+      "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
+      echo "$name|${args[*]}" >> "$d/index.txt"
+    done
   done
 }
 
