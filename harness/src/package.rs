@@ -144,9 +144,7 @@ fn fmu_contents(description: &fmi2::ModelDescription, so: Vec<u8>, files: Vec<En
 
 /// Zip `files` into the archive `out` (an .fmu or an .ssp).
 pub fn write_zip(files: &[Entry], out: &Path) -> Result<()> {
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot make the folder {}", dir.display()))?;
-    }
+    hyq_training::output::create_parent(out)?;
     // Written beside it and moved over it last: an interrupted or failed packaging leaves
     // no broken archive, and no partial file, behind.
     hyq_training::output::write_whole(out, |tmp| {
