@@ -135,6 +135,24 @@ fn a_trial_past_its_time_out_is_a_failed_row_not_a_fall() {
 }
 
 #[test]
+fn trials_run_for_their_courses_own_duration() {
+    // Without `duration` a trial lasts as its course and speed ask, rarely whole
+    // milliseconds; its FMUs are given the end of the last step as their stop time.
+    let dir = tempfile::tempdir().unwrap();
+    let (file, out) = (dir.path().join("t.toml"), dir.path().join("out"));
+    std::fs::write(&file, STUDY.replace("duration = 2.2\n", "").replace("trials = 3", "trials = 2").replace("[\"off\", \"cnn\"]", "[\"cnn\"]") + "[command]\nvx = [0.4, 0.6]\n").unwrap();
+    let o = hyq(&["study", file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = rows(&out);
+    assert_eq!(r.len(), 2);
+    for row in &r {
+        assert_ne!(row["outcome"], "failed", "{row}");
+        let duration = row["duration"].as_f64().unwrap_or(f64::NAN);
+        assert!(((duration * 1000.0).round() - duration * 1000.0).abs() > 1e-6, "this trial's duration {duration} is whole milliseconds: the test tests nothing");
+    }
+}
+
+#[test]
 fn a_damaged_row_is_refused_not_dropped_and_a_folder_in_use_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("t.toml");

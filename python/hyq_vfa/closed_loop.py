@@ -113,6 +113,9 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
     verdict_vr = plant.vrs(["trial.fell", "trial.crossed"])
     height_vr = plant.vrs(["trial.trunk_height"])
     steps = int(round(duration / dt))
+    # Where the last step ends: a duration that is not whole steps would have it end past the
+    # stop time, which an FMU refuses.
+    stop_time = steps * dt
     path = np.full((steps, 3), np.nan) if record else None
     heights, rolls, pitches, speeds = [], [], [], []
     failure, target, max_correction, fell, crossed, time_s, x = None, math.nan, 0.0, True, False, 0.0, math.nan
@@ -122,7 +125,7 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         p, c = plant.fmu, controller.fmu
         p.instantiate()
         instantiated.append(plant)
-        p.setupExperiment(startTime=0.0, stopTime=duration)
+        p.setupExperiment(startTime=0.0, stopTime=stop_time)
         p.enterInitializationMode()
         # A shipped scene's name or an MJCF file (the plant FMU says which it cannot load).
         p.setString(plant.vrs(["scene"]), [scene])
@@ -133,7 +136,7 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         p.exitInitializationMode()
         c.instantiate()
         instantiated.append(controller)
-        c.setupExperiment(startTime=0.0, stopTime=duration)
+        c.setupExperiment(startTime=0.0, stopTime=stop_time)
         c.enterInitializationMode()
         c.setInteger(controller.vrs(["correction.mode"]), [correction])
         s = state.read()

@@ -372,6 +372,13 @@ impl LoopConfig<'_> {
     pub fn steps(&self, dt: f64) -> usize {
         (self.duration / dt).round() as usize
     }
+
+    /// The stop time given to the FMUs: where the last of those steps ends. A duration that is
+    /// not whole steps (a study's, from its course and speed) would have the last step end
+    /// past it, which an FMU refuses.
+    pub fn stop_time(&self, dt: f64) -> f64 {
+        self.steps(dt) as f64 * dt
+    }
 }
 
 /// Set up `inst`, run the loop with the exact terrain's map, and return the trace. An FMU
@@ -384,7 +391,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
 pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig, perception: &PerceptionMode) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let dt = plant.timestep();
-    let mut csv = begin(inst, &io, cfg)?;
+    let mut csv = begin(inst, &io, cfg, dt)?;
     let mut perception = Perception::with_mode(fmu, plant, perception)?;
     let mut audit = match perception.camera() {
         Some(_) => Some(TemplateAudit::new(fmu, &io.diagnostic_names)?),
@@ -475,8 +482,8 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
 
 /// Set up the controller and enter its initialisation with `cfg`'s parameters; the CSV
 /// log, its header written, when `cfg` asks for one.
-pub(crate) fn begin(inst: &mut Instance, io: &Io, cfg: &LoopConfig) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
-    inst.setup_experiment(0.0, Some(cfg.duration))?;
+pub(crate) fn begin(inst: &mut Instance, io: &Io, cfg: &LoopConfig, dt: f64) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
+    inst.setup_experiment(0.0, Some(cfg.stop_time(dt)))?;
     inst.enter_initialization_mode()?;
     for (name, value) in cfg.parameters {
         inst.set_parameter(name, *value)?;

@@ -72,14 +72,14 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance
     let io = Io::find(fmu)?;
     let pio = PlantIo::find(plant_fmu)?;
     let dt = plant_fmu.description.default_step.context("the plant FMU declares no step size")?;
-    plant.setup_experiment(0.0, Some(cfg.duration))?;
+    plant.setup_experiment(0.0, Some(cfg.stop_time(dt)))?;
     plant.enter_initialization_mode()?;
     plant.set_string(&[plant_fmu.description.vr("scene", ScalarType::String)?], &[scene])?;
     for (name, value) in plant_parameters {
         plant.set_parameter(name, *value)?;
     }
     plant.exit_initialization_mode()?;
-    let mut csv = begin(inst, &io, cfg)?;
+    let mut csv = begin(inst, &io, cfg, dt)?;
     let mut values = vec![0.0; pio.state.len()];
     let mut s = read_state(plant, &pio, 0.0, &mut values)?;
     let mut trace = initialized(inst, &io, cfg, &values, &s.contact, dt)?;
