@@ -644,7 +644,7 @@ def flipflop_row(label: str, runs: list[dict]) -> list:
 
 
 def flipflop_plot(rows: list[list], path: pathlib.Path, tags=(("before", "#d62728"), ("after", "#1f77b4"))) -> bool:
-    """Jumps per swing and runs tilted past 10 deg, one bar per tag (before against after), per row of the table."""
+    """Jumps per swing and runs tilted past 10 deg, one bar per tag (before against after, or more), per row of the table."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -656,8 +656,9 @@ def flipflop_plot(rows: list[list], path: pathlib.Path, tags=(("before", "#d6272
     fig, axes = plt.subplots(1, 2, figsize=(12, 0.5 * len(labels) + 1.8))
     for ax, col, title in [(axes[0], 8, "jumps of the correction > 4 cm per swing"), (axes[1], 4, "runs with roll >= 10 deg")]:
         y = range(len(labels))
+        h = 0.8 / len(tags)
         for k, (tag, colour) in enumerate(tags):
-            ax.barh([i + 0.4 * k - 0.2 for i in y], [value(l, tag, col) for l in labels], height=0.4, color=colour, label=tag)
+            ax.barh([i + h * (k + 0.5) - 0.4 for i in y], [value(l, tag, col) for l in labels], height=h, color=colour, label=tag)
         ax.set_yticks(list(y), labels, fontsize=8)
         ax.invert_yaxis()
         ax.set_title(title, fontsize=10)
@@ -735,6 +736,69 @@ def camera_start(out: pathlib.Path) -> str:
     if flipflop_plot(rows, pathlib.Path("docs/results") / "camera_start.png", (("cold start", "#d62728"), ("ground assumed", "#1f77b4"))):
         text += "\n![switches and tilts, cold start against the ground assumed](results/camera_start.png)\n"
     text += "\nCommands:\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
+    return text
+
+
+MARGINS = (("4 cm", "#d62728"), ("5 cm", "#ff7f0e"), ("6 cm", "#1f77b4"), ("8 cm", "#7f7f7f"))
+
+
+def margin(out: pathlib.Path) -> str:
+    d = out / "margin"
+    if not (d / "index.txt").exists():
+        return missing("margin")
+    text = ("The safety margin is how the paper meets the map's errors: a foothold counts as safe only if every cell "
+            "within the margin passes every criterion. The controller's is the FMU parameter `correction.safety_margin`; "
+            "its start value is the heuristics' own 4 cm, and the camera's runs set 6 cm (README, \"Perception\"). "
+            "Each row of the first table: `hyq run ... --no-logs --json` on the gap course at 0.5 m/s with the margin "
+            "given, over seeds 1000-1099 for 10 s or seeds 0-99 for 15 s, the same seeds (start poses, camera noise and "
+            "drift) at every margin; columns as in \"Continuous correction without flip-flopping\" (metrics after the "
+            "first 2 s).\n\n")
+    rows, commands = [], []
+    for line in (d / "index.txt").read_text().splitlines():
+        name, args = line.split("|", 1)
+        kind, noise, mode, cm = name.split("_")
+        p = d / name / "runs.jsonl"
+        if not p.exists():
+            continue
+        runs = [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+        if kind == "exact":
+            course = "10 s, seeds 1000-1099, exact map"
+        elif noise == "long":
+            course = "15 s, seeds 0-99, camera at noise x1"
+        else:
+            course = f"10 s, seeds 1000-1099, camera at noise x{noise[1:]}"
+        rows.append(flipflop_row(f"{course}, {'CNN' if mode == 'm1' else 'heuristics'}, {cm} cm", runs))
+        commands.append(args)
+    rows.sort(key=lambda r: (r[0].rsplit(", ", 1)[0], float(r[0].rsplit(", ", 1)[1].split()[0])))
+    text += table(FLIPFLOP_HEADER, rows)
+    if flipflop_plot(rows, pathlib.Path("docs/results") / "margin.png", MARGINS):
+        text += "\n![switches and tilts at each margin](results/margin.png)\n"
+    totals = {}
+    for r in rows:
+        key = ("exact" if "exact" in r[0] else "camera", r[0].rsplit(", ", 1)[1])
+        runs, falls, tilted = totals.get(key, (0, 0, 0))
+        totals[key] = (runs + r[1], falls + r[2], tilted + r[4])
+    text += ("\nIn all, per map and margin (runs, falls, runs with roll >= 10 deg): "
+             + "; ".join(f"{k[0]} {k[1]}: {v[0]}, {v[1]}, {v[2]}" for k, v in sorted(totals.items())) + ".\n")
+    text += "\nCommands:\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
+    studies = []
+    for fam in ("gap", "stones", "stairs", "mixed"):
+        for p in ("exact", "camera"):
+            for cm in ("4", "6"):
+                s = load(d / f"study_{fam}_{p}_{cm}.json")
+                if s is None:
+                    continue
+                by = {m["mode"]: m for m in s["modes"]}
+                studies.append([fam, "exact map" if p == "exact" else "camera", f"{cm} cm"]
+                               + [x for m in ("cnn", "heuristic") if m in by
+                                  for x in (pct(by[m]["success"]), by[m]["fell"], by[m]["failed"])])
+    if studies:
+        text += ("\nThe shipped studies' families (`studies/NAME.toml`, 100 trials instead of 500, the CNN and the "
+                 "heuristics), with either map at either margin (`[perception] mode`, `safety_margin`; the files "
+                 "`bash scripts/results.sh margin` writes beside its output). The same 100 samples in every row of a "
+                 "family:\n\n")
+        text += table(["family", "map", "margin", "CNN success % [95 % CI]", "CNN falls", "CNN failed to run",
+                       "heuristics success % [95 % CI]", "heuristics falls", "heuristics failed to run"], studies)
     return text
 
 
@@ -843,6 +907,7 @@ SECTIONS = [
     ("Depth by rays or by rendering", depth_source, "depth_source"),
     ("Continuous correction without flip-flopping", flipflop, "flipflop"),
     ("The ground the robot starts on", camera_start, "camera_start"),
+    ("The safety margin with the camera's map", margin, "margin"),
     ("The trot, blind", trot, "trot"),
     ("Standing and speed", stand, "stand"),
     ("Templates and heuristics", templates, "templates"),

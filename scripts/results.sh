@@ -7,7 +7,7 @@
 #   bash scripts/results.sh bench dostep # only these sections, then render again
 #
 # Default sections: machine demo trot stand templates evaluate bench dostep batch masters
-# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), camera_start (about 15 min), swing (about 30 min,
+# camera_figures camera_speed depth_source. Opt-in: camera (about 1 h), camera_start (about 15 min), margin (about 30 min), swing (about 30 min,
 # trains a network), heuristics (about 20 min), flipflop (about 45 min per FMU), studies
 # (Monte-Carlo studies of studies/*.toml, 500 trials x 2 modes each: hours on 2 cores;
 # TRIALS=N for fewer), studybench (the study speed target: 100 gap trials with the CNN,
@@ -285,6 +285,47 @@ camera_start() {
   done
 }
 
+margin() {
+  say "margin: the controller's safety margin with the camera's map (gap course: 100 seeds at 10 s, noise x1 and x2, 100 at 15 s; margins 4, 5, 6, 8 cm; the exact map at 4 and 6 cm) and on the studies' families at 4 and 6 cm (about 30 min)"
+  local d="$out/margin"; mkdir -p "$d"; : > "$d/index.txt"
+  local s m n name
+  for s in 4 5 6 8; do
+    for m in 1 2; do
+      for n in 1 2; do
+        name="camera_n${n}_m${m}_${s}"
+        local args=(--scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --set "correction.safety_margin=0.0$s" --perception camera --perception-noise "$n")
+        "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
+        echo "$name|${args[*]}" >> "$d/index.txt"
+      done
+      name="camera_long_m${m}_${s}"
+      local args=(--scene gap --vx 0.5 --duration 15 --seeds 100 --seed 0 --set "correction.mode=$m" --set "correction.safety_margin=0.0$s" --perception camera)
+      "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
+      echo "$name|${args[*]}" >> "$d/index.txt"
+    done
+  done
+  for s in 4 6; do
+    for m in 1 2; do
+      name="exact_n0_m${m}_${s}"
+      local args=(--scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --set "correction.safety_margin=0.0$s" --perception exact)
+      "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
+      echo "$name|${args[*]}" >> "$d/index.txt"
+    done
+  done
+  # The shipped studies' families, 100 trials each, with either map at either margin.
+  local fam p
+  for fam in gap stones stairs mixed; do
+    for p in exact camera; do
+      for s in 4 6; do
+        name="${fam}_${p}_${s}"
+        sed -e "s/^name = .*/name = \"$name\"/" -e 's/^trials = .*/trials = 100/' -e 's/^modes = .*/modes = ["cnn", "heuristic"]/' "studies/$fam.toml" > "$d/$name.toml"
+        printf '\n[perception]\nmode = "%s"\nsafety_margin = 0.0%s\n' "$p" "$s" >> "$d/$name.toml"
+        rm -rf "$d/study_$name"
+        "$hyq" study "$d/$name.toml" --out "$d/study_$name" --json > "$d/study_$name.json"
+      done
+    done
+  done
+}
+
 masters() {
   say "masters: the gap course at 0.5 m/s with the CNN, the plant FMU and the controller FMU in FMI masters"
   local d="$out/masters"; mkdir -p "$d"
@@ -339,7 +380,7 @@ sections=("$@")
 [ ${#sections[@]} -gt 0 ] || sections=(machine demo trot stand templates evaluate bench dostep batch masters camera_figures camera_speed depth_source)
 for s in "${sections[@]}"; do
   case "$s" in
-    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|camera_start|heuristics|studies|studybench|contact)
+    machine|demo|trot|stand|templates|evaluate|bench|dostep|batch|masters|camera|camera_figures|camera_speed|depth_source|swing|flipflop|camera_start|margin|heuristics|studies|studybench|contact)
       # The commit each section's figures come from (sections are rerun one by one).
       echo "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!docs' || echo '+changes')" > "$out/$s.commit"
       "$s" ;;

@@ -13,8 +13,9 @@ use hyq_foothold::corrector::{CnnChooser, Correcting, CorrectorParams, Corrector
 use hyq_foothold::fast::FastHeuristic;
 use hyq_foothold::heuristics::{Heuristic, HeuristicParams, JudgedSwing};
 use hyq_foothold::map::ElevationMap;
+use hyq_foothold::template::CELL_SIZE;
 use hyq_robot::legs::{N_JOINTS, N_LEGS};
-use model_description::controller::{boolean, integer, real, string, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, URDF_RESOURCE};
+use model_description::controller::{boolean, integer, real, string, CNN_RESOURCE, MAP_COLS, MAP_RESOLUTION, MAP_ROWS, SAFETY_MARGIN_MAX, URDF_RESOURCE};
 use model_description::packed;
 use serde::{Deserialize, Serialize};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -81,6 +82,8 @@ struct ControllerState {
     time: f64,
     /// What the heuristics were built from, so a restored state rebuilds the same ones.
     heuristic: Option<HeuristicParams>,
+    /// The CNN's safety margin, cells (None before initialisation: the weights' own).
+    cnn_margin: Option<f32>,
 }
 
 /// The correction's timing (config.rs) for a robot's foot radius.
@@ -177,15 +180,29 @@ impl HyqModel {
     /// instances) once the mode asks for them: at the end of initialisation, or when
     /// the mode is set to 2 between steps, never in a step. They judge the gait the
     /// parameters describe, and are built again when one they read is tuned.
-    fn prepare_heuristic(&mut self, io: &Io) -> Result<(), String> {
+    /// The evaluators as the parameters ask, built or changed here, never in a step: the
+    /// heuristics of mode 2 (again when the gait they judge or the margin was tuned since),
+    /// and the CNN's safety margin.
+    fn prepare_corrector(&mut self, io: &Io) -> Result<(), String> {
         let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
+        let margin = io.real[real::SAFETY_MARGIN as usize];
+        if !(0.0..=SAFETY_MARGIN_MAX).contains(&margin) {
+            return Err(format!("correction.safety_margin must be within 0..{SAFETY_MARGIN_MAX} m, got {margin}"));
+        }
+        if let Some(cnn) = self.cnn.as_mut() {
+            let cells = (margin / CELL_SIZE) as f32;
+            if cnn.margin() != cells {
+                Arc::make_mut(cnn).set_margin(cells)?;
+            }
+            self.state.cnn_margin = Some(cells);
+        }
         let params = HeuristicParams {
             trunk_height: io.real[real::TRUNK_HEIGHT as usize],
             step_height: io.real[(real::GAIT + 2) as usize],
             swing: self.judged_swing,
+            safety_margin: margin,
             ..HeuristicParams::default()
         };
-        // Built again when the gait they judge was tuned since (trunk height, step height).
         if mode != Mode::Heuristic || (self.heuristic.is_some() && self.state.heuristic == Some(params)) {
             return Ok(());
         }
@@ -317,7 +334,7 @@ impl Model for HyqModel {
     }
 
     fn initialize(&mut self, io: &mut Io) -> Result<(), String> {
-        self.prepare_heuristic(io)?;
+        self.prepare_corrector(io)?;
         // Outputs at t0 without advancing the gait.
         self.compute(io, 0.0)
     }
@@ -341,7 +358,7 @@ impl Model for HyqModel {
     fn tuned(&mut self, io: &Io) -> Result<(), String> {
         // What the next step would refuse is refused now, while the call can still be undone.
         read_params(io)?;
-        self.prepare_heuristic(io)
+        self.prepare_corrector(io)
     }
 
     fn check_string(vr: u32, text: &str) -> Result<(), String> {
@@ -362,7 +379,13 @@ impl Model for HyqModel {
             Some(p) => Some(shared_heuristic(&self.urdf, &self.kinematics, p)?),
             None => None,
         };
-        Ok(Self { state, heuristic, ..self.clone() })
+        let mut cnn = self.cnn.clone();
+        if let (Some(cells), Some(c)) = (state.cnn_margin, cnn.as_mut()) {
+            if c.margin() != cells {
+                Arc::make_mut(c).set_margin(cells)?;
+            }
+        }
+        Ok(Self { state, heuristic, cnn, ..self.clone() })
     }
 }
 
@@ -421,6 +444,36 @@ mod tests {
         let built = model.heuristic.clone().expect("built when the mode was set");
         model.tuned(&io).unwrap();
         assert!(Arc::ptr_eq(&built, model.heuristic.as_ref().unwrap()), "built once");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn the_safety_margin_reaches_both_evaluators_and_a_restored_state() {
+        let dir = resources("margin", None);
+        let mut model = HyqModel::instantiate(&dir).unwrap();
+        let mut io = HyqModel::variables().start_io();
+        io.integer[integer::CORRECTION_MODE as usize] = 2;
+        model.initialize(&mut io).unwrap();
+        let start = model_description::controller::SAFETY_MARGIN_START;
+        assert_eq!(start, HeuristicParams::default().safety_margin, "the start value is the heuristics' own margin");
+        assert_eq!(model.heuristic.as_ref().unwrap().params().safety_margin, start);
+        assert_eq!(model.cnn.as_ref().unwrap().margin() as f64 * CELL_SIZE, start);
+        let saved = model.save().unwrap();
+        io.real[real::SAFETY_MARGIN as usize] = 0.08;
+        model.tuned(&io).unwrap();
+        assert_eq!(model.heuristic.as_ref().unwrap().params().safety_margin, 0.08);
+        assert_eq!(model.cnn.as_ref().unwrap().margin(), 4.0);
+        // A state saved at the start margin restores it in both; one saved now keeps 8 cm.
+        let back = model.restore(&saved).unwrap();
+        assert_eq!(back.cnn.as_ref().unwrap().margin() as f64 * CELL_SIZE, start);
+        assert_eq!(back.heuristic.as_ref().unwrap().params().safety_margin, start);
+        let again = back.restore(&model.save().unwrap()).unwrap();
+        assert_eq!(again.cnn.as_ref().unwrap().margin(), 4.0);
+        for bad in [-0.01, 0.12, f64::NAN] {
+            io.real[real::SAFETY_MARGIN as usize] = bad;
+            let err = model.tuned(&io).unwrap_err();
+            assert!(err.contains("correction.safety_margin"), "{err}");
+        }
         let _ = std::fs::remove_dir_all(dir);
     }
 

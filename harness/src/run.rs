@@ -384,7 +384,7 @@ pub fn run_one(args: &RunArgs, fmu: &Fmu, seed: u64, out: Option<&Path>) -> Resu
             let plant_fmu = Fmu::load(&args.plant_fmu.clone().unwrap_or_else(hyq_sim::paths::plant_fmu))?;
             let mut plant_inst = plant_fmu.instantiate(&format!("plant-{seed}"), false)?;
             let parameters = plant_parameters(args, seed, offset)?;
-            fmu_plant::run(fmu, &mut inst, &plant_fmu, &mut plant_inst, &args.scene, &parameters, &mut cfg)?
+            fmu_plant::run(fmu, &mut inst, &plant_fmu, &mut plant_inst, &args.scene, &parameters, args.perception.mode(seed).safety_margin(), &mut cfg)?
         }
     };
     let summary = summarize(args, seed, &trace, plant.obstacle_end_x());

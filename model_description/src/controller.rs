@@ -18,6 +18,14 @@ pub const DEFAULT_STEP_SIZE: f64 = 0.001;
 pub const URDF_RESOURCE: &str = "hyq.urdf";
 /// The CNN's weights, inside the FMU's resources/ (optional: without them mode 1 is refused).
 pub const CNN_RESOURCE: &str = "cnn.safetensors";
+/// correction.safety_margin's start value, m: 4 cm (2 cells), the heuristics' own margin
+/// (`HeuristicParams::safety_margin`), which the CNN's weights and accuracy were measured
+/// with, for an exact map and the feet's placement errors at a trot. A map with larger errors
+/// asks for more: the camera's runs set 6 cm (`hyq_sim::perception::CAMERA_SAFETY_MARGIN`).
+pub const SAFETY_MARGIN_START: f64 = 0.04;
+/// correction.safety_margin's largest value, m: the CNN's min-pooling reaches 5 cells of
+/// 2 cm (`hyq_foothold::cnn::MAX_MARGIN`), and a wider margin leaves a 30 cm template nothing.
+pub const SAFETY_MARGIN_MAX: f64 = 0.10;
 
 /// Value references of Real variables. Blocks are laid out one after another;
 /// a block of n variables occupies `start .. start + n`.
@@ -58,9 +66,11 @@ pub mod real {
     pub const SWING_GAINS: u32 = GAIT + 4;
     /// foothold.velocity_gain (s): k in p = p_nominal + v t_remaining + v T_stance / 2 + k (v - v_cmd).
     pub const FOOTHOLD_GAIN: u32 = SWING_GAINS + 2;
+    /// correction.safety_margin: radius around a foothold that must pass every criterion, m.
+    pub const SAFETY_MARGIN: u32 = FOOTHOLD_GAIN + 1;
     // Outputs.
     /// joint.<leg>_<joint>.torque, N.m.
-    pub const JOINT_TORQUE: u32 = FOOTHOLD_GAIN + 1;
+    pub const JOINT_TORQUE: u32 = SAFETY_MARGIN + 1;
     /// estimate.trunk_height: the controller's own estimate, m.
     pub const TRUNK_HEIGHT_ESTIMATE: u32 = JOINT_TORQUE + N_JOINTS as u32;
     /// leg.<leg>.foot.{x,y,z}: measured foot centre in the horizontal frame, m.
@@ -248,6 +258,9 @@ pub fn variables() -> Vec<Variable> {
     t.real_tunable(SWING_GAINS + 1, "swing.kd", 40.0, Some("N.s/m"), "Cartesian damping of swing feet");
     t.real_tunable(FOOTHOLD_GAIN, "foothold.velocity_gain", 0.05, Some("s"),
         "Foothold shift per velocity error, k in p = p_nominal + v t_remaining + v T_stance/2 + k (v - v_cmd)");
+    t.real_tunable(SAFETY_MARGIN, "correction.safety_margin", SAFETY_MARGIN_START, Some("m"),
+        &format!("Radius around a foothold whose cells must all pass every criterion (the paper's safety margin, for the map's \
+         errors), 0..{SAFETY_MARGIN_MAX} m, in either correction mode"));
     for j in 0..N_JOINTS {
         t.real_output(JOINT_TORQUE + j as u32, format!("joint.{}.torque", joint_name(j)), Some("N.m"),
             format!("Commanded torque of joint {}", joint_name(j)));

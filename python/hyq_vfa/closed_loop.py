@@ -40,6 +40,9 @@ MAP_NAMES = (["map.origin.x", "map.origin.y", "map.yaw"]
              + [f"map.height[{r},{c}]" for r in range(1, 81) for c in range(1, 65)])
 #: The plant's map refresh period in physics steps (as the Rust harness sends it).
 MAP_PERIOD_STEPS = 20
+#: The controller's correction.safety_margin with the camera's map, m, as `hyq run` sets it
+#: (hyq_sim::perception::CAMERA_SAFETY_MARGIN, which says why); the exact map keeps the FMU's.
+CAMERA_SAFETY_MARGIN = 0.06
 
 
 class Slave:
@@ -139,6 +142,8 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         c.setupExperiment(startTime=0.0, stopTime=stop_time)
         c.enterInitializationMode()
         c.setInteger(controller.vrs(["correction.mode"]), [correction])
+        if perception == "camera":
+            c.setReal(controller.vrs(["correction.safety_margin"]), [CAMERA_SAFETY_MARGIN])
         s = state.read()
         state.write()
         contacts.transfer()

@@ -391,7 +391,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConf
 pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut LoopConfig, perception: &PerceptionMode) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let dt = plant.timestep();
-    let mut csv = begin(inst, &io, cfg, dt)?;
+    let mut csv = begin(inst, &io, cfg, dt, perception.safety_margin())?;
     let mut perception = Perception::with_mode(fmu, plant, perception)?;
     let mut audit = match perception.camera() {
         Some(_) => Some(TemplateAudit::new(fmu, &io.diagnostic_names)?),
@@ -480,11 +480,18 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
     Ok(trace)
 }
 
-/// Set up the controller and enter its initialisation with `cfg`'s parameters; the CSV
+/// The controller's parameter that the map's safety margin sets.
+const SAFETY_MARGIN: &str = "correction.safety_margin";
+
+/// Set up the controller and enter its initialisation with the safety margin the map asks
+/// for (None: the FMU's own) and `cfg`'s parameters, which may set it otherwise; the CSV
 /// log, its header written, when `cfg` asks for one.
-pub(crate) fn begin(inst: &mut Instance, io: &Io, cfg: &LoopConfig, dt: f64) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
+pub(crate) fn begin(inst: &mut Instance, io: &Io, cfg: &LoopConfig, dt: f64, safety_margin: Option<f64>) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
     inst.setup_experiment(0.0, Some(cfg.stop_time(dt)))?;
     inst.enter_initialization_mode()?;
+    if let Some(m) = safety_margin {
+        inst.set_parameter(SAFETY_MARGIN, m)?;
+    }
     for (name, value) in cfg.parameters {
         inst.set_parameter(name, *value)?;
     }

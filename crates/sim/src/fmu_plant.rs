@@ -68,7 +68,7 @@ fn sample(plant: &Instance, io: &PlantIo, s: &PlantState) -> Result<Sample> {
 /// other parameters by name), run the loop and return the
 /// trace. An FMU error ends the run with `failure` set; it is not an Err. The camera's
 /// map audit needs the exact terrain, which the plant FMU keeps to itself: it is None.
-pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance, scene: &str, plant_parameters: &[(String, f64)], cfg: &mut LoopConfig) -> Result<Trace> {
+pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance, scene: &str, plant_parameters: &[(String, f64)], safety_margin: Option<f64>, cfg: &mut LoopConfig) -> Result<Trace> {
     let io = Io::find(fmu)?;
     let pio = PlantIo::find(plant_fmu)?;
     let dt = plant_fmu.description.default_step.context("the plant FMU declares no step size")?;
@@ -79,7 +79,7 @@ pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance
         plant.set_parameter(name, *value)?;
     }
     plant.exit_initialization_mode()?;
-    let mut csv = begin(inst, &io, cfg, dt)?;
+    let mut csv = begin(inst, &io, cfg, dt, safety_margin)?;
     let mut values = vec![0.0; pio.state.len()];
     let mut s = read_state(plant, &pio, 0.0, &mut values)?;
     let mut trace = initialized(inst, &io, cfg, &values, &s.contact, dt)?;

@@ -80,12 +80,44 @@ pub struct CameraSetup {
     /// ([`CameraMapping::assume_start_ground`]); false: the map starts empty.
     pub assume_start: bool,
     pub seed: u64,
+    /// The controller's safety margin for this map (`correction.safety_margin`), m.
+    pub safety_margin: f64,
 }
+
+/// The safety margin the controller is given with the camera's map, m: 6 cm, against the
+/// FMU's 4 cm for an exact map. The margin is how the paper meets the map's errors, and
+/// this map's are larger where the hind feet step: the camera meets the ground 0.93 m
+/// ahead of the trunk, so a hind foot steps on cells seen about 1.3 m of travel before,
+/// placed with a pose estimate that drifted since by about 2 cm per axis (1 sigma, the
+/// nominal drift; [`DriftParams`]). 6 cm is 3 sigma of that. Measured (RESULTS, "The
+/// safety margin with the camera's map"): on the gap course, runs past 10 deg fell from
+/// 22 to 7 of 400 and from 24 to 5 of 400 on other seeds; 8 cm left the 30 cm beam too few
+/// safe cells and was no better than 4.
+pub const CAMERA_SAFETY_MARGIN: f64 = 0.06;
 
 impl CameraSetup {
     /// The default camera and map, with the nominal noise and drift scaled (0 allowed).
     pub fn nominal(noise: f64, drift: f64, seed: u64) -> Self {
-        Self { camera: CameraParams::default(), noise: DepthNoise::scaled(noise), drift: DriftParams::scaled(drift), mapping: MappingParams::default(), assume_start: true, seed }
+        Self {
+            camera: CameraParams::default(),
+            noise: DepthNoise::scaled(noise),
+            drift: DriftParams::scaled(drift),
+            mapping: MappingParams::default(),
+            assume_start: true,
+            seed,
+            safety_margin: CAMERA_SAFETY_MARGIN,
+        }
+    }
+}
+
+impl PerceptionMode {
+    /// The controller's safety margin this map asks for, m (None: the FMU's own start value,
+    /// made for an exact map).
+    pub fn safety_margin(&self) -> Option<f64> {
+        match self {
+            PerceptionMode::Exact => None,
+            PerceptionMode::Camera(c) => Some(c.safety_margin),
+        }
     }
 }
 

@@ -70,3 +70,26 @@ fn a_seeded_camera_run_repeats_bit_for_bit() {
     assert_eq!((qa.rmse_m.to_bits(), qa.unknown_share.to_bits(), qa.cells), (qb.rmse_m.to_bits(), qb.unknown_share.to_bits(), qb.cells));
     assert!(qa.unknown_share < 1.0 && qa.rmse_m.is_finite());
 }
+
+#[test]
+fn the_camera_map_gives_the_controller_its_safety_margin_unless_a_parameter_says_otherwise() {
+    let fmu = fmu();
+    let vr = fmu.description.vr("correction.safety_margin", fmi2_import::ScalarType::Real).unwrap();
+    let set = [("correction.safety_margin".to_string(), 0.05)];
+    let cases: [(PerceptionMode, &[(String, f64)], f64); 3] = [
+        (PerceptionMode::Camera(CameraSetup::nominal(1.0, 1.0, 3)), &[], hyq_sim::perception::CAMERA_SAFETY_MARGIN),
+        (PerceptionMode::Camera(CameraSetup::nominal(1.0, 1.0, 3)), &set, 0.05),
+        (PerceptionMode::Exact, &[], model_description::controller::SAFETY_MARGIN_START),
+    ];
+    for (perception, parameters, want) in cases {
+        let mut plant = Plant::load(&scene_path("gap")).unwrap();
+        let mut inst = fmu.instantiate("margin", false).unwrap();
+        let mut cfg = LoopConfig { duration: 0.05, push: None, command: [0.5, 0.0, 0.0], trot: true, stop_at: None, parameters, csv: None, observer: None };
+        let trace = run_with(&fmu, &mut inst, &mut plant, &mut cfg, &perception).unwrap();
+        assert!(trace.failure.is_none(), "{:?}", trace.failure);
+        let mut v = [0.0];
+        inst.get_real(&[vr], &mut v).unwrap();
+        assert_eq!(v[0], want, "{perception:?}");
+    }
+    assert_ne!(hyq_sim::perception::CAMERA_SAFETY_MARGIN, model_description::controller::SAFETY_MARGIN_START);
+}

@@ -226,7 +226,8 @@ pub enum PerceptionKind {
 }
 
 /// The perception: with the camera, its noise and the pose drift as multiples of the
-/// nominal models.
+/// nominal models; the controller's safety margin (m; default: the one the map asks for,
+/// the FMU's 4 cm with the exact map, 6 cm with the camera's).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PerceptionSpec {
@@ -236,11 +237,13 @@ pub struct PerceptionSpec {
     pub noise: Dist,
     #[serde(default = "one")]
     pub drift: Dist,
+    #[serde(default)]
+    pub safety_margin: Option<f64>,
 }
 
 impl Default for PerceptionSpec {
     fn default() -> Self {
-        Self { mode: PerceptionKind::Exact, noise: one(), drift: one() }
+        Self { mode: PerceptionKind::Exact, noise: one(), drift: one(), safety_margin: None }
     }
 }
 
@@ -376,6 +379,12 @@ impl Study {
         self.command.yaw_rate.check("command.yaw_rate", -1.0, 1.0)?;
         self.perception.noise.check("perception.noise", 0.0, 10.0)?;
         self.perception.drift.check("perception.drift", 0.0, 10.0)?;
+        if let Some(m) = self.perception.safety_margin {
+            let max = model_description::controller::SAFETY_MARGIN_MAX;
+            if !(0.0..=max).contains(&m) {
+                bail!("perception.safety_margin = {m}: must be within 0..{max} m");
+            }
+        }
         self.start.x.check("start.x", -0.5, 0.5)?;
         self.start.y.check("start.y", -0.5, 0.5)?;
         self.start.yaw_deg.check("start.yaw_deg", -45.0, 45.0)?;
@@ -473,6 +482,7 @@ impl Study {
             noise,
             drift,
             perception_seed,
+            safety_margin: self.perception.safety_margin,
             start,
             duration,
             contact: self.contact.clone(),
@@ -552,6 +562,8 @@ pub struct Sample {
     pub noise: f64,
     pub drift: f64,
     pub perception_seed: u64,
+    /// The controller's safety margin, m (None: the one the map asks for).
+    pub safety_margin: Option<f64>,
     /// dx m, dy m, dyaw deg.
     pub start: [f64; 3],
     pub duration: f64,
@@ -651,5 +663,9 @@ payload_kg = [0, 10]
         assert_eq!(s.sample(0).contact, ContactSpec { condim: Some(3), cone: Some(Cone::Pyramidal), impratio: None });
         assert!(contact("impratio = 0.5").unwrap_err().to_string().contains("contact.impratio"));
         assert_eq!(contact("impratio = 10").unwrap().sample(0).contact.impratio, Some(10.0));
+        let perception = |p: &str| Study::parse(&format!("{GAP}[perception]\n{p}\n"));
+        assert!(perception("safety_margin = 0.2").unwrap_err().to_string().contains("perception.safety_margin"));
+        assert_eq!(perception("safety_margin = 0.06").unwrap().sample(0).safety_margin, Some(0.06));
+        assert_eq!(perception("mode = \"camera\"").unwrap().sample(0).safety_margin, None);
     }
 }

@@ -179,7 +179,8 @@ fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Re
     // Back to the state right after instantiation (fmi2Reset), which is what a fresh
     // instance would be, without redoing the FMU's set-up (its clearance table).
     inst.reset()?;
-    let parameters = [("correction.mode".to_string(), value)];
+    let mut parameters = vec![("correction.mode".to_string(), value)];
+    parameters.extend(sample.safety_margin.map(|m| ("correction.safety_margin".to_string(), m)));
     let mut cfg = LoopConfig {
         duration: sample.duration,
         push: None,
