@@ -704,6 +704,15 @@ def flipflop(out: pathlib.Path) -> str:
     text += "\nCommands (with `HYQ_FMU` set to the before or after FMU):\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
     return text
 
+def indexed_runs(d: pathlib.Path):
+    """The runs of a section that lists them in d/index.txt (NAME|ARGS): (name, args, runs)."""
+    for line in (d / "index.txt").read_text().splitlines():
+        name, args = line.split("|", 1)
+        p = d / name / "runs.jsonl"
+        if p.exists():
+            yield name, args, [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
+
+
 def camera_start(out: pathlib.Path) -> str:
     d = out / "camera_start"
     if not (d / "index.txt").exists():
@@ -719,13 +728,8 @@ def camera_start(out: pathlib.Path) -> str:
             "\"Continuous correction without flip-flopping\" (metrics after the first 2 s).\n\n")
     header = FLIPFLOP_HEADER
     rows, commands = [], []
-    for line in (d / "index.txt").read_text().splitlines():
-        name, args = line.split("|", 1)
+    for name, args, runs in indexed_runs(d):
         start, noise, mode = name.split("_")
-        p = d / name / "runs.jsonl"
-        if not p.exists():
-            continue
-        runs = [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
         course = "15 s, seeds 0-99, camera at noise x1" if noise == "long" else f"10 s, seeds 1000-1099, camera at noise x{noise[1:]}"
         label = f"{course}, {'CNN' if mode == 'm1' else 'heuristics'}, {'ground assumed' if start == 'assumed' else 'cold start'}"
         rows.append(flipflop_row(label, runs))
@@ -754,13 +758,8 @@ def margin(out: pathlib.Path) -> str:
             "drift) at every margin; columns as in \"Continuous correction without flip-flopping\" (metrics after the "
             "first 2 s).\n\n")
     rows, commands = [], []
-    for line in (d / "index.txt").read_text().splitlines():
-        name, args = line.split("|", 1)
+    for name, args, runs in indexed_runs(d):
         kind, noise, mode, cm = name.split("_")
-        p = d / name / "runs.jsonl"
-        if not p.exists():
-            continue
-        runs = [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
         if kind == "exact":
             course = "10 s, seeds 1000-1099, exact map"
         elif noise == "long":

@@ -262,6 +262,13 @@ flipflop() {
   [ -n "${FLIPFLOP_SKIP_AFTER:-}" ] || ff_all after "${FLIPFLOP_AFTER_FMU:-$root/target/fmu/hyq_vfa.fmu}"
 }
 
+# One row of a section that lists its runs in DIR/index.txt: hyq run ARGS into DIR/NAME.
+indexed_run() {
+  local d=$1 name=$2; shift 2
+  "$hyq" run "$@" --no-logs --json --out "$d/$name" > "$d/$name.json"
+  echo "$name|$*" >> "$d/index.txt"
+}
+
 camera_start() {
   say "camera_start: the camera's map with the ground the robot starts on assumed and with a cold start, gap 100 seeds, CNN and heuristics, noise x1 and x2 (about 15 min)"
   local d="$out/camera_start"; mkdir -p "$d"; : > "$d/index.txt"
@@ -271,16 +278,12 @@ camera_start() {
     [ "$start" = cold ] && extra=(--cold-start)
     for n in 1 2; do
       for m in 1 2; do
-        local name="${start}_n${n}_m${m}" args=(--scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --perception camera --perception-noise "$n" "${extra[@]}")
-        "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
-        echo "$name|${args[*]}" >> "$d/index.txt"
+        indexed_run "$d" "${start}_n${n}_m${m}" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --perception camera --perception-noise "$n" "${extra[@]}"
       done
     done
     # The demo's length (15 s) over other seeds, at the nominal camera.
     for m in 1 2; do
-      local name="${start}_long_m${m}" args=(--scene gap --vx 0.5 --duration 15 --seeds 100 --seed 0 --set "correction.mode=$m" --perception camera "${extra[@]}")
-      "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
-      echo "$name|${args[*]}" >> "$d/index.txt"
+      indexed_run "$d" "${start}_long_m${m}" --scene gap --vx 0.5 --duration 15 --seeds 100 --seed 0 --set "correction.mode=$m" --perception camera "${extra[@]}"
     done
   done
 }
@@ -292,23 +295,17 @@ margin() {
   for s in 4 5 6 8; do
     for m in 1 2; do
       for n in 1 2; do
-        name="camera_n${n}_m${m}_${s}"
-        local args=(--scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --set "correction.safety_margin=0.0$s" --perception camera --perception-noise "$n")
-        "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
-        echo "$name|${args[*]}" >> "$d/index.txt"
+        indexed_run "$d" "camera_n${n}_m${m}_${s}" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" \
+          --set "correction.safety_margin=0.0$s" --perception camera --perception-noise "$n"
       done
-      name="camera_long_m${m}_${s}"
-      local args=(--scene gap --vx 0.5 --duration 15 --seeds 100 --seed 0 --set "correction.mode=$m" --set "correction.safety_margin=0.0$s" --perception camera)
-      "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
-      echo "$name|${args[*]}" >> "$d/index.txt"
+      indexed_run "$d" "camera_long_m${m}_${s}" --scene gap --vx 0.5 --duration 15 --seeds 100 --seed 0 --set "correction.mode=$m" \
+        --set "correction.safety_margin=0.0$s" --perception camera
     done
   done
   for s in 4 6; do
     for m in 1 2; do
-      name="exact_n0_m${m}_${s}"
-      local args=(--scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" --set "correction.safety_margin=0.0$s" --perception exact)
-      "$hyq" run "${args[@]}" --no-logs --json --out "$d/$name" > "$d/$name.json"
-      echo "$name|${args[*]}" >> "$d/index.txt"
+      indexed_run "$d" "exact_n0_m${m}_${s}" --scene gap --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set "correction.mode=$m" \
+        --set "correction.safety_margin=0.0$s" --perception exact
     done
   done
   # The shipped studies' families, 100 trials each, with either map at either margin.
