@@ -163,6 +163,16 @@ fn read_params(io: &Io) -> Result<LocomotionParams, String> {
     })
 }
 
+/// correction.safety_margin, refused outside 0..SAFETY_MARGIN_MAX (checked in every step as
+/// the gait is, so a restored state with another value is refused there too).
+fn safety_margin(io: &Io) -> Result<f64, String> {
+    let margin = io.real[real::SAFETY_MARGIN as usize];
+    if !(0.0..=SAFETY_MARGIN_MAX).contains(&margin) {
+        return Err(format!("correction.safety_margin must be within 0..{SAFETY_MARGIN_MAX} m, got {margin}"));
+    }
+    Ok(margin)
+}
+
 fn read_command(io: &Io) -> Command {
     let c = real::COMMAND as usize;
     Command { velocity: [io.real[c], io.real[c + 1]], yaw_rate: io.real[c + 2], trot: io.boolean[boolean::TROT as usize] }
@@ -176,26 +186,14 @@ fn map<'a>(io: &'a Io, packed: Option<&'a [f64]>) -> Result<ElevationMap<'a, f64
 }
 
 impl HyqModel {
-    /// Build the heuristics of mode 2 (about 0.6 s of tables, shared by the process's
-    /// instances) once the mode asks for them: at the end of initialisation, or when
-    /// the mode is set to 2 between steps, never in a step. They judge the gait the
-    /// parameters describe, and are built again when one they read is tuned.
     /// The evaluators as the parameters ask, built or changed here, never in a step: the
-    /// heuristics of mode 2 (again when the gait they judge or the margin was tuned since),
-    /// and the CNN's safety margin.
+    /// heuristics of mode 2 (about 0.6 s of tables, shared by the process's instances) once
+    /// the mode asks for them, at the end of initialisation or when the mode is set to 2
+    /// between steps, and again when the gait they judge or the margin is tuned; then the
+    /// CNN's safety margin, last, so that a refusal leaves the model as it was.
     fn prepare_corrector(&mut self, io: &Io) -> Result<(), String> {
         let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
-        let margin = io.real[real::SAFETY_MARGIN as usize];
-        if !(0.0..=SAFETY_MARGIN_MAX).contains(&margin) {
-            return Err(format!("correction.safety_margin must be within 0..{SAFETY_MARGIN_MAX} m, got {margin}"));
-        }
-        if let Some(cnn) = self.cnn.as_mut() {
-            let cells = (margin / CELL_SIZE) as f32;
-            if cnn.margin() != cells {
-                Arc::make_mut(cnn).set_margin(cells)?;
-            }
-            self.state.cnn_margin = Some(cells);
-        }
+        let margin = safety_margin(io)?;
         let params = HeuristicParams {
             trunk_height: io.real[real::TRUNK_HEIGHT as usize],
             step_height: io.real[(real::GAIT + 2) as usize],
@@ -203,17 +201,25 @@ impl HyqModel {
             safety_margin: margin,
             ..HeuristicParams::default()
         };
-        if mode != Mode::Heuristic || (self.heuristic.is_some() && self.state.heuristic == Some(params)) {
-            return Ok(());
+        if mode == Mode::Heuristic && !(self.heuristic.is_some() && self.state.heuristic == Some(params)) {
+            self.heuristic = Some(shared_heuristic(&self.urdf, &self.kinematics, params)?);
+            self.state.heuristic = Some(params);
         }
-        self.heuristic = Some(shared_heuristic(&self.urdf, &self.kinematics, params)?);
-        self.state.heuristic = Some(params);
+        if let Some(cnn) = self.cnn.as_mut() {
+            let cells = (margin / CELL_SIZE) as f32;
+            if cnn.margin() != cells {
+                // Within 0..SAFETY_MARGIN_MAX, the CNN's largest margin: cannot fail.
+                Arc::make_mut(cnn).set_margin(cells)?;
+            }
+            self.state.cnn_margin = Some(cells);
+        }
         Ok(())
     }
 
     fn compute(&mut self, io: &mut Io, dt: f64) -> Result<(), String> {
         let s = read_state(io)?;
         let p = read_params(io)?;
+        safety_margin(io)?;
         let cmd = read_command(io);
         let mode = Mode::from_parameter(io.integer[integer::CORRECTION_MODE as usize])?;
         let packed = self.packed.values(io)?;
@@ -469,6 +475,10 @@ mod tests {
         assert_eq!(back.heuristic.as_ref().unwrap().params().safety_margin, start);
         let again = back.restore(&model.save().unwrap()).unwrap();
         assert_eq!(again.cnn.as_ref().unwrap().margin(), 4.0);
+        // The largest margin is the CNN's largest disk.
+        assert_eq!((SAFETY_MARGIN_MAX / CELL_SIZE).round() as usize, hyq_foothold::cnn::MAX_MARGIN);
+        io.real[real::SAFETY_MARGIN as usize] = SAFETY_MARGIN_MAX;
+        model.tuned(&io).unwrap();
         for bad in [-0.01, 0.12, f64::NAN] {
             io.real[real::SAFETY_MARGIN as usize] = bad;
             let err = model.tuned(&io).unwrap_err();

@@ -644,6 +644,7 @@ fn a_tuned_parameter_the_controller_cannot_run_with_is_refused_and_put_back() {
         ("gait.period", -1.0, "gait.period must be > 0"),
         ("swing.kp", -5.0, "swing.kp must not be negative"),
         ("correction.mode", 7.0, "correction.mode must be 0 (off), 1 (CNN) or 2 (heuristics), got 7"),
+        ("correction.safety_margin", 0.2, "correction.safety_margin must be within 0..0.1 m, got 0.2"),
     ] {
         let mut j = ready(&fmu);
         j.do_step(0.0, DT).unwrap();

@@ -24,7 +24,8 @@ pub const CNN_RESOURCE: &str = "cnn.safetensors";
 /// asks for more: the camera's runs set 6 cm (`hyq_sim::perception::CAMERA_SAFETY_MARGIN`).
 pub const SAFETY_MARGIN_START: f64 = 0.04;
 /// correction.safety_margin's largest value, m: the CNN's min-pooling reaches 5 cells of
-/// 2 cm (`hyq_foothold::cnn::MAX_MARGIN`), and a wider margin leaves a 30 cm template nothing.
+/// 2 cm (`hyq_foothold::cnn::MAX_MARGIN`, the padding of its planes; the FMU's tests check
+/// the two agree).
 pub const SAFETY_MARGIN_MAX: f64 = 0.10;
 
 /// Value references of Real variables. Blocks are laid out one after another;

@@ -29,7 +29,7 @@ pub const SETTABLE: u32 = State::Instantiated as u32 | State::InitializationMode
 pub const STATE_OPS: u32 = ANY;
 
 /// Bump when the serialized layout of the FMU state (or the model's state) changes.
-const STATE_VERSION: u32 = 3;
+const STATE_VERSION: u32 = 4;
 
 /// An error already logged; the FMI function returns fmi2Error.
 #[derive(Debug)]

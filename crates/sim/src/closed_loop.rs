@@ -373,9 +373,9 @@ impl LoopConfig<'_> {
         (self.duration / dt).round() as usize
     }
 
-    /// The stop time given to the FMUs: where the last of those steps ends. A duration that is
-    /// not whole steps (a study's, from its course and speed) would have the last step end
-    /// past it, which an FMU refuses.
+    /// The stop time given to the FMUs: where the last of those steps ends. The steps are the
+    /// duration rounded to whole steps, so a duration that is not whole steps (a study's,
+    /// from its course and speed) may have its last step end past it, which an FMU refuses.
     pub fn stop_time(&self, dt: f64) -> f64 {
         self.steps(dt) as f64 * dt
     }
@@ -481,7 +481,7 @@ pub fn run_with(fmu: &Fmu, inst: &mut Instance, plant: &mut Plant, cfg: &mut Loo
 }
 
 /// The controller's parameter that the map's safety margin sets.
-const SAFETY_MARGIN: &str = "correction.safety_margin";
+pub const SAFETY_MARGIN: &str = "correction.safety_margin";
 
 /// Set up the controller and enter its initialisation with the safety margin the map asks
 /// for (None: the FMU's own) and `cfg`'s parameters, which may set it otherwise; the CSV

@@ -65,8 +65,9 @@ fn sample(plant: &Instance, io: &PlantIo, s: &PlantState) -> Result<Sample> {
 }
 
 /// Set up both instances (the plant's `scene`, a shipped name or an MJCF file, and its
-/// other parameters by name), run the loop and return the
-/// trace. An FMU error ends the run with `failure` set; it is not an Err. The camera's
+/// other parameters by name; the controller's safety margin for the map the plant's
+/// `perception.mode` makes, as [`crate::perception::PerceptionMode::safety_margin`] gives it),
+/// run the loop and return the trace. An FMU error ends the run with `failure` set; it is not an Err. The camera's
 /// map audit needs the exact terrain, which the plant FMU keeps to itself: it is None.
 pub fn run(fmu: &Fmu, inst: &mut Instance, plant_fmu: &Fmu, plant: &mut Instance, scene: &str, plant_parameters: &[(String, f64)], safety_margin: Option<f64>, cfg: &mut LoopConfig) -> Result<Trace> {
     let io = Io::find(fmu)?;

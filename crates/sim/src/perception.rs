@@ -90,9 +90,10 @@ pub struct CameraSetup {
 /// ahead of the trunk, so a hind foot steps on cells seen about 1.3 m of travel before,
 /// placed with a pose estimate that drifted since by about 2 cm per axis (1 sigma, the
 /// nominal drift; [`DriftParams`]). 6 cm is 3 sigma of that. Measured (RESULTS, "The
-/// safety margin with the camera's map"): on the gap course, runs past 10 deg fell from
-/// 22 to 7 of 400 and from 24 to 5 of 400 on other seeds; 8 cm left the 30 cm beam too few
-/// safe cells and was no better than 4.
+/// safety margin with the camera's map", 600 camera runs of the gap course at each margin):
+/// runs past 10 deg 33 at 4 cm (1 fall), 16 at 5 cm (2 falls), 10 at 6 cm (none), 39 at
+/// 8 cm, which leaves the 30 cm beam too few safe cells. The exact map keeps 4 cm: on the
+/// gap study's family (beams down to 20 cm) 6 cm crossed fewer.
 pub const CAMERA_SAFETY_MARGIN: f64 = 0.06;
 
 impl CameraSetup {

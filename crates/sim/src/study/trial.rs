@@ -180,7 +180,7 @@ fn run_sample(sample: &Sample, fmu: &Fmu, inst: &mut Instance, mode: &str) -> Re
     // instance would be, without redoing the FMU's set-up (its clearance table).
     inst.reset()?;
     let mut parameters = vec![("correction.mode".to_string(), value)];
-    parameters.extend(sample.safety_margin.map(|m| ("correction.safety_margin".to_string(), m)));
+    parameters.extend(sample.safety_margin.map(|m| (closed_loop::SAFETY_MARGIN.to_string(), m)));
     let mut cfg = LoopConfig {
         duration: sample.duration,
         push: None,
