@@ -722,7 +722,8 @@ def camera_start(out: pathlib.Path) -> str:
             "(the corrector falls back to the nominal foothold, blind). By default the camera's map assumes the "
             "ground the robot starts on, flat at its feet, from 15 cm behind the hind feet to where the camera's "
             "view meets the ground and 15 cm beyond the feet either side (README, \"Perception\"); `--cold-start` "
-            "leaves it unknown. Each row: `hyq run ... --no-logs --json` on the gap course at 0.5 m/s, over seeds "
+            "leaves it unknown. Each row: `hyq run ... --no-logs --json` on the gap course at 0.5 m/s (at the camera's "
+            "safety margin, \"The safety margin with the camera's map\"), over seeds "
             "1000-1099 for 10 s or seeds 0-99 for 15 s (the demo's length), the same seeds (start poses, camera noise "
             "and drift) for both starts; columns as in "
             "\"Continuous correction without flip-flopping\" (metrics after the first 2 s).\n\n")

@@ -98,10 +98,12 @@ def roll_pitch(q) -> tuple[float, float]:
 
 def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=None,
         vx=0.0, trot=False, correction=1, plant_path=DEFAULT_PLANT, record=False,
-        perception="camera", perception_noise=1.0, drift=1.0, seed=0) -> dict:
+        perception="camera", perception_noise=1.0, drift=1.0, seed=0, safety_margin=None) -> dict:
     """One trial. `settle` defaults as `hyq run`'s (1 s standing, 2 s trotting); `correction`
     defaults as the FMU's (1, the CNN); `perception` as `hyq run`'s (the camera, noise and
-    drift at their nominal scale, seeded by `seed`; "exact" for the exact map). With `record`, the result's "path" holds the trunk's
+    drift at their nominal scale, seeded by `seed`; "exact" for the exact map); `safety_margin`
+    (m) the controller's, by default the one the map asks for (the FMU's own with the exact
+    map, CAMERA_SAFETY_MARGIN with the camera's). With `record`, the result's "path" holds the trunk's
     position fed to the controller at every step (an N x 3 array)."""
     trot = trot or vx != 0.0
     settle = (2.0 if trot else 1.0) if settle is None else settle
@@ -142,8 +144,10 @@ def run(fmu_path=DEFAULT_FMU, scene="flat", duration=10.0, push=None, settle=Non
         c.setupExperiment(startTime=0.0, stopTime=stop_time)
         c.enterInitializationMode()
         c.setInteger(controller.vrs(["correction.mode"]), [correction])
-        if perception == "camera":
-            c.setReal(controller.vrs(["correction.safety_margin"]), [CAMERA_SAFETY_MARGIN])
+        if safety_margin is None and perception == "camera":
+            safety_margin = CAMERA_SAFETY_MARGIN
+        if safety_margin is not None:
+            c.setReal(controller.vrs(["correction.safety_margin"]), [safety_margin])
         s = state.read()
         state.write()
         contacts.transfer()
@@ -219,6 +223,8 @@ def main(argv=None) -> int:
     ap.add_argument("--perception-noise", type=float, default=1.0, help="camera noise, x nominal")
     ap.add_argument("--drift", type=float, default=1.0, help="pose-estimate drift, x nominal")
     ap.add_argument("--seed", type=int, default=0, help="seed of the camera's noise and the drift")
+    ap.add_argument("--safety-margin", type=float, help="the controller's correction.safety_margin, m "
+                    f"(default: the FMU's with the exact map, {CAMERA_SAFETY_MARGIN} with the camera's)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     push = None
@@ -227,7 +233,8 @@ def main(argv=None) -> int:
         if len(push) != 5:
             ap.error("--push needs T,FX,FY,FZ,DURATION")
     r = run(a.fmu, a.scene, a.duration, push, vx=a.vx, trot=a.trot, correction=a.correction, plant_path=pathlib.Path(a.plant),
-            perception=a.perception, perception_noise=a.perception_noise, drift=a.drift, seed=a.seed)
+            perception=a.perception, perception_noise=a.perception_noise, drift=a.drift, seed=a.seed,
+            safety_margin=a.safety_margin)
     if a.json:
         # JSON has no NaN: what was not measured is null, as `hyq run --json` writes it.
         print(json.dumps({k: None if isinstance(v, float) and v != v else v for k, v in r.items()}))
