@@ -132,7 +132,8 @@ pub fn variables() -> Vec<Variable> {
             that includes HyQ (as resources/scenes/*.xml include ../hyq.xml; absolute, or relative to the working directory)", SCENES.join(", ")));
     t.push_text(string::MAP_PACKED, "map.packed", Causality::Output, Variability::Discrete, None, &crate::packed::description(true));
     t.push(VarType::Integer, integer::PERCEPTION_MODE, "perception.mode".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,
-        "The map's source: 0 the exact terrain, 1 the depth camera on the trunk and the map HyQ builds from it".into());
+        "The map's source: 0 the exact terrain, 1 the depth camera on the trunk and the map HyQ builds from it (give the \
+         controller correction.safety_margin = 0.06 with it: the map is off by the drift where the hind feet step)".into());
     t.push(VarType::Integer, integer::PERCEPTION_SEED, "perception.seed".into(), Causality::Parameter, Variability::Fixed, Some(0.0), None,
         "Seed of the camera's noise and the pose drift (perception.mode 1)".into());
     for v in from_controller.iter().filter(|v| v.var_type == VarType::Boolean && provided(v)) {
