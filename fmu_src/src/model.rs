@@ -207,10 +207,8 @@ impl HyqModel {
         }
         if let Some(cnn) = self.cnn.as_mut() {
             let cells = (margin / CELL_SIZE) as f32;
-            if cnn.margin() != cells {
-                // Within 0..SAFETY_MARGIN_MAX, the CNN's largest margin: cannot fail.
-                Arc::make_mut(cnn).set_margin(cells)?;
-            }
+            // Within 0..SAFETY_MARGIN_MAX, the CNN's largest margin: cannot fail.
+            set_cnn_margin(cnn, cells)?;
             self.state.cnn_margin = Some(cells);
         }
         Ok(())
@@ -271,6 +269,15 @@ impl HyqModel {
         }
         Ok(())
     }
+}
+
+/// Give the CNN a margin of `cells`, copying it first if another instance or snapshot shares
+/// it (nothing is copied when the margin is already that).
+fn set_cnn_margin(cnn: &mut Arc<Cnn>, cells: f32) -> Result<(), String> {
+    if cnn.margin() != cells {
+        Arc::make_mut(cnn).set_margin(cells)?;
+    }
+    Ok(())
 }
 
 /// Tables built once per process and kept until it ends, shared by every instance whose
@@ -387,9 +394,7 @@ impl Model for HyqModel {
         };
         let mut cnn = self.cnn.clone();
         if let (Some(cells), Some(c)) = (state.cnn_margin, cnn.as_mut()) {
-            if c.margin() != cells {
-                Arc::make_mut(c).set_margin(cells)?;
-            }
+            set_cnn_margin(c, cells)?;
         }
         Ok(Self { state, heuristic, cnn, ..self.clone() })
     }
