@@ -675,11 +675,18 @@ def flipflop(out: pathlib.Path) -> str:
     if not (d / "after" / "index.txt").exists() and not (d / "before" / "index.txt").exists():
         return missing("flipflop")
     commit = (d / "before" / "commit.txt").read_text().strip() if (d / "before" / "commit.txt").exists() else "unknown"
+    before = (d / "before" / "index.txt").exists()
     text = ("A swing keeps the cell it aims at while that cell stays safe, unless another safe cell is nearer the "
             "nominal foothold by more than 4 cm (before mid-swing; after it, only a target turned unsafe is replaced), "
             "and switches only if the filtered target is within 1 cm of the new cell one foot lag (the swing PD's "
-            "27 ms) before touchdown and the foot lands on a safe cell (README, \"Continuous correction that does not flip-flop\"). *Before*: the FMU built at "
-            f"commit `{commit[:12]}` (each 4 ms evaluation chose afresh); *after*: this checkout's. Each row is "
+            "27 ms) before touchdown and the foot lands on a safe cell (README, \"Continuous correction that does not flip-flop\"). "
+            + (f"*Before*: the FMU built at commit `{commit[:12]}` (each 4 ms evaluation chose afresh); *after*: this checkout's. " if before else
+               "*After*: this checkout's FMU. The *before* rows (the FMU built at commit `5d8de66`, where each 4 ms evaluation chose "
+               "afresh) were not run again for this rendering (that FMU has no `correction.safety_margin`, which the camera's "
+               "runs now set); the document at commit `7ff18af` has them beside the after rows of commit `fe44cd5` "
+               "(`git show 7ff18af:docs/RESULTS.md`): with the exact map 25 (CNN) and 27 (heuristics) of the gap's 500 runs "
+               "rolled past 10 deg before, none after, and the correction jumped 0.28 times per swing before, 0.064 after. ")
+            + "Each row is "
             "`hyq run ... --duration 10 --vx 0.5 --no-logs --json` with the seeds and options given below it; the gap's "
             "500 seeds ran as five batches of 100 (`--seeds 100 --seed 1000`, `1100`, ... `1400`), pooled here. "
             "Metrics after the first 2 s. Roll >= 10 deg counts runs (fallen or not) that tilted that far. "
