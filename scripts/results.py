@@ -706,9 +706,10 @@ def flipflop(out: pathlib.Path) -> str:
                     if tag == "after" or not commands or cmds[0] not in commands:
                         commands += [c for c in cmds if c not in commands]
     text += table(header, rows)
-    if flipflop_plot(rows, pathlib.Path("docs/results") / "flipflop.png"):
-        text += "\n![switches and tilts before and after](results/flipflop.png)\n"
-    text += "\nCommands (with `HYQ_FMU` set to the before or after FMU):\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
+    tags = tuple(t for t in (("before", "#d62728"), ("after", "#1f77b4")) if any(r[0].endswith(", " + t[0]) for r in rows))
+    if flipflop_plot(rows, pathlib.Path("docs/results") / "flipflop.png", tags):
+        text += "\n![switches and tilts" + (" before and after" if before else "") + "](results/flipflop.png)\n"
+    text += "\nCommands" + (" (with `HYQ_FMU` set to the before or after FMU)" if before else "") + ":\n\n" + "\n".join(f"- `hyq run {c} --no-logs --json`" for c in commands) + "\n"
     return text
 
 def indexed_runs(d: pathlib.Path):
