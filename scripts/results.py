@@ -603,7 +603,8 @@ def depth_source(out: pathlib.Path) -> str:
 
 
 FLIPFLOP_ROWS = [("gap", "gap course, exact map"), ("camera", "gap course, camera"),
-                 ("camera_noise2", "gap course, camera at twice the noise"), ("flat", "flat"), ("step", "step")]
+                 ("camera_noise2", "gap course, camera at twice the noise"), ("flat", "flat"), ("step", "step"),
+                 ("tilted", "tilted (ramps, rolled slabs)")]
 
 
 def flipflop_runs(d: pathlib.Path, group: str, mode: int) -> tuple[list[dict], list[str]]:

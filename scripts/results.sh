@@ -223,9 +223,9 @@ swing() {
 # renders reuse them); FLIPFLOP_SKIP_AFTER=1 runs only those. FLIPFLOP_ROWS=gap,flat,... runs
 # only those rows; rows already run are kept unless FLIPFLOP_REDO=1.
 flipflop() {
-  say "flipflop: target switches and landing errors, gap 500 seeds, other scenes 100, camera 50 (about 45 min per FMU on one idle core; the heuristics are the slower)"
+  say "flipflop: target switches and landing errors, gap 500 seeds, the other shipped scenes 100, camera 50 (about 45 min per FMU on one idle core; the heuristics are the slower)"
   local d="$out/flipflop"; mkdir -p "$d"
-  local rows="${FLIPFLOP_ROWS:-gap,flat,step,camera,camera_noise2}"
+  local rows="${FLIPFLOP_ROWS:-gap,flat,step,tilted,camera,camera_noise2}"
   ff_row() {
     local tag=$1 fmu=$2 name=$3; shift 3
     case ",$rows," in *",${name%%_m[0-9]*},"*) ;; *) return 0 ;; esac
@@ -252,6 +252,7 @@ flipflop() {
     for m in 1 2; do
       ff_row "$tag" "$fmu" "flat_m$m" --scene flat --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m --perception exact
       ff_row "$tag" "$fmu" "step_m$m" --scene step --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m --perception exact
+      ff_row "$tag" "$fmu" "tilted_m$m" --scene tilted --vx 0.5 --duration 10 --seeds 100 --seed 1000 --set correction.mode=$m --perception exact
     done
     for first in 1100 1200 1300 1400; do gap 2 $first; done
   }
