@@ -799,8 +799,8 @@ def margin(out: pathlib.Path) -> str:
                     continue
                 by = {m["mode"]: m for m in s["modes"]}
                 studies.append([fam, "exact map" if p == "exact" else "camera", f"{cm} cm"]
-                               + [x for m in ("cnn", "heuristic") if m in by
-                                  for x in (pct(by[m]["success"]), by[m]["fell"], by[m]["failed"])])
+                               + [x for m in ("cnn", "heuristic")
+                                  for x in ((pct(by[m]["success"]), by[m]["fell"], by[m]["failed"]) if m in by else ("-",) * 3)])
     if studies:
         text += ("\nThe shipped studies' families (`studies/NAME.toml`, 100 trials instead of 500, the CNN and the "
                  "heuristics), with either map at either margin (`[perception] mode`, `safety_margin`; the files "
