@@ -64,10 +64,7 @@ pub const TARGET_BANDWIDTH: f64 = 60.0;
 /// stepping off the 15 cm pallet (the nominal target stays at lift-off height) with 10 cm
 /// to spare; raised from 0.15 m with the pallet tests.
 pub const REACH_DEPTH: f64 = 0.25;
-/// How fast it reaches down, m/s. Chosen here, with the depth: 15 cm in 0.15 s. The gait
-/// waits for a reaching foot (at most the 0.25 s it takes to reach the depth); reaching at
-/// 2 m/s, to shorten that wait, tilted more camera runs past 10 deg, not fewer (gap
-/// course, seeds 1000-1099 at noise x1 and x2: 5 of 400 against 2).
+/// How fast it reaches down, m/s. Chosen here, with the depth: 15 cm in 0.15 s.
 pub const REACH_SPEED: f64 = 1.0;
 /// Apex raise of the stumble reflex per contact early in a swing, m. Chosen here: a foot
 /// that hits an edge on the way lifts higher over it.

@@ -193,16 +193,7 @@ impl Locomotion {
             *c += (w - *c).clamp(-step, step);
         }
         st.yaw_target += st.command[2] * dt;
-        // The gait waits for a late foot (the first of Cruse's coordination rules, a leg
-        // lifts off only once the legs that will carry the trunk stand): while a foot
-        // that met no ground at the end of its swing still reaches down for it (a
-        // foothold placed too high, as on a map whose edge is off), the phases hold, so
-        // no leg lifts off and leaves the trunk on one foot of a pair. Up to the reach's
-        // depth: a foot that finds nothing there lifts off again on the schedule.
-        let late = st.legs.iter().any(|l| l.phase == LegPhase::Reaching && l.reach < p.reach_depth);
-        if !late {
-            st.cpg.advance(&p.gait, dt, cmd.trot);
-        }
+        st.cpg.advance(&p.gait, dt, cmd.trot);
 
         let orientation = s.orientation;
         let tilt = s.tilt();
@@ -397,114 +388,5 @@ impl Locomotion {
             }
         }
         out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::swing::SwingShape;
-
-    const LF: usize = 0;
-    const RF: usize = 1;
-
-    fn params() -> LocomotionParams {
-        LocomotionParams {
-            trunk_height: 0.6,
-            kp: [300.0; 3],
-            kd: [10.0; 3],
-            torque_limit: 150.0,
-            gait: GaitParams { period: 0.6, duty_factor: 0.6, coupling: 4.0 },
-            swing: SwingParams { step_height: 0.15, shape: SwingShape::NOMINAL, target_bandwidth: 60.0 },
-            swing_kp: 1500.0,
-            swing_kd: 40.0,
-            foothold_gain: 0.0,
-            reach_depth: 0.25,
-            reach_speed: 1.0,
-            acceleration_limit: 1.0,
-            stumble_raise: 0.06,
-            stumble_raise_max: 0.12,
-            stumble_time_constant: 0.02,
-        }
-    }
-
-    /// The gait's behaviour, not the trunk's, is under test: PD gains play no part.
-    const GAINS: TrunkGains = TrunkGains {
-        height_kp: 0.0, height_kd: 0.0, attitude_kp: 0.0, attitude_kd: 0.0, velocity_gain: 0.0, velocity_ki: 0.0,
-        velocity_integral_limit: 0.0, support_kp: 0.0, yaw_kp: 0.0, yaw_rate_gain: 0.0,
-        force_weight: 1.0, moment_weight: 10.0, regularisation: 1e-3, min_normal_force: 5.0, friction: 0.6,
-    };
-
-    /// Trots a robot held at its standing pose for `ticks` of 1 ms. Each foot touches the
-    /// ground at 90 % of its swing, except RF while `late(time)`. Returns the phases of LF
-    /// and RF after every tick.
-    fn trot(ticks: usize, late: impl Fn(f64) -> bool) -> Vec<(f64, LegPhase, LegPhase)> {
-        let kin = Kinematics::from_urdf_str(include_str!("../../../models/hyq/hyq.urdf")).unwrap();
-        let loco = Locomotion::new(&kin, GAINS);
-        let p = params();
-        let mut st = LocomotionState::default();
-        let cmd = Command { velocity: [0.0; 2], yaw_rate: 0.0, trot: true };
-        let mut s = RobotState {
-            position: Vector3::new(0.0, 0.0, 0.6),
-            orientation: UnitQuaternion::identity(),
-            velocity: Vector3::zeros(),
-            angular_velocity: Vector3::zeros(),
-            q: std::array::from_fn(stand_angle),
-            qd: [0.0; N_JOINTS],
-            contact: [true; N_LEGS],
-        };
-        let mut out = Vec::with_capacity(ticks);
-        for k in 0..ticks {
-            let time = k as f64 * 1e-3;
-            for leg in 0..N_LEGS {
-                let on_time = st.cpg.swing_progress(&p.gait, leg).is_none_or(|progress| progress > 0.9) || st.legs[leg].phase == LegPhase::Reaching;
-                s.contact[leg] = on_time && !(leg == RF && late(time));
-            }
-            loco.update(&kin, &p, &mut st, &s, &cmd, 1e-3, &mut NominalFootholds);
-            out.push((time, st.legs[LF].phase, st.legs[RF].phase));
-        }
-        out
-    }
-
-    /// When RF first reaches down for ground at or after `from`, s, and for how long.
-    fn reach(trace: &[(f64, LegPhase, LegPhase)], from: f64) -> (f64, f64) {
-        let start = trace.iter().position(|(t, _, rf)| *t >= from && *rf == LegPhase::Reaching).expect("RF reaches");
-        let end = trace[start..].iter().position(|(_, _, rf)| *rf != LegPhase::Reaching).map_or(trace.len(), |n| start + n);
-        (trace[start].0, trace[end.min(trace.len() - 1)].0 - trace[start].0)
-    }
-
-    #[test]
-    fn the_gait_waits_for_a_late_foot_until_it_stands_or_has_reached_its_depth() {
-        // On time, no foot reaches, and the diagonal pairs alternate.
-        let on_time = trot(3000, |_| false);
-        assert!(on_time.iter().all(|(_, lf, rf)| *lf != LegPhase::Reaching && *rf != LegPhase::Reaching));
-        let lf_swings = |trace: &[(f64, LegPhase, LegPhase)], from: f64, to: f64| {
-            trace.windows(2).filter(|w| w[0].0 >= from && w[0].0 < to && w[0].1 != LegPhase::Swing && w[1].1 == LegPhase::Swing).count()
-        };
-        assert_eq!(lf_swings(&on_time, 0.1, 2.9), 4, "a 0.6 s cycle");
-
-        // RF meets the ground 0.1 s late once (its swing ends at 1.14 s): LF (the other
-        // pair) stays in stance while RF reaches, and lifts off the gait's 4-stance time
-        // after RF stands.
-        let late = trot(3000, |t| (1.0..1.24).contains(&t));
-        let (start, length) = reach(&late, 1.0);
-        assert!(length > 0.05 && length < 0.2, "RF reached for {length} s from {start} s");
-        let stood = start + length;
-        for (t, lf, _) in &late {
-            if (start..stood).contains(t) {
-                assert_eq!(*lf, LegPhase::Stance, "LF lifted off at {t} s while RF reached ({start}..{stood} s)");
-            }
-        }
-        let lift = late.iter().find(|(t, lf, _)| *t >= stood && *lf == LegPhase::Swing).expect("LF swings again").0;
-        let four_stance = 0.6 * (0.6 - 0.5);
-        assert!((lift - stood - four_stance).abs() < 0.005, "LF lifted off {} s after RF stood", lift - stood);
-
-        // A foot that finds no ground holds the gait only until it has reached its depth
-        // (0.25 m at 1 m/s): then the gait goes on, and RF swings again on its schedule.
-        let lost = trot(3000, |t| t >= 1.0);
-        let (start, _) = reach(&lost, 1.0);
-        let lift = lost.iter().find(|(t, lf, _)| *t >= start && *lf == LegPhase::Swing).expect("LF swings again").0;
-        assert!(lift - start > 0.25 && lift - start < 0.25 + four_stance + 0.01, "LF lifted off {} s after RF began to reach", lift - start);
-        assert!(lost.iter().any(|(t, _, rf)| *t > lift && *rf == LegPhase::Swing), "RF swings again");
     }
 }
