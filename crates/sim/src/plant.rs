@@ -502,4 +502,35 @@ mod tests {
         xml.push_str("\n    <geom class=\"obstacle\" pos=\"3.5 0.5 6\" size=\"0.2 0.2 0.2\"/>\n");
         grid_equals_rays(&Plant::from_xml_string(&scene_xml("boxes", &xml), |_| Ok(())).unwrap());
     }
+
+    /// Every shipped scene is terrain a trot can meet along its path (no wall, nothing
+    /// sunk), and the tilted one has the profile its file describes: angles written in
+    /// degrees for hyq.xml's compiler, which reads radians, once made its slabs 1.8 m walls.
+    #[test]
+    fn the_shipped_scenes_are_the_terrain_they_describe() {
+        let dir = crate::paths::root().join("models/hyq/scenes");
+        let mut scenes = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "xml") || path.file_stem().is_some_and(|s| s == "world") {
+                continue;
+            }
+            let plant = Plant::load(&path).unwrap();
+            for k in 0..=400 {
+                for y in [-0.3, 0.0, 0.3] {
+                    let x = k as f64 * 0.01;
+                    let h = plant.terrain_height_below([x, y, 5.0]).unwrap();
+                    assert!((0.0..=0.3).contains(&h), "{}: terrain at ({x}, {y}) is {h} m high", path.display());
+                }
+            }
+            scenes += 1;
+        }
+        assert!(scenes >= 4, "{scenes} scenes in {}", dir.display());
+        let tilted = Plant::load(&dir.join("tilted.xml")).unwrap();
+        let at = |x: f64, y: f64| tilted.terrain_height_below([x, y, 5.0]).unwrap();
+        // The ramp rises 6 deg from 0.8 m, the deck is 8.4 cm up, the middle slab rolls 8 deg.
+        for (x, y, h) in [(1.0, 0.0, 0.2 * 6f64.to_radians().tan()), (1.2, 0.0, 0.042), (1.75, 0.0, 0.084), (2.2, 0.3, 0.084 - 0.3 * 8f64.to_radians().tan()), (2.2, -0.3, 0.084 + 0.3 * 8f64.to_radians().tan())] {
+            assert!((at(x, y) - h).abs() < 0.004, "tilted at ({x}, {y}): {} m, described {h} m", at(x, y));
+        }
+    }
 }
