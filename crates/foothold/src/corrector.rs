@@ -96,6 +96,9 @@ pub struct LegCorrection {
     pub aimed: bool,
     /// Target switches in this swing.
     pub switches: u32,
+    /// Height above the lift-off ground of the highest cell of the last template with no
+    /// safe cell, m: the terrain the swing's apex must clear (0: none above it).
+    pub clearance: f64,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -254,6 +257,12 @@ impl<C: CellChooser> FootholdAdjuster for Correcting<'_, C> {
                         lc.target = cell.map(|c| to_world(c).into());
                         // No safe cell: keep the nominal foothold, height included (the paper's fallback).
                         lc.height = cell.and_then(|c| template.height(c));
+                        if cell.is_none() {
+                            // The nominal foothold, blind: its apex must at least clear what
+                            // the template holds (a step too tall for every cell to pass).
+                            let top = Cell::all().filter_map(|c| template.height(c)).fold(0.0, f64::max);
+                            lc.clearance = lc.clearance.max(top);
+                        }
                     }
                 }
                 lc.offset = lc.target.map_or([0.0; 2], |t| (rotation.inverse() * (Vector2::from(t) - nominal)).into());
@@ -265,6 +274,10 @@ impl<C: CellChooser> FootholdAdjuster for Correcting<'_, C> {
             Some(t) => Vector3::new(t[0], t[1], z),
             None => Vector3::new(q.nominal.x, q.nominal.y, z),
         }
+    }
+
+    fn clearance(&self, leg: usize) -> f64 {
+        self.state.legs.get(leg).map_or(0.0, |lc| lc.clearance)
     }
 }
 
@@ -390,5 +403,22 @@ mod tests {
         // trench) turns unsafe and the nominal cell is the nearest safe one, about 9 cm away.
         // Early the swing goes there; late the foot could not follow.
         map_change(holes(&[(35, 45), (55, 65)]), [(0.3, true), (0.8, false)]);
+    }
+
+    #[test]
+    fn a_swing_with_no_safe_cell_asks_its_apex_to_clear_the_template() {
+        let h = heuristic();
+        // A block 25 cm high from x = 0.36 m on: every cell of the template around the
+        // nominal foothold (0.5 m) is on it, too tall for the judged swing to reach.
+        let block = leaked((0..101 * 61).map(|k| if k / 61 >= 36 { 0.25 } else { 0.0 }).collect());
+        let (targets, lc) = swing(&h, &|_| 0.5, &|_| block);
+        assert!(lc.target.is_none(), "aims at {:?}", lc.target);
+        // The nominal foothold, at its own height; the apex is to clear the block.
+        assert!((targets.last().unwrap().z - 0.02).abs() < 1e-9);
+        assert!((lc.clearance - 0.25).abs() < 0.01, "clearance {}", lc.clearance);
+        // Where a cell is safe the swing's own apex does.
+        let (_, lc) = swing(&h, &|_| 0.5, &|_| leaked(trench(false)));
+        assert!(lc.target.is_some());
+        assert_eq!(lc.clearance, 0.0);
     }
 }

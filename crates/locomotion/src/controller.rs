@@ -78,6 +78,11 @@ impl FootholdQuery {
 pub trait FootholdAdjuster {
     /// The foothold (foot centre, world frame) the swing should aim at.
     fn adjust(&mut self, q: &FootholdQuery) -> Vector3<f64>;
+    /// Height above the lift-off ground of the terrain the swing of `leg` must clear, m
+    /// (0: nothing above the ground it lifted off).
+    fn clearance(&self, _leg: usize) -> f64 {
+        0.0
+    }
 }
 
 /// No adjustment: every swing aims at its nominal foothold.
@@ -283,6 +288,11 @@ impl Locomotion {
                         lag: p.swing_kd / p.swing_kp,
                     };
                     out.target[leg] = adjuster.adjust(&query);
+                    // Raise the apex (through the stumble reflex's smoothed raise, which never
+                    // falls within a swing) so that it clears the terrain by the step height.
+                    let above = out.target[leg].z.max(l.lift_off[2]) - query.ground - kin.foot_radius;
+                    let raise = &mut st.legs[leg].raise_target;
+                    *raise = raise.max(adjuster.clearance(leg) - above);
                 }
                 LegPhase::Reaching => {
                     out.foothold[leg] = Vector3::from(l.target.position);
