@@ -96,8 +96,8 @@ pub struct LegCorrection {
     pub aimed: bool,
     /// Target switches in this swing.
     pub switches: u32,
-    /// Height above the lift-off ground of the highest cell of the last template with no
-    /// safe cell, m: the terrain the swing's apex must clear (0: none above it).
+    /// Height above the lift-off ground of the highest cell of this swing's templates that
+    /// had no safe cell, m: the terrain the swing's apex must clear (0: none above it).
     pub clearance: f64,
 }
 
